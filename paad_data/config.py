@@ -1,0 +1,188 @@
+"""The extraction config: frozen dataclasses, loaded from TOML, checked against the schema.
+
+Defaults are the TerraSentia set-up of REFERENCE.md. ``ExtractConfig.to_dict`` is stored in
+every shard, and its hash decides whether a recording must be extracted again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, TypeVar
+
+from paad_data.errors import ConfigError
+from paad_data.resources import load_json_schema
+
+StampSource = Literal["header", "receive"]
+_T = TypeVar("_T")
+
+CAMERA_TYPES = ("sensor_msgs/msg/CompressedImage", "sensor_msgs/msg/Image")
+LIDAR_TYPES = ("sensor_msgs/msg/LaserScan",)
+PLAN_TYPES = ("geometry_msgs/msg/PoseArray", "nav_msgs/msg/Path")
+MODE_TYPES = ("fpn_msgs/msg/Terrabot",)
+CAMERA_INFO_TYPES = ("sensor_msgs/msg/CameraInfo",)
+
+
+@dataclass(frozen=True)
+class TopicConfig:
+    """One input stream: its topic name, where its time comes from, how stale it may be."""
+
+    topic: str
+    stamp: StampSource = "header"
+    max_age_s: float = 0.2
+
+
+@dataclass(frozen=True)
+class LidarConfig(TopicConfig):
+    n_beams: int = 1081
+    on_wrong_beams: Literal["skip", "resample"] = "skip"
+
+
+@dataclass(frozen=True)
+class ModeConfig(TopicConfig):
+    field: str = "drive_mode"
+    autonomous_value: int = 2
+
+
+@dataclass(frozen=True)
+class TopicsConfig:
+    camera: TopicConfig = TopicConfig("/terrasentia/usb_cam_node/rotated/compressed", "header", 0.2)
+    lidar: LidarConfig = LidarConfig("/terrasentia/scan", "header", 0.2)
+    plan: TopicConfig = TopicConfig("/terrasentia/mpc_node/mpc_pred_vals", "header", 0.5)
+    mode: ModeConfig = ModeConfig("/terrasentia/nav_mode", "header", 1.0)
+    camera_info: str = ""
+
+
+@dataclass(frozen=True)
+class SamplingConfig:
+    rate_hz: float = 3.0
+    horizon: int = 10
+    reaction_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """The pinhole camera of the path projection (REFERENCE.md)."""
+
+    focal_px: float = 460.0
+    cx_px: float = 160.0
+    cy_px: float = 120.0
+    height_m: float = 0.23
+    width_px: int = 320
+    height_px: int = 240
+    crop_top: int = 112
+    line_px: int = 6
+    min_x_m: float = 0.05
+    n_path_points: int = 9
+    intrinsics: Literal["config", "camera-info"] = "config"
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    chunk_samples: int = 32
+    compressor: Literal["none", "blosc-lz4", "zstd"] = "blosc-lz4"
+
+
+@dataclass(frozen=True)
+class ExtractConfig:
+    topics: TopicsConfig = field(default_factory=TopicsConfig)
+    sampling: SamplingConfig = field(default_factory=SamplingConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    output: OutputConfig = field(default_factory=OutputConfig)
+    # Per-recording day override: recording name (file or folder name) -> "YYYY-MM-DD".
+    days: dict[str, str] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def sha256(self) -> str:
+        """Hash of the settings that change what extraction writes (day overrides excluded)."""
+        data = self.to_dict()
+        data.pop("days")
+        text = json.dumps(data, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "config") -> ExtractConfig:
+        validate_config_dict(data, source)
+        topics = data.get("topics", {})
+        default = TopicsConfig()
+        return cls(
+            topics=TopicsConfig(
+                camera=_merge(default.camera, topics.get("camera", {})),
+                lidar=_merge(default.lidar, topics.get("lidar", {})),
+                plan=_merge(default.plan, topics.get("plan", {})),
+                mode=_merge(default.mode, topics.get("mode", {})),
+                camera_info=topics.get("camera_info", default.camera_info),
+            ),
+            sampling=_merge(SamplingConfig(), data.get("sampling", {})),
+            camera=_merge(CameraConfig(), data.get("camera", {})),
+            output=_merge(OutputConfig(), data.get("output", {})),
+            days=dict(data.get("days", {})),
+        )
+
+
+def _merge(default: _T, values: dict[str, Any]) -> _T:
+    return dataclasses.replace(default, **values)  # type: ignore[type-var]
+
+
+def validate_config_dict(data: dict[str, Any], source: str) -> None:
+    """Check ``data`` against ``schemas/config.schema.json``; every problem in one message."""
+    import jsonschema
+
+    validator = jsonschema.Draft202012Validator(load_json_schema("config.schema.json"))
+    problems = sorted(validator.iter_errors(data), key=lambda e: list(map(str, e.path)))
+    if problems:
+        parts = []
+        for err in problems:
+            where = ".".join(str(p) for p in err.path) or "(top level)"
+            parts.append(f"{where}: {err.message}")
+        raise ConfigError(f"{source}: {len(parts)} problem(s): " + "; ".join(parts))
+
+
+def load_config(path: Path | None) -> ExtractConfig:
+    """Load a TOML config file, or the defaults when ``path`` is None."""
+    if path is None:
+        return ExtractConfig()
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: config file not found") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: not valid TOML: {err}") from None
+    # A paad.toml may hold other sections; the extraction config lives under [extract].
+    if "extract" in data and isinstance(data["extract"], dict):
+        data = data["extract"]
+    return ExtractConfig.from_dict(data, source=str(path))
+
+
+def config_to_toml(config: ExtractConfig) -> str:
+    """The config as TOML text (what ``paad-data extract --print-config`` prints)."""
+    lines: list[str] = ["# paad-data extraction config (defaults: TerraSentia, REFERENCE.md)"]
+    data = config.to_dict()
+    topics = data.pop("topics")
+    camera_info = topics.pop("camera_info")
+    lines.append("\n[topics]")
+    lines.append(f"camera_info = {json.dumps(camera_info)}")
+    for role, values in topics.items():
+        lines.append(f"\n[topics.{role}]")
+        lines.extend(f"{k} = {_toml_value(v)}" for k, v in values.items())
+    days = data.pop("days")
+    for section, values in data.items():
+        lines.append(f"\n[{section}]")
+        lines.extend(f"{k} = {_toml_value(v)}" for k, v in values.items())
+    lines.append("\n[days]  # recording name = \"YYYY-MM-DD\", overrides the recording's day")
+    lines.extend(f"{json.dumps(k)} = {json.dumps(v)}" for k, v in days.items())
+    return "\n".join(lines) + "\n"
+
+
+def _toml_value(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        return repr(value)
+    return json.dumps(value)

@@ -1,0 +1,78 @@
+"""Every on-disk name of a paad-data dataset, in one place.
+
+A dataset folder::
+
+    DATASET/
+      dataset.json              format version and the paad-data version that wrote it
+      shards/<shard>.zarr       one Zarr v3 group per recording (arrays below)
+      index.parquet             one row per sample; written last
+      splits/<name>/            train.parquet, test.parquet, [val.parquet], summary.json
+"""
+
+from __future__ import annotations
+
+from typing import Final
+
+DATASET_FORMAT_VERSION: Final = 1
+DEFAULT_DATASET_DIR: Final = "dataset"
+PROJECT_CONFIG_FILE: Final = "paad.toml"
+
+DATASET_META_FILE: Final = "dataset.json"
+SHARDS_DIR: Final = "shards"
+SHARD_SUFFIX: Final = ".zarr"
+INDEX_FILE: Final = "index.parquet"
+SPLITS_DIR: Final = "splits"
+DEFAULT_SPLIT_NAME: Final = "default"
+SPLIT_SUMMARY_FILE: Final = "summary.json"
+TMP_PREFIX: Final = ".tmp-"
+
+# Shard arrays (first axis: the shard's N samples).
+ARR_IMAGE: Final = "image"  # (N, 240, 320, 3) uint8 RGB
+ARR_PATH_IMAGE: Final = "path_image"  # (N, 128, 320) uint8, 255 on the path
+ARR_PATH_XY: Final = "path_xy"  # (N, 9, 2) float32 metres, x forward, y left; NaN past the plan
+ARR_LIDAR: Final = "lidar"  # (N, 1081) float32 ranges in metres
+ARR_LABEL: Final = "label"  # (N, 10) uint8, 1 = failure at that step
+ARR_STAMP: Final = "stamp_ns"  # (N,) int64 tick times
+SHARD_ARRAYS: Final = (ARR_IMAGE, ARR_PATH_IMAGE, ARR_PATH_XY, ARR_LIDAR, ARR_LABEL, ARR_STAMP)
+
+# Shard group attributes.
+ATTR_RECORDING: Final = "recording"  # {"path", "name", "size", "sha256"}
+ATTR_DAY: Final = "day"  # ISO date of the recording's start, UTC
+ATTR_START_NS: Final = "start_ns"
+ATTR_TOPICS: Final = "topics"  # {role: {"topic", "type"}}
+ATTR_CONFIG: Final = "config"  # the full extraction config
+ATTR_VERSION: Final = "paad_data_version"
+ATTR_DROPS: Final = "drops"  # {reason: count} of dropped ticks
+ATTR_SKIPS: Final = "skips"  # {reason: count} of skipped (damaged) messages
+ATTR_N_SAMPLES: Final = "n_samples"
+ATTR_CONFIG_HASH: Final = "config_sha256"
+
+# index.parquet columns.
+COL_SHARD: Final = "shard"
+COL_ROW: Final = "row"
+COL_STAMP: Final = "stamp_ns"
+COL_RECORDING: Final = "recording"
+COL_DAY: Final = "day"
+COL_ANOMALOUS: Final = "anomalous"
+COL_FIRST_FAILURE: Final = "first_failure_step"  # -1 when none
+COL_RECORDING_START: Final = "recording_start_ns"  # lets `split --tz` recompute the day
+INDEX_COLUMNS: Final = (
+    COL_SHARD, COL_ROW, COL_STAMP, COL_RECORDING, COL_DAY, COL_ANOMALOUS, COL_FIRST_FAILURE,
+    COL_RECORDING_START,
+)
+
+# Split file columns: the index columns plus these.
+COL_FLIP: Final = "flip"  # bool: use the sample mirrored
+COL_WEIGHT: Final = "weight"  # float32 loss weight, 1.0 unless --balance weights
+SPLIT_TRAIN: Final = "train"
+SPLIT_TEST: Final = "test"
+SPLIT_VAL: Final = "val"
+
+# The PAAD datapoint (REFERENCE.md).
+IMAGE_H: Final = 240
+IMAGE_W: Final = 320
+CROP_TOP: Final = 112
+PATH_IMAGE_H: Final = IMAGE_H - CROP_TOP  # 128
+N_PATH_POINTS: Final = 9
+N_LIDAR_BEAMS: Final = 1081
+HORIZON: Final = 10

@@ -1,0 +1,65 @@
+"""What every recording back end provides: its summary and its decoded messages in order.
+
+This is the contract between ``paad_data.recording`` (opening ROS1 bags, ROS2 bag folders
+and MCAP files) and everything downstream (extraction, inspect, replay).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple, Protocol
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """One topic of a recording. ``msgtype`` is normalised as ``pkg/msg/Name``."""
+
+    name: str
+    msgtype: str
+    count: int
+
+
+@dataclass(frozen=True)
+class RecordingInfo:
+    """Summary of a recording, known after opening it (from its index or metadata)."""
+
+    path: Path
+    format: str  # "ros1", "ros2-sqlite3", "ros2-mcap", "mcap-ros1", "mcap-ros2"
+    topics: dict[str, TopicInfo]
+    start_ns: int  # first message's receive time
+    end_ns: int  # last message's receive time
+    message_count: int
+    # Problems found while opening that did not stop it (e.g. "truncated: lost ~12 %").
+    warnings: tuple[str, ...] = field(default=())
+
+    @property
+    def duration_s(self) -> float:
+        return max(0, self.end_ns - self.start_ns) / 1e9
+
+
+class Message(NamedTuple):
+    """One decoded message. ``msg`` has the message's fields as attributes (rosbags style:
+    ``msg.header.stamp.sec``; uint8[] and float32[] fields as numpy arrays)."""
+
+    topic: str
+    log_time_ns: int
+    msg: Any
+
+
+class Recording(Protocol):
+    """An open recording. Use as a context manager; ``messages`` streams, never holds."""
+
+    @property
+    def info(self) -> RecordingInfo: ...
+
+    def messages(self, topics: Collection[str]) -> Iterator[Message]:
+        """Decoded messages of ``topics``, in receive-time order."""
+        ...
+
+    def close(self) -> None: ...
+
+    def __enter__(self) -> Recording: ...
+
+    def __exit__(self, *exc: object) -> None: ...

@@ -1,0 +1,1 @@
+"""paad_data.synth."""

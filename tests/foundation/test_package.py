@@ -1,0 +1,94 @@
+"""The package's foundations: version, lazy torch, packaged schemas, the CLI's error path."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import tomllib
+
+import pytest
+
+import paad_data
+from paad_data.config import ExtractConfig, config_to_toml, load_config
+from paad_data.errors import ConfigError, PaadError
+from paad_data.resources import load_json_schema, packaged_msg_definitions
+
+
+def _run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "paad_data", *args], capture_output=True, text=True, check=False
+    )
+
+
+def test_version_matches_package() -> None:
+    result = _run("--version")
+    assert result.returncode == 0
+    assert result.stdout.strip() == f"paad-data {paad_data.__version__}"
+
+
+def test_import_does_not_load_torch() -> None:
+    code = "import sys, paad_data, paad_data.config, paad_data.render\nprint('torch' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_cli_help_does_not_load_torch() -> None:
+    code = (
+        "import sys\nfrom paad_data.cli import main\n"
+        "print('torch' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_packaged_terrabot_definition() -> None:
+    text = packaged_msg_definitions()["fpn_msgs/msg/Terrabot"]
+    fields = [line.split() for line in text.splitlines() if line and not line.startswith("#")]
+    assert fields == [
+        ["Header", "header"],
+        ["int8", "datalog_switch"],
+        ["int8", "drive_mode"],
+        ["int8", "robot_controller_selection"],
+    ]
+
+
+def test_schemas_are_valid_json_schema() -> None:
+    import jsonschema
+
+    for name in ("config.schema.json", "dataset.schema.json"):
+        jsonschema.Draft202012Validator.check_schema(load_json_schema(name))
+
+
+def test_config_toml_round_trip() -> None:
+    config = ExtractConfig()
+    assert ExtractConfig.from_dict(tomllib.loads(config_to_toml(config))) == config
+
+
+def test_config_errors_are_gathered(tmp_path) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text('[sampling]\nrate_hz = -1\nbogus = 1\n[camera]\nfocal_px = "a"\n')
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    message = str(info.value)
+    assert str(path) in message
+    assert "3 problem(s)" in message
+    assert "rate_hz" in message and "bogus" in message and "focal_px" in message
+
+
+def test_config_not_toml(tmp_path) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text("[sampling\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(path)
+
+
+def test_every_error_has_distinct_exit_code() -> None:
+    def subclasses(cls: type) -> list[type]:
+        out = []
+        for sub in cls.__subclasses__():
+            out += [sub, *subclasses(sub)]
+        return out
+
+    codes = [cls.exit_code for cls in subclasses(PaadError)]
+    assert len(codes) == len(set(codes))
+    assert all(code not in (0, 1) for code in codes)
