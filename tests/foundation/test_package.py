@@ -27,7 +27,10 @@ def test_version_matches_package() -> None:
 
 
 def test_import_does_not_load_torch() -> None:
-    code = "import sys, paad_data, paad_data.config, paad_data.render\nprint('torch' in sys.modules)"
+    code = (
+        "import sys, paad_data, paad_data.config, paad_data.render\n"
+        "print('torch' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
