@@ -64,10 +64,10 @@ def test_censored_end_only_without_a_known_disengagement() -> None:
     # Mode known until 10 s; a horizon of 10 steps at 3 Hz spans 3 s.
     cens = censored(ticks, nxt, 10 * S, rate_hz=3.0, horizon=10, reaction_ns=0)
     assert cens.tolist() == [False, False, False]
-    cens = censored(none, none, 10 * S, rate_hz=3.0, horizon=10, reaction_ns=0)
+    cens = censored(ticks, none, 10 * S, rate_hz=3.0, horizon=10, reaction_ns=0)
     assert cens.tolist() == [False, False, True]
     # The reaction time lengthens the horizon that must be known.
-    cens = censored(none, none, 10 * S, rate_hz=3.0, horizon=10, reaction_ns=2 * S + 1)
+    cens = censored(ticks, none, 10 * S, rate_hz=3.0, horizon=10, reaction_ns=2 * S + 1)
     assert cens.tolist() == [False, True, True]
 
 
