@@ -1,1 +1,58 @@
-"""paad_data.recording."""
+"""Open any robot recording (ROS1 bag, ROS2 bag folder, MCAP, bare .db3) and stream its
+decoded messages in receive-time order."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, cast
+
+from paad_data.errors import PaadError, RecordingError
+from paad_data.recording.base import Message, Recording, RecordingInfo, TopicInfo
+from paad_data.recording.detect import Kind, detect, find_recordings
+from paad_data.recording.reader import RecordingReader
+
+__all__ = [
+    "Message",
+    "Recording",
+    "RecordingInfo",
+    "TopicInfo",
+    "find_recordings",
+    "header_stamp_ns",
+    "open_recording",
+]
+
+
+def open_recording(path: Path, msg_dirs: Sequence[Path] = ()) -> RecordingReader:
+    """Open ``path`` (format detected from its bytes and layout); use as a context manager.
+
+    Raises a PaadError subclass naming the path for anything that cannot be read.
+    """
+    path = Path(path)
+    kind = detect(path)
+    try:
+        return _open(kind, path, tuple(Path(d) for d in msg_dirs))
+    except PaadError:
+        raise
+    except Exception as err:  # a library failure on input it cannot parse
+        raise RecordingError(f"{path}: cannot be read ({type(err).__name__}: {err})") from err
+
+
+def _open(kind: Kind, path: Path, msg_dirs: tuple[Path, ...]) -> RecordingReader:
+    if kind is Kind.ROS1:
+        from paad_data.recording.ros1 import Ros1Bag
+
+        return Ros1Bag(path, msg_dirs)
+    raise RecordingError(f"{path}: {kind} recordings are not supported yet")
+
+
+def header_stamp_ns(msg: Any) -> int:
+    """``msg.header.stamp`` as int nanoseconds; 0 when the message has no header stamp."""
+    stamp = getattr(getattr(msg, "header", None), "stamp", None)
+    if stamp is None:
+        return 0
+    sec = getattr(stamp, "sec", None)
+    nsec = getattr(stamp, "nanosec", None)
+    if sec is None:  # genpy-style ROS1 time objects
+        sec, nsec = getattr(stamp, "secs", 0), getattr(stamp, "nsecs", 0)
+    return int(cast(int, sec)) * 1_000_000_000 + int(cast(int, nsec or 0))

@@ -1,0 +1,166 @@
+"""ROS1 ``.bag`` files: through rosbags' indexed reader, or a linear scan when the index
+is missing or cut off (a truncated or never-closed bag)."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Collection, Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+from rosbags.rosbag1 import Reader as Ros1Reader
+
+from paad_data.errors import TruncatedRecordingError
+from paad_data.recording import ros1_scan as scan
+from paad_data.recording.merge import merge_chunks
+from paad_data.recording.reader import RawMessage, RecordingReader, TopicSpec
+from paad_data.recording.types import ENC_ROS1, Definition, normalize_msgtype
+
+log = logging.getLogger(__name__)
+
+
+def _topic_name(name: str) -> str:
+    """The name as rosbags' indexed reader gives it (empty path parts dropped)."""
+    lead = "/" if name.startswith("/") else ""
+    return lead + "/".join(part for part in name.split("/") if part)
+
+
+class Ros1Bag(RecordingReader):
+    """A ROS1 bag (``#ROSBAG V2.0``)."""
+
+    format_name = "ros1"
+    encoding = ENC_ROS1
+
+    def __init__(self, path: Path, msg_dirs: Sequence[Path] = ()) -> None:
+        super().__init__(path, msg_dirs)
+        self._reader: Any = None
+        self._chunks: list[scan.ChunkEntry] = []
+        self._conns: dict[int, scan.Connection] = {}
+        try:
+            self._open_indexed()
+        except Exception as err:  # damaged or missing index: scan the records instead
+            self._close_reader()
+            log.info("%s: indexed read failed (%s); scanning records", path, err)
+            self._open_scanned(str(err))
+
+    # -- indexed ------------------------------------------------------------------------
+    def _open_indexed(self) -> None:
+        reader = Ros1Reader(self.path)
+        reader.open()
+        self._reader = reader
+        starts, ends = [], []
+        for name, info in reader.topics.items():
+            conns = info.connections
+            msgtype = info.msgtype or conns[0].msgtype
+            text = next((c.msgdef.data for c in conns if c.msgdef.data.strip()), "")
+            self._specs[name] = TopicSpec(
+                msgtype=msgtype, msg_count=info.msgcount,
+                definition=Definition(text) if text else None, encoding=ENC_ROS1,
+            )
+        for ci in reader.chunk_infos:
+            if sum(ci.connection_counts.values()):
+                starts.append(ci.start_time)
+                ends.append(ci.end_time - 1)  # rosbags stores end + 1
+        self._start_ns = min(starts, default=0)
+        self._end_ns = max(ends, default=0)
+
+    def _close_reader(self) -> None:
+        if self._reader is not None and self._reader.bio is not None:
+            self._reader.close()
+        self._reader = None
+
+    # -- scanned ------------------------------------------------------------------------
+    def _open_scanned(self, reason: str) -> None:
+        size = self.path.stat().st_size
+        good_end = 0
+        with self.path.open("rb") as src:
+            if src.read(len(scan.ROS1_MAGIC)) != scan.ROS1_MAGIC:
+                raise TruncatedRecordingError(f"{self.path}: ROS1 bag header is damaged")
+            good_end = src.tell()
+            while True:
+                pos = src.tell()
+                try:
+                    rec = scan.read_record(src)
+                    if rec is None:
+                        break
+                    self._scan_record(rec, src.tell())
+                except (scan.ScanError, ValueError, OSError, EOFError) as err:
+                    log.info("%s: scan stopped at byte %d: %s", self.path, pos, err)
+                    break
+                good_end = src.tell()
+        n_msgs = sum(sum(c.counts.values()) for c in self._chunks)
+        lost = size - good_end
+        if n_msgs == 0 and lost > 0:
+            raise TruncatedRecordingError(
+                f"{self.path}: truncated or damaged ({reason}); no complete message could "
+                f"be recovered from its {size} bytes"
+            )
+        if lost > 0:
+            self.warn(f"truncated: the last {lost} bytes ({100 * lost / size:.1f} % of "
+                      f"{size}) could not be read; {n_msgs} messages recovered")
+        elif "not indexed" in reason.lower():
+            self.warn("not indexed (the recording was not closed): read by scanning")
+        counts: dict[int, int] = {}
+        for chunk in self._chunks:
+            for cid, n in chunk.counts.items():
+                counts[cid] = counts.get(cid, 0) + n
+        by_topic: dict[str, list[scan.Connection]] = {}
+        for conn in self._conns.values():
+            by_topic.setdefault(_topic_name(conn.topic), []).append(conn)
+        for name, conns in by_topic.items():
+            text = next((c.definition for c in conns if c.definition.strip()), "")
+            self._specs[name] = TopicSpec(
+                msgtype=normalize_msgtype(conns[0].msgtype),
+                msg_count=sum(counts.get(c.conn_id, 0) for c in conns),
+                definition=Definition(text) if text else None, encoding=ENC_ROS1,
+            )
+        used = [c for c in self._chunks if c.counts]
+        self._start_ns = min((c.start_ns for c in used), default=0)
+        self._end_ns = max((c.end_ns for c in used), default=0)
+
+    def _scan_record(self, rec: tuple[dict[str, bytes], bytes], end: int) -> None:
+        fields, data = rec
+        op = fields.get("op", b"\xff")[0]
+        if op == scan.OP_CONNECTION:
+            conn = scan.parse_connection(fields, data)
+            self._conns.setdefault(conn.conn_id, conn)
+        elif op == scan.OP_CHUNK:
+            compression = fields.get("compression", b"none").decode("latin-1")
+            if compression not in scan.DECOMPRESS:
+                raise scan.ScanError(f"chunk compression {compression!r} is not supported")
+            raw = scan.DECOMPRESS[compression](data)
+            entry = scan.ChunkEntry(end - len(data), len(data), compression, 0, 0)
+            times = []
+            for time_ns, cid, _ in scan.chunk_messages(raw, self._conns):
+                entry.counts[cid] = entry.counts.get(cid, 0) + 1
+                times.append(time_ns)
+            if times:
+                entry.start_ns, entry.end_ns = min(times), max(times)
+            self._chunks.append(entry)
+
+    # -- reading ------------------------------------------------------------------------
+    def _raw(self, topics: Collection[str]) -> Iterator[RawMessage]:
+        if self._reader is not None:
+            conns = [c for c in self._reader.connections if c.topic in topics]
+            if not conns:
+                return
+            for conn, time_ns, data in self._reader.messages(connections=conns):
+                yield RawMessage(conn.topic, time_ns, data)
+            return
+        ids = {c.conn_id for c in self._conns.values() if _topic_name(c.topic) in topics}
+        chunks = [(c.start_ns, c) for c in self._chunks if ids & c.counts.keys()]
+        with self.path.open("rb") as src:
+
+            def load(chunk: scan.ChunkEntry) -> Iterator[tuple[int, RawMessage]]:
+                src.seek(chunk.data_pos)
+                raw = scan.DECOMPRESS[chunk.compression](src.read(chunk.data_size))
+                for time_ns, cid, data in scan.chunk_messages(raw, self._conns):
+                    if cid in ids:
+                        topic = _topic_name(self._conns[cid].topic)
+                        yield time_ns, RawMessage(topic, time_ns, data)
+
+            for _, item in merge_chunks(chunks, load):
+                yield item
+
+    def close(self) -> None:
+        self._close_reader()
