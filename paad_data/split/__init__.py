@@ -1,1 +1,12 @@
-"""paad_data.split."""
+"""paad_data.split: recording days, train/test/val by day, and class balance."""
+
+from paad_data.split.balance import Balance, Selection, balance, paad_k
+from paad_data.split.days import day_of, parse_tz, recording_days
+from paad_data.split.plan import DayPlan, choose_days, default_test_count, fold_plans
+from paad_data.split.run import SplitRequest, SplitResult, split_dataset
+
+__all__ = [
+    "Balance", "DayPlan", "Selection", "SplitRequest", "SplitResult", "balance", "choose_days",
+    "day_of", "default_test_count", "fold_plans", "paad_k", "parse_tz", "recording_days",
+    "split_dataset",
+]

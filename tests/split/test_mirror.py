@@ -1,0 +1,34 @@
+"""The mirror of every sample of the synthetic set: y negated and re-projected equals the
+stored path image flipped left-right, within one pixel column on every row."""
+
+from __future__ import annotations
+
+import numpy as np
+from render.test_projection import within_one_column  # tests/ is on sys.path (tests/conftest.py)
+from split_synthetic import SynthDataset
+
+from paad_data import names
+from paad_data.dataset.layout import open_shard
+from paad_data.render import mirror_sample_arrays
+
+
+def test_mirrored_path_image_matches_flipped_image_on_every_sample(
+    seven_days: SynthDataset,
+) -> None:
+    checked = visible = 0
+    for shard in seven_days.shards:
+        group = open_shard(seven_days.root, shard)
+        path_xy = group[names.ARR_PATH_XY][...]
+        path_image = group[names.ARR_PATH_IMAGE][...]
+        lidar = group[names.ARR_LIDAR][...]
+        image = group[names.ARR_IMAGE][...]
+        for i in range(len(path_xy)):
+            m_image, m_path, m_xy, m_lidar = mirror_sample_arrays(image[i], path_xy[i], lidar[i])
+            visible += bool(path_image[i].any())
+            assert within_one_column(m_path, path_image[i][:, ::-1]), (shard, i)
+            assert np.array_equal(m_image, image[i][:, ::-1])
+            assert np.array_equal(m_lidar, lidar[i][::-1])
+            np.testing.assert_array_equal(m_xy[:, 1], -path_xy[i][:, 1])
+            checked += 1
+    assert checked == seven_days.index.num_rows
+    assert visible >= 0.9 * checked  # the comparison is not between blank images
