@@ -43,7 +43,13 @@ def _open(kind: Kind, path: Path, msg_dirs: tuple[Path, ...]) -> RecordingReader
         from paad_data.recording.ros1 import Ros1Bag
 
         return Ros1Bag(path, msg_dirs)
-    raise RecordingError(f"{path}: {kind} recordings are not supported yet")
+    if kind is Kind.MCAP:
+        from paad_data.recording.mcap_store import McapStore
+
+        return McapStore(path, [path], msg_dirs)
+    from paad_data.recording.ros2 import open_ros2
+
+    return open_ros2(path, msg_dirs)
 
 
 def header_stamp_ns(msg: Any) -> int:

@@ -7,7 +7,7 @@ raw messages in receive-time order; this class turns them into decoded ``Message
 from __future__ import annotations
 
 import logging
-from collections.abc import Collection, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -50,13 +50,24 @@ class RecordingReader:
         self._end_ns = 0
         self._warnings: list[str] = []
         self._resolver: TypeResolver | None = None
+        self._cleanups: list[Callable[[], None]] = []
 
     # -- to implement -------------------------------------------------------------------
     def _raw(self, topics: Collection[str]) -> Iterator[RawMessage]:
         raise NotImplementedError
 
+    def _close(self) -> None:
+        """Release what the back end holds open."""
+
     def close(self) -> None:
-        """Release files; a back end with open handles overrides this."""
+        """Release files and remove temporary copies."""
+        self._close()
+        while self._cleanups:
+            self._cleanups.pop()()
+
+    def add_cleanup(self, action: Callable[[], None]) -> None:
+        """Run ``action`` on close (e.g. remove decompressed copies)."""
+        self._cleanups.append(action)
 
     # -- the protocol -------------------------------------------------------------------
     @property

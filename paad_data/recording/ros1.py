@@ -162,5 +162,5 @@ class Ros1Bag(RecordingReader):
             for _, item in merge_chunks(chunks, load):
                 yield item
 
-    def close(self) -> None:
+    def _close(self) -> None:
         self._close_reader()

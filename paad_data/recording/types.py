@@ -25,6 +25,7 @@ log = logging.getLogger(__name__)
 ENC_ROS1 = "ros1"
 ENC_CDR = "cdr"
 _IDL_SEP = "=" * 80 + "\n"
+_KINDS = ("msg", "srv", "action")
 
 Typesdict = dict[str, Any]
 
@@ -32,7 +33,7 @@ Typesdict = dict[str, Any]
 def normalize_msgtype(name: str) -> str:
     """``pkg/Name`` or ``pkg/msg/Name`` -> ``pkg/msg/Name`` (as rosbags names types)."""
     path = PurePosixPath(name.strip())
-    if path.parent.name not in ("msg", "srv", "action"):
+    if path.parent.name not in _KINDS:
         path = path.parent / "msg" / path.name
     return str(path)
 
@@ -81,10 +82,12 @@ def scan_msg_dirs(msg_dirs: Sequence[Path]) -> dict[str, Path]:
             raise MessageTypeError(f"{root}: --msg-dir is not a folder of .msg files")
         for file in sorted(root.rglob("*.msg")):
             parent = file.parent
-            pkg = parent.parent.name if parent.name == "msg" else parent.name
-            if not pkg:
-                continue
-            found.setdefault(f"{pkg}/msg/{file.stem}", file)
+            if parent.name in _KINDS:
+                pkg, kind = parent.parent.name, parent.name
+            else:
+                pkg, kind = parent.name, "msg"
+            if pkg:
+                found.setdefault(f"{pkg}/{kind}/{file.stem}", file)
     return found
 
 
@@ -174,11 +177,11 @@ class TypeResolver:
             todo.extend(_referenced(typs[name][1]))
 
     def _missing(self, name: str, msgtype: str, topic: str) -> NoReturn:
-        pkg, _, short = name.rpartition("/msg/")
+        pkg, kind, short = [*name.split("/", 2), "", ""][:3]
         within = "" if name == msgtype else f" (used by {msgtype})"
         raise MessageTypeError(
             f"{self._path}: topic {topic}: no definition of message type {name}{within}; "
             f"looked in {self.sources_text()}; add one with --msg-dir DIR holding "
-            f"DIR/{pkg}/msg/{short}.msg"
+            f"DIR/{pkg}/{kind}/{short}.msg"
         )
 

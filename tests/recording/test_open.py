@@ -10,7 +10,7 @@ import pytest
 from paad_data.recording import find_recordings, header_stamp_ns, open_recording
 from tests.recording import writers as w
 
-SUPPORTED = ("ros1",)
+SUPPORTED = w.LAYOUTS
 
 
 def _content(msg: object, topic: str) -> tuple[object, ...]:
