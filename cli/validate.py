@@ -1,0 +1,52 @@
+"""``paad-data validate``: check a dataset's files and invariants; optional array checksums."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+from paad_data.cli._common import console, err_console
+
+from paad_data import names
+from paad_data.dataset.validate import array_checksums, require_valid, validate_dataset
+
+
+def validate(
+    dataset: Path = typer.Argument(
+        Path(names.DEFAULT_DATASET_DIR), help="Dataset folder (default ./dataset)."
+    ),
+    checksums: bool = typer.Option(
+        False, "--checksums", help="Print a sha256 of each array's decoded contents, per shard."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout."),
+) -> None:
+    """Check DATASET against its format: every problem is listed; exit non-zero if any."""
+    report = validate_dataset(dataset)
+    sums = array_checksums(dataset) if checksums else None
+    if as_json:
+        data = report.to_dict()
+        if sums is not None:
+            data["checksums"] = sums
+        typer.echo(json.dumps(data, indent=2))
+    else:
+        for line in report.warnings:
+            err_console.print(f"[yellow]warning:[/] {line}", highlight=False, soft_wrap=True)
+        for line in report.problems:
+            err_console.print(f"[red]problem:[/] {line}", highlight=False, soft_wrap=True)
+        if sums is not None:
+            for shard, arrays in sums.items():
+                for name, info in arrays.items():
+                    typer.echo(f"{info['sha256']}  {shard}/{name}")
+        if report.ok:
+            console.print(
+                f"{dataset}: ok: {report.shards} shard(s), {report.samples} sample(s), "
+                f"{len(report.split_folders)} split folder(s)",
+                highlight=False,
+                soft_wrap=True,
+            )
+    require_valid(report)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("validate")(validate)
