@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from paad_data import names
-from paad_data.dataset.layout import open_shard, read_dataset_meta, read_index
+from paad_data.dataset.layout import open_shard, read_dataset_meta, read_index, require_dataset
 from paad_data.errors import DatasetError, UsageError
 from paad_data.split.assign import counts, make_splits
 from paad_data.split.balance import Balance
@@ -66,6 +66,7 @@ class IndexArrays:
 
 def load_index(dataset: Path) -> IndexArrays:
     """The dataset's index, refused when it comes from another dataset format version."""
+    require_dataset(dataset)
     meta_path = dataset / names.DATASET_META_FILE
     meta = read_dataset_meta(dataset)
     if not meta:
