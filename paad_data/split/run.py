@@ -159,9 +159,9 @@ def split_dataset(dataset: Path, request: SplitRequest) -> SplitResult:
         for sub, plan in plans.items():
             folder = tmp / sub if sub else tmp
             summaries[sub] = _write_plan(
-                folder, dataset, index, row_day=row_day, plan=plan, request=request
+                folder, dataset, index, row_day=row_day, plan=plan, request=request,
+                overrides=overrides,
             )
-            summaries[sub]["day_overrides"] = dict(sorted(overrides.items()))
         if request.folds:
             top = {
                 "format_version": names.DATASET_FORMAT_VERSION,
@@ -184,6 +184,7 @@ def _write_plan(
     row_day: npt.NDArray[np.str_],
     plan: DayPlan,
     request: SplitRequest,
+    overrides: dict[str, str],
 ) -> dict[str, Any]:
     """Write one split folder's parquet files and summary.json; return the summary."""
     import pyarrow as pa
@@ -230,6 +231,7 @@ def _write_plan(
         "seed": request.seed,
         "splits": summary_splits,
         "warnings": warnings,
+        "day_overrides": dict(sorted(overrides.items())),
     }
     _write_json(folder / names.SPLIT_SUMMARY_FILE, summary)
     return summary

@@ -138,6 +138,7 @@ def test_tz_and_config_overrides_move_recordings(tmp_path: Path) -> None:
                        overrides=over, seed=1)
     result = split_dataset(ds.root, SplitRequest(tz="America/Chicago", test_count=1))
     summary = result.summaries[""]
+    assert summary == json.loads((result.folder / names.SPLIT_SUMMARY_FILE).read_text())
     assert summary["day_overrides"] == {"2021-06-03-0": "2021-06-09"}
     assert summary["splits"]["test"]["days"] == ["2021-06-09"]
     train = read(result.folder, names.SPLIT_TRAIN)
