@@ -104,6 +104,10 @@ class StreamingAligner:
         """The first tick (the first time every stream has a message), once known."""
         return self._start_ns
 
+    def silent_roles(self) -> list[str]:
+        """The roles that have had no message yet."""
+        return [role for role, buf in self._bufs.items() if buf.first_ns == _NEVER]
+
     def push(self, role: str, time_ns: int, receive_ns: int, payload: Any) -> list[Sample]:
         """Add one message; returns the samples this message made final."""
         self._bufs[role].add(time_ns, payload)

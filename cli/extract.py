@@ -1,0 +1,118 @@
+"""``paad-data extract``: recordings to a dataset of aligned, labelled 3 Hz samples."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import typer
+from paad_data.cli._common import console, err_console
+
+from paad_data.config import config_to_toml, load_config
+
+_INTRINSICS = ("config", "camera-info")
+
+
+def extract(  # noqa: PLR0917 - typer options
+    recordings: list[Path] = typer.Argument(
+        None, help="Recordings (ROS1 .bag, ROS2 bag folders, .mcap) or folders holding them."
+    ),
+    output: Path | None = typer.Option(
+        None, "--output", "-o", help="Dataset folder (default ./dataset, or paad.toml's)."
+    ),
+    config_file: Path | None = typer.Option(None, "--config", help="Extraction config (TOML)."),
+    msg_dir: list[Path] = typer.Option(
+        [], "--msg-dir", help="Folder of .msg definitions for custom types (repeatable)."
+    ),
+    workers: int | None = typer.Option(
+        None, "--workers", min=1, help="Parallel processes (default: one per core)."
+    ),
+    force: bool = typer.Option(False, "--force", help="Extract again even if unchanged."),
+    intrinsics: str | None = typer.Option(
+        None, "--intrinsics", help="Camera intrinsics: config or camera-info."
+    ),
+    print_config: bool = typer.Option(
+        False, "--print-config", help="Print the default config as TOML and exit."
+    ),
+) -> None:
+    """Extract RECORDINGS into DATASET/shards and rebuild DATASET/index.parquet."""
+    import dataclasses
+
+    from paad_data.dataset.extract import extract as run_extract
+    from paad_data.dataset.project import default_dataset_dir
+    from paad_data.errors import UsageError
+
+    config = load_config(config_file)
+    if print_config:
+        typer.echo(config_to_toml(config), nl=False)
+        return
+    if not recordings:
+        raise UsageError("no recording given: `paad-data extract RECORDING... [-o DATASET]`")
+    if intrinsics is not None:
+        if intrinsics not in _INTRINSICS:
+            raise UsageError(f"--intrinsics {intrinsics}: use one of {', '.join(_INTRINSICS)}")
+        camera = dataclasses.replace(config.camera, intrinsics=intrinsics)  # type: ignore[arg-type]
+        config = dataclasses.replace(config, camera=camera)
+    dataset = output if output is not None else default_dataset_dir()
+    started = time.perf_counter()
+    with _ProgressView() as view:
+        results = run_extract(
+            recordings, dataset, config, msg_dirs=msg_dir, workers=workers, force=force,
+            progress=view.update,
+        )
+    total = 0
+    for r in results:
+        total += r.n_samples
+        drops = ", ".join(f"{k} {v}" for k, v in r.drops.items()) or "none"
+        skips = ", ".join(f"{k} {v}" for k, v in r.skips.items())
+        state = "unchanged" if r.up_to_date else "extracted"
+        line = f"{r.recording}: {state}: {r.n_samples} samples (dropped: {drops}"
+        line += f"; skipped: {skips})" if skips else ")"
+        console.print(line, highlight=False, soft_wrap=True)
+    console.print(
+        f"{dataset}: {total} samples from {len(results)} recording(s) in "
+        f"{time.perf_counter() - started:.1f} s", highlight=False, soft_wrap=True,
+    )
+
+
+class _ProgressView:
+    """Rich progress bars: one per recording and one overall (messages, samples, msg/s)."""
+
+    def __init__(self) -> None:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self.progress = Progress(
+            TextColumn("{task.description}"), BarColumn(),
+            TextColumn("{task.fields[samples]} samples"), TextColumn("{task.fields[rate]} msg/s"),
+            TimeElapsedColumn(), console=err_console, transient=False,
+        )
+        self.tasks: dict[str, tuple[int, float, int]] = {}
+        self.overall = self.progress.add_task("all", total=None, samples=0, rate="-")
+        self.counts: dict[str, tuple[int, int]] = {}
+
+    def __enter__(self) -> _ProgressView:
+        self.progress.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.progress.stop()
+
+    def update(self, status: object) -> None:
+        name = status.recording  # type: ignore[attr-defined]
+        now = time.perf_counter()
+        if name not in self.tasks:
+            task = self.progress.add_task(name, total=status.total_messages or None,  # type: ignore[attr-defined]
+                                          samples=0, rate="-")
+            self.tasks[name] = (task, now, 0)
+        task, t0, _ = self.tasks[name]
+        messages, samples = status.messages, status.samples  # type: ignore[attr-defined]
+        rate = f"{messages / max(now - t0, 1e-6):,.0f}"
+        self.progress.update(task, completed=messages, samples=samples, rate=rate)
+        self.counts[name] = (messages, samples)
+        all_msgs = sum(m for m, _ in self.counts.values())
+        all_samples = sum(s for _, s in self.counts.values())
+        self.progress.update(self.overall, completed=all_msgs, samples=all_samples, rate="-")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("extract")(extract)

@@ -1,0 +1,79 @@
+"""``paad-data inspect``: topics, rates, drive mode and what extraction would produce."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import typer
+from paad_data.cli._common import console, err_console
+
+from paad_data.config import load_config
+from paad_data.errors import PaadError
+
+
+def inspect(
+    recordings: list[Path] = typer.Argument(..., help="Recordings or folders holding them."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON list on stdout."),
+    config_file: Path | None = typer.Option(None, "--config", help="Extraction config (TOML)."),
+    msg_dir: list[Path] = typer.Option([], "--msg-dir", help="Folder of .msg definitions."),
+) -> None:
+    """Summarise each recording without writing anything; a broken one gives one error line."""
+    from paad_data.dataset.inspect import inspect_recording
+    from paad_data.errors import UsageError
+    from paad_data.recording import find_recordings
+
+    config = load_config(config_file)
+    paths = find_recordings(recordings)
+    if not paths:
+        raise UsageError("no recordings found in " + ", ".join(map(str, recordings)))
+    reports: list[dict[str, Any]] = []
+    failed = 0
+    for path in paths:
+        try:
+            report = inspect_recording(path, config, msg_dir)
+        except PaadError as err:
+            failed += 1
+            reports.append({"path": str(path), "error": str(err)})
+            if not as_json:
+                err_console.print(f"{path}: error: {err}", highlight=False, soft_wrap=True)
+            continue
+        reports.append(report)
+        if not as_json:
+            _show(report)
+    if as_json:
+        typer.echo(json.dumps(reports, indent=2))
+    if failed == len(paths):
+        raise typer.Exit(1)
+
+
+def _show(r: dict[str, Any]) -> None:
+    from rich.table import Table
+
+    table = Table(title=f"{r['path']} ({r['format']}, {r['duration_s']:.1f} s, "
+                  f"{r['messages']} messages, day {r['start_day']})", title_justify="left")
+    for col in ("topic", "type", "count", "rate_hz"):
+        table.add_column(col, justify="right" if col in ("count", "rate_hz") else "left")
+    for t in r["topics"]:
+        table.add_row(t["topic"], t["type"], str(t["count"]), str(t["rate_hz"] or "-"))
+    console.print(table)
+    for w in r["warnings"]:
+        console.print(f"  warning: {w}", highlight=False, soft_wrap=True)
+    ex = r["extract"]
+    if "roles" not in ex:
+        console.print(f"  extract would fail: {ex['error']}", highlight=False, soft_wrap=True)
+        return
+    console.print(
+        f"  autonomous {r['autonomous_s']:.1f} s, {r['disengagements']} disengagement(s)",
+        highlight=False,
+    )
+    drops = ", ".join(f"{k} {v}" for k, v in ex["drops"].items()) or "none"
+    skips = ", ".join(f"{k} {v}" for k, v in ex["skips"].items()) or "none"
+    verdict = f"{ex['samples']} samples" if ex["ok"] else "would fail: no samples"
+    console.print(f"  extract: {verdict} from {ex['ticks']} ticks; dropped: {drops}; "
+                  f"skipped: {skips}", highlight=False, soft_wrap=True)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("inspect")(inspect)

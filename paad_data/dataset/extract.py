@@ -1,0 +1,288 @@
+"""``paad-data extract``: recordings to shards, then the index, each written atomically.
+
+A shard is written under a temporary name and renamed when complete; the index and
+dataset.json are rebuilt from every complete shard last. A recording already extracted
+with the same content and config is left alone unless ``force``.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import hashlib
+import logging
+import os
+import re
+import shutil
+import threading
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import paad_data
+from paad_data import names
+from paad_data.config import ExtractConfig
+from paad_data.dataset import layout
+from paad_data.dataset.index import complete_shards, write_index
+from paad_data.dataset.pipeline import Outcome, Progress, ProgressFn, RecordingPass
+from paad_data.errors import EmptyRecordingError
+from paad_data.recording import find_recordings
+
+log = logging.getLogger(__name__)
+_NS = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class ExtractResult:
+    """One recording's result; ``up_to_date`` when it was already extracted and left alone."""
+
+    recording: Path
+    shard: str
+    n_samples: int
+    drops: dict[str, int] = field(default_factory=dict)
+    skips: dict[str, int] = field(default_factory=dict)
+    up_to_date: bool = False
+
+
+def recording_sha256(path: Path) -> str:
+    """sha256 of a recording file, or of a folder's files (relative names and contents)."""
+    digest = hashlib.sha256()
+    files = [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file())
+    for file in files:
+        if path.is_dir():
+            digest.update(file.relative_to(path).as_posix().encode() + b"\0")
+        with file.open("rb") as src:
+            while block := src.read(1 << 22):
+                digest.update(block)
+    return digest.hexdigest()
+
+
+def _size_mtime(path: Path) -> tuple[int, int]:
+    files = [path] if path.is_file() else [p for p in path.rglob("*") if p.is_file()]
+    stats = [f.stat() for f in files]
+    return sum(s.st_size for s in stats), max((s.st_mtime_ns for s in stats), default=0)
+
+
+def shard_name(path: Path, sha256: str) -> str:
+    """The recording's name plus a short content hash: deterministic, unique per content."""
+    stem = re.sub(r"[^A-Za-z0-9_.-]", "_", path.name).strip(".") or "recording"
+    return f"{stem}-{sha256[:12]}"
+
+
+def recording_day(start_ns: int, name: str, config: ExtractConfig) -> str:
+    """config.days[name] if set, else the UTC calendar date of the recording's start."""
+    if name in config.days:
+        return config.days[name]
+    return dt.datetime.fromtimestamp(start_ns / _NS, tz=dt.UTC).date().isoformat()
+
+
+def _existing(dataset: Path) -> dict[str, tuple[str, dict[str, Any]]]:
+    """Complete shards by recording path: ``{path: (shard, attrs)}``."""
+    import zarr
+
+    found: dict[str, tuple[str, dict[str, Any]]] = {}
+    for shard in complete_shards(dataset):
+        try:
+            group = zarr.open_group(str(layout.shard_path(dataset, shard)), mode="r")
+            attrs: dict[str, Any] = group.attrs.asdict()
+            found[str(attrs[names.ATTR_RECORDING]["path"])] = (shard, attrs)
+        except Exception as err:  # a damaged shard is re-extracted, not trusted
+            log.warning("%s: unreadable shard (%s); ignored", shard, err)
+    return found
+
+
+def _up_to_date(path: Path, attrs: dict[str, Any], config: ExtractConfig) -> bool:
+    if attrs.get(names.ATTR_CONFIG_HASH) != config.sha256():
+        return False
+    rec = attrs[names.ATTR_RECORDING]
+    if [rec.get("size"), rec.get("mtime_ns")] == list(_size_mtime(path)):
+        return True
+    return bool(rec.get("sha256") == recording_sha256(path))
+
+
+def extract_recording(
+    path: Path,
+    dataset: Path,
+    config: ExtractConfig,
+    msg_dirs: Sequence[Path] = (),
+    *,
+    progress: ProgressFn | None = None,
+    replaces: str | None = None,
+) -> ExtractResult:
+    """Extract one recording into ``dataset/shards``; ``replaces`` is its old shard, if any."""
+    path = Path(path)
+    shards = layout.shards_dir(dataset)
+    shards.mkdir(parents=True, exist_ok=True)
+    safe = re.sub(r"[^A-Za-z0-9_.-]", "_", path.name)
+    tmp = shards / f"{names.TMP_PREFIX}{safe}{names.SHARD_SUFFIX}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    sha: list[str] = []
+    hasher = threading.Thread(target=lambda: sha.append(recording_sha256(path)), daemon=True)
+    hasher.start()
+    try:
+        runner = RecordingPass(path, config, msg_dirs, progress)
+        out = runner.run(tmp)
+        hasher.join()
+        _require_samples(path, out)
+        assert runner.writer is not None
+        runner.writer.close(_attrs(path, sha[0], out, config))
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    name = shard_name(path, sha[0])
+    _install(dataset, tmp, name, replaces)
+    log.info("%s: %d samples into shard %s", path, out.n_samples, name)
+    return ExtractResult(path, name, out.n_samples, dict(sorted(out.drops.items())),
+                         dict(sorted(out.skips.items())))
+
+
+def _require_samples(path: Path, out: Outcome) -> None:
+    if out.n_samples == 0:
+        raise EmptyRecordingError(_empty_message(path, out))
+
+
+def _empty_message(path: Path, out: Outcome) -> str:
+    drops = ", ".join(f"{k} {v}" for k, v in sorted(out.drops.items())) or "none"
+    skips = ", ".join(f"{k} {v}" for k, v in sorted(out.skips.items())) or "none"
+    if out.n_ticks == 0:
+        silent = ", ".join(f"{r} ({out.topics[r].topic})" for r in out.silent_roles)
+        return (f"{path}: no samples: no usable message on {silent or 'every stream at once'}; "
+                f"skipped messages: {skips}")
+    return (f"{path}: no samples from {out.n_ticks} ticks; dropped: {drops}; skipped "
+            f"messages: {skips}; check the topics' max_age_s and the drive mode's field and "
+            "autonomous_value")
+
+
+def _attrs(path: Path, sha: str, out: Outcome, config: ExtractConfig) -> dict[str, Any]:
+    size, mtime = _size_mtime(path)
+    topics: dict[str, Any] = {r: {"topic": t.topic, "type": t.msgtype}
+                              for r, t in out.topics.items()}
+    if config.camera.intrinsics == "camera-info":
+        c = out.camera
+        topics["camera_info"] = {"focal_px": c.focal_px, "cx_px": c.cx_px, "cy_px": c.cy_px}
+    return {
+        names.ATTR_RECORDING: {"path": str(path.resolve()), "name": path.name, "size": size,
+                               "sha256": sha, "mtime_ns": mtime},
+        names.ATTR_DAY: recording_day(out.info.start_ns, path.name, config),
+        names.ATTR_START_NS: out.info.start_ns,
+        names.ATTR_TOPICS: topics,
+        names.ATTR_CONFIG: config.to_dict(),
+        names.ATTR_CONFIG_HASH: config.sha256(),
+        names.ATTR_VERSION: paad_data.__version__,
+        names.ATTR_DROPS: dict(sorted(out.drops.items())),
+        names.ATTR_SKIPS: dict(sorted(out.skips.items())),
+        names.ATTR_N_SAMPLES: out.n_samples,
+    }
+
+
+def _install(dataset: Path, tmp: Path, name: str, replaces: str | None) -> None:
+    """Rename the finished shard into place, moving aside the one it replaces."""
+    final = layout.shard_path(dataset, name)
+    old = [layout.shard_path(dataset, s) for s in {replaces, name} if s]
+    retired = []
+    for i, shard in enumerate(old):
+        if shard.exists():
+            aside = shard.with_name(f"{names.TMP_PREFIX}old{i}-{shard.name}")
+            shutil.rmtree(aside, ignore_errors=True)
+            shard.replace(aside)
+            retired.append(aside)
+    tmp.replace(final)
+    for aside in retired:
+        shutil.rmtree(aside, ignore_errors=True)
+
+
+def _worker(args: tuple[Path, Path, ExtractConfig, tuple[Path, ...], str | None, Any]) -> Any:
+    path, dataset, config, msg_dirs, replaces, queue = args
+    progress = queue.put if queue is not None else None
+    return extract_recording(
+        path, dataset, config, msg_dirs, progress=progress, replaces=replaces
+    )
+
+
+def extract(
+    recordings: Sequence[Path],
+    dataset: Path,
+    config: ExtractConfig | None = None,
+    *,
+    msg_dirs: Sequence[Path] = (),
+    workers: int | None = None,
+    force: bool = False,
+    progress: ProgressFn | None = None,
+) -> list[ExtractResult]:
+    """Extract every recording (folders are searched) into ``dataset``, then the index.
+
+    Results are the same, byte for byte, whatever the number of worker processes.
+    """
+    config = config or ExtractConfig()
+    paths = find_recordings([Path(p) for p in recordings])
+    layout.shards_dir(dataset).mkdir(parents=True, exist_ok=True)
+    existing = _existing(dataset)
+    results: list[ExtractResult | None] = []
+    todo: list[tuple[int, Path, str | None]] = []
+    for path in paths:
+        known = existing.get(str(path.resolve()))
+        if known is not None and not force and _up_to_date(path, known[1], config):
+            log.info("%s: already extracted into %s; unchanged", path, known[0])
+            attrs = known[1]
+            results.append(ExtractResult(path, known[0], attrs[names.ATTR_N_SAMPLES],
+                                         attrs[names.ATTR_DROPS], attrs[names.ATTR_SKIPS], True))
+            continue
+        todo.append((len(results), path, known[0] if known else None))
+        results.append(None)
+    n_workers = min(workers or os.cpu_count() or 1, len(todo))
+    try:
+        if n_workers <= 1:
+            for slot, path, old in todo:
+                results[slot] = extract_recording(
+                    path, dataset, config, msg_dirs, progress=progress, replaces=old
+                )
+        else:
+            _run_parallel(todo, results, dataset, config, msg_dirs=tuple(msg_dirs),
+                          n_workers=n_workers, progress=progress)
+    finally:
+        write_index(dataset)
+    return [r for r in results if r is not None]
+
+
+def _run_parallel(
+    todo: list[tuple[int, Path, str | None]],
+    results: list[ExtractResult | None],
+    dataset: Path,
+    config: ExtractConfig,
+    *,
+    msg_dirs: tuple[Path, ...],
+    n_workers: int,
+    progress: ProgressFn | None,
+) -> None:
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    manager = ctx.Manager() if progress is not None else None
+    queue = manager.Queue() if manager is not None else None
+    stop = threading.Event()
+
+    def drain() -> None:
+        while queue is not None and progress is not None and not stop.is_set():
+            try:
+                item: Progress = queue.get(timeout=0.1)
+            except Exception:  # noqa: S112 - the queue's Empty; poll again
+                continue
+            progress(item)
+
+    drainer = threading.Thread(target=drain, daemon=True)
+    drainer.start()
+    try:
+        with ProcessPoolExecutor(n_workers, mp_context=ctx) as pool:
+            futures = {
+                slot: pool.submit(_worker, (path, dataset, config, msg_dirs, old, queue))
+                for slot, path, old in todo
+            }
+            for slot, future in futures.items():
+                results[slot] = future.result()
+    finally:
+        stop.set()
+        drainer.join()
+        if manager is not None:
+            manager.shutdown()

@@ -1,0 +1,244 @@
+"""One recording to one shard: stream the messages, align, decode only the chosen frames,
+render the path images and write the shard (under a temporary name)."""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from paad_data import names
+from paad_data.align import AlignSettings, Sample, StampTracker, StreamingAligner
+from paad_data.align.stamps import DEFAULT_JUMP_NS
+from paad_data.config import CameraConfig, ExtractConfig, TopicConfig
+from paad_data.dataset.decode import (
+    camera_from_info,
+    decode_image,
+    field_value,
+    lidar_ranges,
+    plan_points,
+)
+from paad_data.dataset.topics import RoleTopic, resolve_camera_info, resolve_topics
+from paad_data.dataset.writer import ArraySpec, ShardWriter
+from paad_data.recording import header_stamp_ns, open_recording
+from paad_data.recording.base import Recording, RecordingInfo
+from paad_data.render import projection
+
+log = logging.getLogger(__name__)
+_NS = 1_000_000_000
+PROGRESS_EVERY = 4096
+
+
+@dataclass
+class Progress:
+    """How far one recording's extraction is (messages read of the total, samples kept)."""
+
+    recording: str
+    messages: int = 0
+    total_messages: int = 0
+    samples: int = 0
+    done: bool = False
+
+
+ProgressFn = Callable[[Progress], None]
+
+
+@dataclass
+class Outcome:
+    """What a pass over one recording found: samples kept, drops, skips, topics."""
+
+    info: RecordingInfo
+    topics: dict[str, RoleTopic]
+    camera: CameraConfig
+    n_ticks: int = 0
+    n_samples: int = 0
+    drops: Counter[str] = field(default_factory=Counter)
+    skips: Counter[str] = field(default_factory=Counter)
+    autonomous_s: float = 0.0
+    disengagements: list[int] = field(default_factory=list)
+    silent_roles: list[str] = field(default_factory=list)
+
+
+def array_specs(config: ExtractConfig) -> list[ArraySpec]:
+    cam = config.camera
+    return [
+        ArraySpec(names.ARR_IMAGE, (cam.height_px, cam.width_px, 3), "uint8"),
+        ArraySpec(names.ARR_PATH_IMAGE, (cam.height_px - cam.crop_top, cam.width_px), "uint8"),
+        ArraySpec(names.ARR_PATH_XY, (cam.n_path_points, 2), "float32"),
+        ArraySpec(names.ARR_LIDAR, (config.topics.lidar.n_beams,), "float32"),
+        ArraySpec(names.ARR_LABEL, (config.sampling.horizon,), "uint8"),
+        ArraySpec(names.ARR_STAMP, (), "int64"),
+    ]
+
+
+def align_settings(config: ExtractConfig) -> AlignSettings:
+    t = config.topics
+    ages: dict[str, TopicConfig] = {"camera": t.camera, "lidar": t.lidar, "plan": t.plan,
+                                    "mode": t.mode}
+    return AlignSettings(
+        rate_hz=config.sampling.rate_hz,
+        horizon=config.sampling.horizon,
+        reaction_ns=round(config.sampling.reaction_s * _NS),
+        max_age_ns={role: round(c.max_age_s * _NS) for role, c in ages.items()},
+        lag_ns=DEFAULT_JUMP_NS,
+    )
+
+
+class RecordingPass:
+    """One streaming pass; with a writer it extracts, without one it only counts (inspect)."""
+
+    def __init__(
+        self,
+        path: Path,
+        config: ExtractConfig,
+        msg_dirs: Sequence[Path] = (),
+        progress: ProgressFn | None = None,
+    ) -> None:
+        self.path = path
+        self.config = config
+        self.msg_dirs = tuple(msg_dirs)
+        self.progress = progress
+        self.writer: ShardWriter | None = None
+        self._bad_frames: set[int] = set()
+        self._last_mode: tuple[int, bool] | None = None
+
+    def run(self, writer_path: Path | None) -> Outcome:
+        with open_recording(self.path, self.msg_dirs) as rec:
+            info = rec.info
+            for warning in info.warnings:
+                log.warning("%s: %s", self.path, warning)
+            topics = resolve_topics(self.path, info, self.config)
+            camera = self._camera(rec, info)
+            out = Outcome(info, topics, camera)
+            if writer_path is not None:
+                self.writer = ShardWriter(
+                    writer_path, array_specs(self.config), self.config.output.chunk_samples,
+                    self.config.output.compressor,
+                )
+            try:
+                self._stream(rec, out)
+            except BaseException:
+                if self.writer is not None:
+                    self.writer.abort()
+                raise
+        return out
+
+    def _camera(self, rec: Recording, info: RecordingInfo) -> CameraConfig:
+        camera = self.config.camera
+        if camera.intrinsics != "camera-info":
+            return camera
+        found = resolve_camera_info(self.path, info, self.config)
+        for message in rec.messages([found.topic]):
+            return camera_from_info(message.msg, camera)
+        return camera
+
+    def _stream(self, rec: Recording, out: Outcome) -> None:
+        t = self.config.topics
+        role_of = {rt.topic: role for role, rt in out.topics.items()}
+        sources = {"camera": t.camera.stamp, "lidar": t.lidar.stamp, "plan": t.plan.stamp,
+                   "mode": t.mode.stamp}
+        trackers = {role: StampTracker(src) for role, src in sources.items()}
+        aligner = StreamingAligner(align_settings(self.config))
+        status = Progress(self.path.name, total_messages=sum(
+            out.info.topics[rt.topic].count for rt in out.topics.values()))
+        self._last_mode = None
+        count = 0
+        for message in rec.messages(list(role_of)):
+            count += 1
+            role = role_of[message.topic]
+            tracker = trackers[role]
+            had_fallback = tracker.fallback
+            time_ns = tracker.time_ns(header_stamp_ns(message.msg), message.log_time_ns)
+            if tracker.fallback is not None and had_fallback is None:
+                out.skips[f"{role}_{tracker.fallback}"] += 1
+                log.warning(
+                    "%s: topic %s: header stamps %s at %d ns; using receive times from here",
+                    self.path, message.topic, tracker.fallback.replace("stamp_", "go "),
+                    message.log_time_ns,
+                )
+            if time_ns is None:
+                out.skips["duplicate_message"] += 1
+                continue
+            payload = self._payload(role, time_ns, message.msg, out)
+            if payload is None:
+                continue
+            for sample in aligner.push(role, time_ns, message.log_time_ns, payload):
+                self._emit(sample, out)
+            if count % PROGRESS_EVERY == 0 and self.progress is not None:
+                status.messages, status.samples = count, out.n_samples
+                self.progress(status)
+        for sample in aligner.finish():
+            self._emit(sample, out)
+        out.n_ticks = aligner.n_ticks
+        out.silent_roles = aligner.silent_roles()
+        out.drops.update({k: v for k, v in aligner.drops.items() if v})
+        if self.progress is not None:
+            status.messages, status.samples, status.done = count, out.n_samples, True
+            self.progress(status)
+
+    def _payload(self, role: str, time_ns: int, msg: Any, out: Outcome) -> Any:
+        """What the aligner keeps of a message (undecoded where possible); None: skipped."""
+        t = self.config.topics
+        if role == "camera":
+            return (time_ns, msg)
+        if role == "lidar":
+            if len(msg.ranges) != t.lidar.n_beams:
+                if t.lidar.on_wrong_beams != "resample":
+                    out.skips["wrong_beam_count"] += 1
+                    return None
+                out.skips["resampled_beams"] += 1
+            return msg
+        if role == "plan":
+            points = plan_points(msg, self.config.camera.n_path_points)
+            if points is None:
+                out.skips["damaged_plan"] += 1
+            return points
+        auto = int(field_value(msg, t.mode.field, out.topics["mode"].topic)) == (
+            t.mode.autonomous_value
+        )
+        last = self._last_mode
+        if last is not None and last[1]:
+            out.autonomous_s += max(0, time_ns - last[0]) / _NS
+            if not auto:
+                out.disengagements.append(time_ns)
+        self._last_mode = (time_ns, auto)
+        return auto
+
+    def _emit(self, sample: Sample, out: Outcome) -> None:
+        if self.writer is None:  # inspect: no decoding
+            out.n_samples += 1
+            return
+        cam = out.camera
+        image = None
+        for time_ns, msg in (sample.inputs["camera"], *sample.camera_fallbacks):
+            if time_ns in self._bad_frames:
+                continue
+            image = decode_image(msg, cam.width_px, cam.height_px)
+            if image is not None:
+                break
+            self._bad_frames.add(time_ns)
+            out.skips["undecodable_image"] += 1
+            log.warning("%s: camera frame at %d ns does not decode; skipped", self.path, time_ns)
+        if image is None:
+            out.drops["damaged_input"] += 1
+            return
+        lidar_msg = sample.inputs["lidar"]
+        ranges, _ = lidar_ranges(
+            lidar_msg, self.config.topics.lidar.n_beams,
+            self.config.topics.lidar.on_wrong_beams == "resample",
+        )
+        path_xy = sample.inputs["plan"]
+        self.writer.append({
+            names.ARR_IMAGE: image,
+            names.ARR_PATH_IMAGE: projection.render_path_image(path_xy, cam),
+            names.ARR_PATH_XY: path_xy,
+            names.ARR_LIDAR: ranges if ranges is not None else np.nan,
+            names.ARR_LABEL: sample.label,
+            names.ARR_STAMP: np.int64(sample.tick_ns),
+        })
+        out.n_samples += 1

@@ -1,0 +1,157 @@
+"""The shard writer: samples in, one Zarr v3 group out, written in whole chunks.
+
+Zarr's own write path costs about 1 ms and a copy per chunk call (190 MB/s here against
+1.4 GB/s for plain files), so whole chunks are encoded with numcodecs' Blosc and written
+as the chunk files of the Zarr v3 layout (``<array>/c/<i>/0/...``, the spec's default key
+encoding) by a background thread, overlapping decoding. The array metadata and group
+attributes are written through zarr itself once the sample count is known; zarr reads
+the result like any array it wrote (tests check it).
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from paad_data.errors import DatasetError
+
+
+@dataclass(frozen=True)
+class ArraySpec:
+    """One shard array: its name, the shape of one sample, and its dtype."""
+
+    name: str
+    sample_shape: tuple[int, ...]
+    dtype: str
+
+
+def _numcodec(compressor: str, itemsize: int) -> Any:
+    from numcodecs import Blosc
+
+    if compressor == "none":
+        return None
+    cname, level = ("lz4", 5) if compressor == "blosc-lz4" else ("zstd", 3)
+    shuffle = Blosc.SHUFFLE if itemsize > 1 else Blosc.NOSHUFFLE
+    return Blosc(cname=cname, clevel=level, shuffle=shuffle)
+
+
+def _zarr_compressors(compressor: str, itemsize: int) -> Any:
+    from zarr.codecs import BloscCodec
+
+    if compressor == "none":
+        return None
+    shuffle: Literal["shuffle", "noshuffle"] = "shuffle" if itemsize > 1 else "noshuffle"
+    if compressor == "blosc-lz4":
+        return [BloscCodec(cname="lz4", clevel=5, shuffle=shuffle, typesize=itemsize)]
+    return [BloscCodec(cname="zstd", clevel=3, shuffle=shuffle, typesize=itemsize)]
+
+
+class ShardWriter:
+    """Append samples, then ``close(attrs)``; ``abort()`` on failure. Not thread-safe."""
+
+    def __init__(
+        self, path: Path, specs: list[ArraySpec], chunk_samples: int, compressor: str
+    ) -> None:
+        self.path = path
+        self.specs = {s.name: s for s in specs}
+        self.chunk = chunk_samples
+        self.compressor = compressor
+        self.n = 0
+        self._fill = 0
+        self._bufs = self._new_buffers()
+        self._codecs = {
+            s.name: _numcodec(compressor, np.dtype(s.dtype).itemsize) for s in specs
+        }
+        self._queue: queue.Queue[tuple[int, dict[str, npt.NDArray[Any]]] | None] = (
+            queue.Queue(maxsize=3)
+        )
+        self._error: BaseException | None = None
+        path.mkdir(parents=True, exist_ok=False)
+        self._thread = threading.Thread(target=self._run, name="shard-writer", daemon=True)
+        self._thread.start()
+
+    def _new_buffers(self) -> dict[str, npt.NDArray[Any]]:
+        return {
+            s.name: np.zeros((self.chunk, *s.sample_shape), dtype=s.dtype)
+            for s in self.specs.values()
+        }
+
+    def append(self, row: Mapping[str, npt.ArrayLike]) -> None:
+        """Add one sample: a value for every array."""
+        for name, buf in self._bufs.items():
+            buf[self._fill] = row[name]
+        self._fill += 1
+        self.n += 1
+        if self._fill == self.chunk:
+            self._submit()
+
+    def _submit(self) -> None:
+        if self._error is not None:
+            raise DatasetError(f"{self.path}: writing failed: {self._error}") from self._error
+        index = (self.n - 1) // self.chunk
+        self._queue.put((index, self._bufs))
+        self._bufs = self._new_buffers()
+        self._fill = 0
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            if self._error is not None:
+                continue
+            try:
+                self._write_chunk(*item)
+            except BaseException as err:  # reported to the caller by close()
+                self._error = err
+
+    def _write_chunk(self, index: int, bufs: dict[str, npt.NDArray[Any]]) -> None:
+        for name, buf in bufs.items():
+            codec = self._codecs[name]
+            data = np.ascontiguousarray(buf).astype(buf.dtype.newbyteorder("<"), copy=False)
+            payload = codec.encode(data) if codec is not None else data.tobytes()
+            key = "/".join([name, "c", str(index), *(["0"] * (data.ndim - 1))])
+            target = self.path / key
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(payload)
+
+    def close(self, attrs: Mapping[str, Any]) -> int:
+        """Flush, write the array metadata and ``attrs``; returns the sample count."""
+        import zarr
+
+        if self._fill:
+            for buf in self._bufs.values():
+                buf[self._fill :] = 0  # edge chunks are stored whole, padded with the fill
+            self._submit()
+        self._queue.put(None)
+        self._thread.join()
+        if self._error is not None:
+            raise DatasetError(f"{self.path}: writing failed: {self._error}") from self._error
+        group = zarr.open_group(str(self.path), mode="a", zarr_format=3)
+        for spec in self.specs.values():
+            itemsize = np.dtype(spec.dtype).itemsize
+            group.create_array(
+                spec.name,
+                shape=(self.n, *spec.sample_shape),
+                chunks=(self.chunk, *spec.sample_shape),
+                dtype=spec.dtype,
+                fill_value=0,
+                compressors=_zarr_compressors(self.compressor, itemsize),
+                chunk_key_encoding={"name": "default", "separator": "/"},
+            )
+        group.attrs.update(dict(attrs))
+        return self.n
+
+    def abort(self) -> None:
+        """Stop the writer thread; the caller removes the half-written folder."""
+        if self._thread.is_alive():
+            self._error = self._error or RuntimeError("aborted")
+            self._queue.put(None)
+            self._thread.join()
