@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime as dt
 
+import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -109,3 +110,9 @@ def test_plan_partitions_the_days(dates: set[dt.date], data: st.DataObject) -> N
     assert sum(map(len, parts)) == len(days)
     assert set().union(*parts) == set(days)
     assert plan.test == tuple(sorted(set(days) - set(val)))[-count:]
+
+
+@given(st.integers(-(2**62), 2**62))
+def test_utc_day_matches_numpy_calendar(stamp_ns: int) -> None:
+    expected = str(np.datetime64(stamp_ns, "ns").astype("datetime64[D]"))
+    assert day_of(stamp_ns, parse_tz("UTC")) == expected

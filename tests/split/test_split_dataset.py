@@ -195,3 +195,19 @@ def test_rerun_replaces_the_split_and_is_deterministic(fresh_dataset: SynthDatas
     assert first.equals(again)
     parent = fresh_dataset.root / names.SPLITS_DIR
     assert [p.name for p in parent.iterdir()] == [names.DEFAULT_SPLIT_NAME]
+
+
+def test_split_without_anomalies_warns(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    from paad_data.split import SplitRequest, split_dataset
+
+    ds = build_dataset(tmp_path / "d", days=SEVEN_DAYS[:3], samples=10, failure_rate=0.0)
+    with caplog.at_level("WARNING"):
+        result = split_dataset(ds.root, SplitRequest())
+    summary = result.summaries[""]
+    assert len(summary["warnings"]) == 2
+    assert any("test split (2021-06-03) has no anomalous datapoint" in r.message
+               for r in caplog.records)
+    train = read(result.folder, names.SPLIT_TRAIN)
+    in_train = np.isin(ds.index[names.COL_DAY].to_pylist(), SEVEN_DAYS[:2])
+    assert train.num_rows == summary["splits"]["train"]["before"]["datapoints"] == in_train.sum()
+    assert not any(train[names.COL_FLIP].to_pylist())
