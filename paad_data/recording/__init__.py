@@ -10,7 +10,7 @@ from typing import Any, cast
 from paad_data.errors import PaadError, RecordingError
 from paad_data.recording.base import Message, Recording, RecordingInfo, TopicInfo
 from paad_data.recording.detect import Kind, detect, find_recordings
-from paad_data.recording.reader import RecordingReader
+from paad_data.recording.reader import RecordingReader, describe
 
 __all__ = [
     "Message",
@@ -35,7 +35,7 @@ def open_recording(path: Path, msg_dirs: Sequence[Path] = ()) -> RecordingReader
     except PaadError:
         raise
     except Exception as err:  # a library failure on input it cannot parse
-        raise RecordingError(f"{path}: cannot be read ({type(err).__name__}: {err})") from err
+        raise RecordingError(f"{path}: cannot be read ({describe(err)})") from err
 
 
 def _open(kind: Kind, path: Path, msg_dirs: tuple[Path, ...]) -> RecordingReader:

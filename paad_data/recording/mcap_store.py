@@ -21,8 +21,9 @@ from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message, Schema
 from mcap.stream_reader import breakup_chunk
 
+from paad_data.errors import TruncatedRecordingError
 from paad_data.recording.merge import merge_chunks
-from paad_data.recording.reader import RawMessage, RecordingReader, TopicSpec
+from paad_data.recording.reader import RawMessage, RecordingReader, TopicSpec, describe
 from paad_data.recording.types import ENC_CDR, ENC_ROS1, Definition, normalize_msgtype
 
 log = logging.getLogger(__name__)
@@ -32,6 +33,10 @@ OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_DATA_END, OP_FOOTER = 3, 4, 5, 6
 _PREFIX = struct.Struct("<BQ")
 _MAX_CHUNK = 1 << 31  # a (decompressed) chunk larger than this is damage, not data
 _SEGMENT_MSGS = 2000  # loose top-level messages are read in groups of this many
+
+
+class _NoIndexError(ValueError):
+    """A file written without a summary index (legitimate, not damage)."""
 
 
 @dataclass
@@ -145,19 +150,23 @@ class McapStore(RecordingReader):
             if src.read(len(MAGIC)) != MAGIC:
                 raise ValueError(f"{file} does not start with the MCAP magic")
             src.seek(0)
+            damaged = ""
             try:
                 return self._index_from_summary(idx, src)
-            except Exception as err:  # no or damaged summary: scan the records instead
-                log.info("%s: no usable summary (%s); scanning", file, err)
+            except _NoIndexError as err:
+                log.info("%s: %s; scanning", file, err)
+            except Exception as err:  # damaged summary: scan the records instead
+                log.info("%s: damaged summary (%s); scanning", file, err)
+                damaged = describe(err)
             src.seek(0)
-            return self._index_by_scan(idx, file, src)
+            return self._index_by_scan(idx, file, src, damaged)
 
     def _index_from_summary(self, idx: int, src: BinaryIO) -> _FileIndex:
         reader = make_reader(src)
         profile = reader.get_header().profile
         summary = reader.get_summary()
         if summary is None or not summary.chunk_indexes or summary.statistics is None:
-            raise ValueError("no summary with chunk indexes and statistics")
+            raise _NoIndexError("no summary with chunk indexes and statistics")
         stats = summary.statistics
         size = src.seek(0, io.SEEK_END)
         for ci in summary.chunk_indexes:
@@ -170,7 +179,7 @@ class McapStore(RecordingReader):
                           dict(stats.channel_message_counts), stats.message_start_time,
                           stats.message_end_time, profile)
 
-    def _index_by_scan(self, idx: int, file: Path, src: BinaryIO) -> _FileIndex:
+    def _index_by_scan(self, idx: int, file: Path, src: BinaryIO, damaged: str) -> _FileIndex:
         size = file.stat().st_size
         ix = _FileIndex({}, {}, {}, 0, 0, "")
         start_ns, end_ns = 2**63 - 1, 0
@@ -188,20 +197,24 @@ class McapStore(RecordingReader):
                     ix.counts[rec.channel_id] = ix.counts.get(rec.channel_id, 0) + 1
                     times.append(rec.log_time)
                     chans.add(rec.channel_id)
-            if not times:
-                continue
-            start_ns, end_ns = min(start_ns, *times), max(end_ns, *times)
-            if op == OP_CHUNK:
-                self._segments.append(Segment(idx, pos, length, min(times), frozenset(chans)))
-            else:
-                loose.append((pos, length, times[0], next(iter(chans))))
+            if times:
+                start_ns, end_ns = min(start_ns, *times), max(end_ns, *times)
+                self._add_segment(Segment(idx, pos, length, min(times), frozenset(chans)),
+                                  op, loose)
         self._add_loose(idx, loose)
         n_msgs = sum(ix.counts.values())
         lost = size - scan.end if not scan.complete else 0
+        if lost > 0 and n_msgs == 0:
+            raise TruncatedRecordingError(
+                f"{self.path}: {file.name} is truncated or damaged ({damaged or 'no index'});"
+                f" no complete message could be recovered from its {size} bytes")
         if lost > 0:
             self.warn(f"truncated: {file.name}: the last {lost} bytes "
                       f"({100 * lost / max(size, 1):.1f} % of {size}) could not be read; "
                       f"{n_msgs} messages recovered")
+        elif damaged:
+            self.warn(f"truncated: {file.name}: its summary section is cut off or damaged "
+                      f"({damaged}); all {n_msgs} messages were read by scanning")
         if n_msgs:
             ix.start_ns, ix.end_ns = start_ns, end_ns
         try:
@@ -210,6 +223,13 @@ class McapStore(RecordingReader):
         except Exception:  # the header is a hint only
             ix.profile = ""
         return ix
+
+    def _add_segment(self, seg: Segment, op: int, loose: list[tuple[int, int, int, int]]
+                     ) -> None:
+        if op == OP_CHUNK:
+            self._segments.append(seg)
+        else:
+            loose.append((seg.offset, seg.length, seg.start_ns, next(iter(seg.channels or ()))))
 
     def _add_loose(self, idx: int, loose: list[tuple[int, int, int, int]]) -> None:
         """Group consecutive top-level messages into segments of bounded size."""

@@ -19,6 +19,14 @@ from paad_data.recording.types import ENC_ROS1, Definition, TypeResolver
 log = logging.getLogger(__name__)
 
 
+def describe(err: BaseException) -> str:
+    """A library exception as a short single line, for our own error messages."""
+    text = " ".join(str(err).split())
+    if len(text) > 160:
+        text = text[:157] + "..."
+    return f"{type(err).__name__}: {text}" if text else type(err).__name__
+
+
 class RawMessage(NamedTuple):
     """One undecoded message from a back end."""
 
@@ -133,7 +141,7 @@ class RecordingReader:
                 raise
             except Exception as err:  # any library failure on damaged input
                 raise RecordingError(
-                    f"{self.path}: cannot read further ({type(err).__name__}: {err}); "
+                    f"{self.path}: cannot read further ({describe(err)}); "
                     f"{sum(yielded.values())} messages were read before it"
                 ) from err
             spec = self._specs[item.topic]
@@ -147,7 +155,7 @@ class RecordingReader:
                 if yielded[item.topic] == 0:
                     raise RecordingError(
                         f"{self.path}: topic {item.topic} at {item.log_time_ns} ns: cannot "
-                        f"decode {spec.msgtype} ({type(err).__name__}: {err}); check its "
+                        f"decode {spec.msgtype} ({describe(err)}); check its "
                         f"definition (--msg-dir)"
                     ) from err
                 skipped[item.topic] += 1

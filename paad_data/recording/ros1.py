@@ -92,8 +92,8 @@ class Ros1Bag(RecordingReader):
         lost = size - good_end
         if n_msgs == 0 and lost > 0:
             raise TruncatedRecordingError(
-                f"{self.path}: truncated or damaged ({reason}); no complete message could "
-                f"be recovered from its {size} bytes"
+                f"{self.path}: truncated or damaged ({' '.join(reason.split())}); no "
+                f"complete message could be recovered from its {size} bytes"
             )
         if lost > 0:
             self.warn(f"truncated: the last {lost} bytes ({100 * lost / size:.1f} % of "

@@ -25,7 +25,7 @@ from paad_data.errors import NotARecordingError, RecordingError
 from paad_data.recording.detect import METADATA_FILE, SQLITE_MAGIC
 from paad_data.recording.mcap_store import MAGIC as MCAP_MAGIC
 from paad_data.recording.mcap_store import McapStore
-from paad_data.recording.reader import RawMessage, RecordingReader, TopicSpec
+from paad_data.recording.reader import RawMessage, RecordingReader, TopicSpec, describe
 from paad_data.recording.types import ENC_CDR, Definition, normalize_msgtype
 
 try:
@@ -43,6 +43,7 @@ def _connect(file: Path) -> sqlite3.Connection:
         con.execute("SELECT count(*) FROM sqlite_master").fetchone()
     except sqlite3.OperationalError:
         con = sqlite3.connect(f"file:{file}?mode=ro&immutable=1", uri=True)
+    con.text_factory = lambda raw: raw.decode("utf-8", "replace")
     return con
 
 
@@ -147,8 +148,8 @@ def _load_metadata(folder: Path) -> dict[str, Any]:
         data = YAML(typ="safe").load(yaml_file.read_text(encoding="utf-8"))
         info: dict[str, Any] = data["rosbag2_bagfile_information"]
     except Exception as err:  # any YAML or layout problem
-        raise RecordingError(f"{yaml_file}: not a readable rosbag2 metadata file ({err})"
-                             ) from err
+        raise RecordingError(
+            f"{yaml_file}: not a readable rosbag2 metadata file ({describe(err)})") from err
     return info
 
 

@@ -124,7 +124,8 @@ class TypeResolver:
                 text = file.read_text(encoding="utf-8")
                 typs = dict(get_types_from_msg(text, msgtype))
             except (OSError, UnicodeDecodeError, TypesysError) as err:
-                raise MessageTypeError(f"{file}: cannot parse {msgtype}: {err}") from err
+                raise MessageTypeError(
+                    f"{file}: cannot parse {msgtype}: {' '.join(str(err).split())}") from err
         elif msgtype in self._builtin:
             typs = {msgtype: self._builtin[msgtype]}
         if typs is not None:
@@ -156,7 +157,8 @@ class TypeResolver:
             store.register(typs)
         except (TypesysError, SyntaxError, ValueError) as err:
             raise MessageTypeError(
-                f"{self._path}: topic {topic}: cannot build type {msgtype}: {err}") from err
+                f"{self._path}: topic {topic}: cannot build type {msgtype}: "
+                f"{' '.join(str(err).split())}") from err
         self._stores[key] = store
         return store
 

@@ -79,8 +79,10 @@ def samples(store: Any, ros1: bool, n: int = N_EACH) -> list[Sample]:
     return out
 
 
-def write_ros1(path: Path, items: list[Sample], store: Any) -> Path:
-    with Writer1(path) as writer:
+def write_ros1(path: Path, items: list[Sample], store: Any, chunk_bytes: int = 4096) -> Path:
+    writer = Writer1(path)
+    writer.chunk_threshold = chunk_bytes  # several chunks, so a cut keeps some
+    with writer:
         conns: dict[str, Any] = {}
         for s in items:
             if s.topic not in conns:
