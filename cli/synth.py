@@ -1,0 +1,55 @@
+"""``paad-data synth``: write synthetic TerraSentia field recordings with ground truth."""
+
+from __future__ import annotations
+
+import time
+from enum import StrEnum
+from pathlib import Path
+
+import typer
+from paad_data.cli._common import console
+from rich.table import Table
+
+from paad_data.synth import read_truth, synthesize
+
+
+class Format(StrEnum):
+    BAG = "bag"
+    ROS2 = "ros2"
+    ROS2_MCAP = "ros2-mcap"
+    MCAP = "mcap"
+    MCAP_CDR = "mcap-cdr"
+
+
+def synth(  # noqa: PLR0917 (typer maps each parameter to an option)
+    out_dir: Path = typer.Argument(..., help="Folder to write the recordings into."),
+    days: int = typer.Option(7, "--days", min=1, help="Number of recording days."),
+    recordings_per_day: int = typer.Option(
+        1, "--recordings-per-day", min=1, help="Recordings per day."
+    ),
+    minutes: float = typer.Option(3.0, "--minutes", help="Length of each recording, minutes."),
+    fmt: Format = typer.Option(Format.BAG, "--format", help="Recording format."),
+    seed: int = typer.Option(0, "--seed", help="Seed: same seed, same recordings."),
+) -> None:
+    """Write DAYS x RECORDINGS-PER-DAY simulated recordings (camera, LiDAR, MPC plan, drive
+    mode), each with a <name>.truth.json of its failures, disengagements and occlusions."""
+    began = time.perf_counter()
+    paths = synthesize(
+        out_dir, days=days, recordings_per_day=recordings_per_day, minutes=minutes,
+        fmt=fmt.value, seed=seed,
+    )
+    table = Table(title=f"{len(paths)} recording(s) in {out_dir}")
+    for column in ("recording", "day", "failures", "near misses", "occlusions"):
+        table.add_column(column, justify="left" if column in {"recording", "day"} else "right")
+    for path in paths:
+        truth = read_truth(path)
+        table.add_row(
+            path.name, truth["day"], str(len(truth["failures"])), str(len(truth["near_misses"])),
+            str(len(truth["occlusions"])),
+        )
+    console.print(table)
+    console.print(f"wrote {len(paths)} recording(s) in {time.perf_counter() - began:.1f} s")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("synth")(synth)

@@ -1,0 +1,209 @@
+"""The front camera: the field drawn from the robot's pose with the pinhole of REFERENCE.md.
+
+A world point is seen from the camera (``CAMERA_AHEAD_M`` ahead of the robot's reference
+point, ``CameraConfig.height_m`` above the ground, looking along the robot's heading) at
+``u = cx - f * left / ahead`` and ``v = cy - f * up / ahead``: the same projection as the
+path image, so the plan drawn on the image lands on the ground the robot will drive over.
+Strokes are drawn far to near with cv2 in a few calls per frame (grouped by line width and
+shade); the soil and canopy textures are drawn once per recording.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from paad_data.config import CameraConfig
+from paad_data.synth.robot import Occlusion
+from paad_data.synth.world import N_ROWS_EACH_SIDE, DayStyle, Field
+
+U8 = npt.NDArray[np.uint8]
+F64 = npt.NDArray[np.float64]
+
+CAMERA_AHEAD_M = 0.25
+NEAR_M = 0.12  # strokes with a point closer than this (or behind) are not drawn
+WINDOW_M = (-0.4, 7.5)  # strokes drawn individually; farther rows are foliage walls
+_WIDTH_BUCKETS = np.array([1, 2, 3, 5, 8, 12, 18, 27, 40])
+_N_SHADES = 4  # stem, leaf, dark leaf, weed
+_N_NOISE = 8
+_NOISE_OFFSET = 12
+
+
+class CameraRenderer:
+    """Renders and JPEG-encodes frames of one recording's field."""
+
+    def __init__(
+        self, field: Field, style: DayStyle, rng: np.random.Generator, quality: int = 85,
+        camera: CameraConfig = CameraConfig(),
+    ) -> None:
+        self._field = field
+        self._cam = camera
+        self._quality = [int(cv2.IMWRITE_JPEG_QUALITY), quality]
+        # Colours sit a little dark: the per-frame noise adds _NOISE_OFFSET on average.
+        self._palette = [_darker(c, _NOISE_OFFSET) for c in _palette(style)]
+        # Thin strokes are far ones: fade their colour towards the far foliage.
+        self._colours = [
+            _mix(self._palette[sh], self._palette[5], max(0.0, 0.7 - 0.12 * b))
+            for b in range(len(_WIDTH_BUCKETS)) for sh in range(_N_SHADES)
+        ]
+        self._base = _background(style, camera, rng)
+        self._wall_corners = _wall_corners(field)
+        # Sensor noise, added per frame from a small bank; its mean is taken off the base.
+        noise = rng.normal(0.0, 7.0, (_N_NOISE, camera.height_px, camera.width_px, 1))
+        noise = np.repeat(noise, 3, axis=3) + rng.normal(0.0, 2.0, (*noise.shape[:3], 3))
+        self._noise = np.clip(noise + _NOISE_OFFSET, 0, 255).astype(np.uint8)
+        offset = np.full_like(self._base, _NOISE_OFFSET)
+        self._base = np.asarray(cv2.subtract(self._base, offset), dtype=np.uint8)
+
+    def render(
+        self, x_m: float, y_m: float, psi_rad: float, frame: int,
+        occlusions: Sequence[tuple[Occlusion, float]] = (),
+    ) -> U8:
+        """The BGR frame (H, W, 3) seen from robot pose (x, y, heading)."""
+        img = self._base.copy()
+        cx = x_m + CAMERA_AHEAD_M * math.cos(psi_rad)
+        cy = y_m + CAMERA_AHEAD_M * math.sin(psi_rad)
+        self._walls(img, cx, cy, psi_rad)
+        self._strokes(img, cx, cy, psi_rad)
+        for occ, progress in occlusions:
+            if occ.kind in ("camera", "both"):
+                _lens_leaf(img, occ, progress, self._palette[4])
+        k = frame % _N_NOISE
+        cv2.add(img, self._noise[k], dst=img)
+        return img
+
+    def encode(self, img: U8) -> U8:
+        """JPEG bytes of a frame, as a uint8 array."""
+        ok, buf = cv2.imencode(".jpg", img, self._quality)
+        if not ok:  # pragma: no cover - cv2 only fails on empty images
+            raise RuntimeError("cv2.imencode failed on a synthetic frame")
+        return np.asarray(buf, dtype=np.uint8).reshape(-1)
+
+    def _project(self, pts: F64, cx: float, cy: float, psi: float) -> tuple[F64, F64, F64]:
+        """Camera-frame depth and pixel (u, v) of world points ``(..., 3)``."""
+        c, s = math.cos(psi), math.sin(psi)
+        dx = pts[..., 0] - cx
+        dy = pts[..., 1] - cy
+        ahead = c * dx + s * dy
+        left = -s * dx + c * dy
+        up = pts[..., 2] - self._cam.height_m
+        safe = np.maximum(ahead, 1e-3)
+        f = self._cam.focal_px
+        u = self._cam.cx_px - f * left / safe
+        v = self._cam.cy_px - f * up / safe
+        return ahead, np.clip(u, -9000, 9000), np.clip(v, -9000, 9000)
+
+    def _walls(self, img: U8, cx: float, cy: float, psi: float) -> None:
+        """Far rows (and near rows beyond the stroke window) as solid foliage walls."""
+        ahead, u, v = self._project(self._wall_corners + np.array([cx, 0.0, 0.0]), cx, cy, psi)
+        poly = np.stack([u, v], axis=2).round().astype(np.int32)
+        for i in np.flatnonzero((ahead > NEAR_M).all(axis=1)).tolist():
+            cv2.fillConvexPoly(img, poly[i], self._palette[5])
+
+    def _strokes(self, img: U8, cx: float, cy: float, psi: float) -> None:
+        """The plants, far to near, in one cv2.polylines call per (line width, shade)."""
+        fld = self._field
+        lo, hi = np.searchsorted(fld.base_x, [cx + WINDOW_M[0], cx + WINDOW_M[1]])
+        ahead, u, v = self._project(fld.points[lo:hi], cx, cy, psi)
+        depth = ahead.mean(axis=1)
+        seen = (ahead > NEAR_M).all(axis=1) & (depth <= fld.view_m[lo:hi])
+        width_px = self._cam.focal_px * fld.width_m[lo:hi][seen] / depth[seen]
+        bucket = np.searchsorted(_WIDTH_BUCKETS, width_px).clip(0, len(_WIDTH_BUCKETS) - 1)
+        key = bucket * _N_SHADES + fld.shade[lo:hi][seen]
+        pts = np.stack([u[seen], v[seen]], axis=2).round().astype(np.int32)
+        order = np.argsort(key, kind="stable")
+        sizes = np.bincount(key, minlength=len(self._colours))
+        bounds = np.concatenate([[0], np.cumsum(sizes)]).tolist()
+        for group in np.flatnonzero(sizes).tolist():
+            b, shade = divmod(group, _N_SHADES)
+            idx = order[bounds[group] : bounds[group + 1]]
+            # Stems are straight: base and top suffice (half the segments to draw).
+            lines = np.ascontiguousarray(pts[idx][:, ::2]) if shade == 0 else pts[idx]
+            cv2.polylines(img, list(lines), False, self._colours[group],
+                          int(_WIDTH_BUCKETS[b]), cv2.LINE_8)
+
+def _wall_corners(field: Field) -> F64:
+    """Corners (rows, 4, 3) of each row's foliage wall relative to the camera's X, far first."""
+    n_near = 2 * N_ROWS_EACH_SIDE
+    walls = []
+    for i, row_y in enumerate(field.row_y.tolist()):
+        start = WINDOW_M[1] - 0.3 if i < n_near else 1.0
+        walls.append([[start, row_y, 0.0], [start + 45.0, row_y, 0.0],
+                      [start + 45.0, row_y, 0.9], [start, row_y, 0.9]])
+    corners = np.array(walls, dtype=np.float64)
+    return corners[np.argsort(-np.abs(field.row_y), kind="stable")]
+
+
+def _darker(bgr: tuple[int, int, int], by: int) -> tuple[int, int, int]:
+    return (max(bgr[0] - by, 0), max(bgr[1] - by, 0), max(bgr[2] - by, 0))
+
+
+def _mix(a: tuple[int, int, int], b: tuple[int, int, int], t: float) -> tuple[int, int, int]:
+    return (
+        round(a[0] * (1 - t) + b[0] * t),
+        round(a[1] * (1 - t) + b[1] * t),
+        round(a[2] * (1 - t) + b[2] * t),
+    )
+
+
+def _lit(bgr: tuple[float, float, float], style: DayStyle) -> tuple[int, int, int]:
+    """A colour under the day's light: scaled by brightness, tinted by warmth."""
+    warm = style.warmth * 0.12
+    b, g, r = bgr[0] * (1 - warm), bgr[1], bgr[2] * (1 + warm)
+    return (
+        int(np.clip(b * style.brightness, 0, 255)),
+        int(np.clip(g * style.brightness, 0, 255)),
+        int(np.clip(r * style.brightness, 0, 255)),
+    )
+
+
+def _palette(style: DayStyle) -> list[tuple[int, int, int]]:
+    """Colours by shade index: 0 stem, 1-2 leaves, 3 weeds, 4 lens leaf, 5 far foliage."""
+    lb, lg, lr = style.leaf_bgr
+    return [
+        _lit((lb * 0.8, lg * 0.85, lr * 1.1), style),
+        _lit((lb, lg, lr), style),
+        _lit((lb * 0.7, lg * 0.75, lr * 0.7), style),
+        _lit((lb * 0.6, lg * 1.1, lr * 1.2), style),
+        _lit((lb * 0.35, lg * 0.5, lr * 0.35), style),
+        _lit((lb * 0.45, lg * 0.55, lr * 0.45), style),
+    ]
+
+
+def _background(style: DayStyle, cam: CameraConfig, rng: np.random.Generator) -> U8:
+    """Canopy above the horizon, textured soil below it (drawn once per recording)."""
+    h, w = cam.height_px, cam.width_px
+    horizon = round(cam.cy_px)
+    img = np.empty((h, w, 3), dtype=np.float64)
+    lb, lg, lr = style.leaf_bgr
+    top = np.linspace(0.35, 0.55, horizon)[:, None, None]
+    img[:horizon] = top * np.array(_lit((lb, lg, lr), style), dtype=np.float64)
+    rows = np.arange(h - horizon, dtype=np.float64)[:, None, None]
+    near = 0.75 + 0.35 * rows / max(h - horizon - 1, 1)
+    img[horizon:] = near * np.array(_lit(style.soil_bgr, style), dtype=np.float64)
+    blobs = cv2.GaussianBlur(rng.normal(0.0, 1.0, (h, w)), (0, 0), 2.5)
+    img *= (1.0 + 0.25 * blobs / max(float(blobs.std()), 1e-9))[:, :, None]
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def _lens_leaf(img: U8, occ: Occlusion, progress: float, colour: tuple[int, int, int]) -> None:
+    """A blurred leaf over part of the lens: slides in from ``occ.side``, then out again."""
+    h, w = img.shape[:2]
+    cover = occ.coverage * math.sin(math.pi * min(max(progress, 0.0), 1.0))
+    if cover <= 0.02:
+        return
+    # The leaf's inner edge reaches ``cover`` of the width in from the edge on its side.
+    axis_x = round(w * 0.6)
+    inner = w * cover if occ.side > 0 else w * (1.0 - cover)
+    centre_x = round(inner - axis_x if occ.side > 0 else inner + axis_x)
+    leaf = img.copy()
+    cv2.ellipse(leaf, (centre_x, h // 2), (axis_x, round(h * 0.8)), 15 * occ.side, 0, 360,
+                colour, -1)
+    cv2.line(leaf, (centre_x, 0), (centre_x + round(occ.side * w * 0.1), h),
+             tuple(min(255, c + 25) for c in colour), 4)
+    cv2.GaussianBlur(leaf, (0, 0), 3.0, dst=leaf)
+    img[:] = leaf

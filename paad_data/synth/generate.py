@@ -1,0 +1,217 @@
+"""Write synthetic recordings: the simulation, the sensors and a format writer, wired up.
+
+Everything a recording holds is a pure function of (seed, day index, recording index,
+minutes, knobs): random streams come from one ``SeedSequence`` and are consumed in message
+order, so every format carries the same content.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as dt
+import logging
+import shutil
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from zoneinfo import ZoneInfo
+
+import numpy as np
+import numpy.typing as npt
+
+from paad_data.errors import UsageError
+from paad_data.synth import messages as m
+from paad_data.synth.camera import CameraRenderer
+from paad_data.synth.lidar import N_BEAMS, cast_scan
+from paad_data.synth.robot import (
+    CAMERA_EVERY,
+    LIDAR_EVERY,
+    MODE_EVERY,
+    PLAN_EVERY,
+    SIM_RATE_HZ,
+    Occlusion,
+    draw_occlusions,
+    plan_xy,
+    simulate,
+)
+from paad_data.synth.sidecar import build_truth, truth_path, write_truth
+from paad_data.synth.world import Knobs, build_field, day_style
+from paad_data.synth.writers import FORMATS, SUFFIXES, open_writer
+
+log = logging.getLogger(__name__)
+
+I64 = npt.NDArray[np.int64]
+FIRST_DAY = dt.date(2021, 6, 1)
+FIELD_TZ = ZoneInfo("America/Chicago")
+WORKDAY = (dt.time(9, 0), dt.time(17, 0))
+_EVERY = {m.CAMERA: CAMERA_EVERY, m.LIDAR: LIDAR_EVERY, m.PLAN: PLAN_EVERY, m.MODE: MODE_EVERY}
+# Receive latency (log time minus stamp), milliseconds: low/high of a uniform draw.
+_LATENCY_MS = {m.CAMERA: (30.0, 60.0), m.LIDAR: (2.0, 6.0), m.PLAN: (1.0, 4.0), m.MODE: (1.0, 3.0)}
+
+
+def day_date(day_index: int) -> dt.date:
+    """The calendar date of day ``day_index`` (2021-06-01 plus that many days)."""
+    return FIRST_DAY + dt.timedelta(days=day_index)
+
+
+def start_time_ns(
+    seed: int, day_index: int, recording_index: int, recordings_per_day: int, minutes: float
+) -> int:
+    """A plausible local start time (09:00-17:00 America/Chicago) as UTC ns since the epoch.
+
+    The working day is cut in ``recordings_per_day`` slots; each recording starts at a
+    random minute of its own slot, so recordings of one day never overlap.
+    """
+    rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, day_index, 11])))
+    day_s = 8 * 3600.0
+    slot_s = max(day_s / recordings_per_day, minutes * 60.0 + 120.0)
+    offsets = rng.uniform(0.0, max(slot_s - minutes * 60.0 - 60.0, 1.0), recordings_per_day)
+    start = dt.datetime.combine(day_date(day_index), WORKDAY[0], tzinfo=FIELD_TZ)
+    when = start + dt.timedelta(seconds=recording_index * slot_s + float(offsets[recording_index]))
+    return round(when.timestamp()) * 1_000_000_000 + int(rng.integers(0, 1_000_000_000))
+
+
+def recording_name(fmt: str, start_ns: int) -> str:
+    """The name ROS tools would give: local start time, ``rosbag2_`` prefix for folders."""
+    local = dt.datetime.fromtimestamp(start_ns / 1e9, tz=FIELD_TZ)
+    if fmt in ("ros2", "ros2-mcap"):
+        return local.strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
+    return local.strftime("%Y-%m-%d-%H-%M-%S") + SUFFIXES[fmt]
+
+
+def write_recording(
+    path: Path, *, fmt: str, seed: int, minutes: float, day_index: int = 0,
+    start_ns: int | None = None, recording_index: int = 0, knobs: Knobs | None = None,
+) -> Path:
+    """Write one recording at ``path`` (a file, or a folder for ROS2) and its sidecar.
+
+    The recording appears under its final name only once complete (it is written in a
+    temporary folder beside it first). Returns ``path``.
+    """
+    _check(fmt, minutes)
+    knobs = knobs or Knobs()
+    if path.exists() or truth_path(path).exists():
+        raise UsageError(f"{path}: already exists; remove it or choose another output folder")
+    if start_ns is None:
+        start_ns = start_time_ns(seed, day_index, recording_index, recording_index + 1, minutes)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".tmp-synth-", dir=path.parent))
+    try:
+        truth = _write(tmp / path.name, fmt=fmt, seed=seed, minutes=minutes,
+                       day_index=day_index, recording_index=recording_index,
+                       start_ns=start_ns, knobs=knobs)
+        write_truth(truth_path(tmp / path.name), truth)
+        truth_path(tmp / path.name).replace(truth_path(path))
+        (tmp / path.name).replace(path)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return path
+
+
+def synthesize(
+    out_dir: Path, *, days: int, recordings_per_day: int, minutes: float, fmt: str, seed: int,
+    knobs: Knobs | None = None,
+) -> list[Path]:
+    """Write ``days`` x ``recordings_per_day`` recordings into ``out_dir``; their paths."""
+    _check(fmt, minutes)
+    if days < 1 or recordings_per_day < 1:
+        raise UsageError(f"days={days}, recordings_per_day={recordings_per_day}: both must be >= 1")
+    written = []
+    for day in range(days):
+        for rec in range(recordings_per_day):
+            start = start_time_ns(seed, day, rec, recordings_per_day, minutes)
+            path = out_dir / recording_name(fmt, start)
+            written.append(write_recording(
+                path, fmt=fmt, seed=seed, minutes=minutes, day_index=day, start_ns=start,
+                recording_index=rec, knobs=knobs,
+            ))
+            log.info("wrote %s", path)
+    return written
+
+
+def _check(fmt: str, minutes: float) -> None:
+    if fmt not in FORMATS:
+        raise UsageError(f"format {fmt!r} is not one of {', '.join(FORMATS)}")
+    if not minutes > 0 or minutes > 24 * 60:
+        raise UsageError(f"minutes={minutes}: give a duration above 0 and up to a day")
+
+
+def _write(
+    path: Path, *, fmt: str, seed: int, minutes: float, day_index: int, recording_index: int,
+    start_ns: int, knobs: Knobs,
+) -> dict[str, object]:
+    streams = np.random.SeedSequence([seed, day_index, recording_index]).spawn(6)
+    rng_field, rng_events, rng_noise, rng_occ, rng_cam, rng_sensor = (
+        np.random.Generator(np.random.PCG64(s)) for s in streams
+    )
+    style = day_style(seed, day_index, knobs)
+    n_ticks = max(round(minutes * 60 * SIM_RATE_HZ), MODE_EVERY)
+    drive = simulate(n_ticks, style, knobs, rng_events, rng_noise)
+    drive = dataclasses.replace(drive, occlusions=draw_occlusions(n_ticks, style, knobs, rng_occ))
+    field = build_field(rng_field, float(drive.x_m.max()) + 1.0, style, knobs)
+    camera = CameraRenderer(field, style, rng_cam, knobs.jpeg_quality)
+    tick_ns = start_ns + np.arange(n_ticks, dtype=np.int64) * 1_000_000_000 // SIM_RATE_HZ
+    ticks = {role: np.arange(0, n_ticks, _EVERY[role], dtype=np.int64) for role in m.ROLES}
+    logs = {role: _receive_times(tick_ns[ticks[role]], role, rng_sensor) for role in m.ROLES}
+    order = _merge_order(logs)
+    occ_at = _occlusion_lookup(drive.occlusions, n_ticks)
+    with open_writer(path, fmt) as writer:
+        for role_i, idx in order:
+            role = m.ROLES[role_i]
+            k = int(ticks[role][idx])
+            pose = (float(drive.x_m[k]), float(drive.y_m[k]), float(drive.psi_rad[k]))
+            payload: object
+            if role == m.CAMERA:
+                payload = camera.encode(camera.render(*pose, idx, occ_at(k)))
+            elif role == m.LIDAR:
+                noise = rng_sensor.normal(0.0, 0.008, N_BEAMS)
+                payload = cast_scan(field, *pose, noise=noise, occlusions=occ_at(k))
+            elif role == m.PLAN:
+                payload = plan_xy(float(drive.y_m[k] + drive.belief_error_m[k]), pose[2])
+            else:
+                payload = int(drive.mode[k])
+            writer.write(m.Outgoing(role, idx, int(tick_ns[k]), int(logs[role][idx]), payload))
+    local = dt.datetime.fromtimestamp(start_ns / 1e9, tz=FIELD_TZ)
+    return build_truth(
+        name=path.name, fmt=fmt, seed=seed, day_index=day_index,
+        recording_index=recording_index, day=local.date().isoformat(), start_ns=start_ns,
+        duration_ns=n_ticks * 1_000_000_000 // SIM_RATE_HZ, tick_ns=tick_ns,
+        mode_log_ns=logs[m.MODE], drive=drive, style=style, knobs=knobs,
+        counts={role: len(ticks[role]) for role in m.ROLES},
+    )
+
+
+def _receive_times(stamps: I64, role: str, rng: np.random.Generator) -> I64:
+    """Stamp plus a jittered latency, kept strictly increasing as a driver's queue is."""
+    lo, hi = _LATENCY_MS[role]
+    latency = (rng.uniform(lo, hi, len(stamps)) * 1e6).astype(np.int64)
+    step = np.arange(len(stamps), dtype=np.int64)
+    return np.asarray(np.maximum.accumulate(stamps + latency - step) + step, dtype=np.int64)
+
+
+def _merge_order(logs: dict[str, I64]) -> list[tuple[int, int]]:
+    """(role index, message index) of every message, in receive-time order."""
+    times = np.concatenate([logs[r] for r in m.ROLES])
+    role_of = np.concatenate([np.full(len(logs[r]), i) for i, r in enumerate(m.ROLES)])
+    index = np.concatenate([np.arange(len(logs[r])) for r in m.ROLES])
+    order = np.lexsort((role_of, times))
+    return list(zip(role_of[order].tolist(), index[order].tolist(), strict=True))
+
+
+def _occlusion_lookup(
+    occlusions: list[Occlusion], n_ticks: int
+) -> Callable[[int], list[tuple[Occlusion, float]]]:
+    """A function tick -> [(occlusion, progress 0..1)] of the occlusions active then."""
+    active: dict[int, list[int]] = {}
+    for i, occ in enumerate(occlusions):
+        for k in range(occ.start_tick, min(occ.end_tick, n_ticks)):
+            active.setdefault(k, []).append(i)
+
+    def at(k: int) -> list[tuple[Occlusion, float]]:
+        found = []
+        for i in active.get(k, ()):
+            occ = occlusions[i]
+            found.append((occ, (k - occ.start_tick) / max(occ.end_tick - occ.start_tick, 1)))
+        return found
+
+    return at

@@ -1,0 +1,281 @@
+"""The robot, its MPC plan and its failures, simulated on a 120 Hz grid.
+
+The robot perceives its lateral offset with an error ``e`` and plans a path from where it
+thinks it is back to where it thinks the lane centre is, then follows that plan (pure
+pursuit). A small error makes it wander; a *perception error* (a slowly growing ``e``)
+bends the plan towards a row, and the robot follows it into the plants: a failure, once
+its side reaches the stems. A human disengages after a reaction time, puts the robot back
+on the centre line in manual mode, and re-engages. A *near miss* is an error that grows
+and fades before the robot reaches the plants. Occlusions are drawn apart: they change
+what the sensors see, never where the robot goes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from paad_data.synth.world import DayStyle, Knobs
+
+F64 = npt.NDArray[np.float64]
+I8 = npt.NDArray[np.int8]
+
+SIM_RATE_HZ = 120
+CAMERA_EVERY = 4  # 30 Hz
+LIDAR_EVERY = 3  # 40 Hz
+PLAN_EVERY = 12  # 10 Hz
+MODE_EVERY = 12  # 10 Hz
+AUTONOMOUS = 2
+MANUAL = 1
+
+PLAN_POINTS = 19
+PLAN_STEP_M = 0.2
+PLAN_BLEND_M = 2.0  # the plan rejoins the (believed) centre line this far ahead
+LOOKAHEAD_M = 0.6
+FAIL_OFFSET_M = 0.22  # robot half-width 0.16 m: its side is in the stems
+MAX_CURVATURE = 3.0
+_DT = 1.0 / SIM_RATE_HZ
+
+
+@dataclass(frozen=True)
+class Failure:
+    """A perception error that drove the robot into a row. Times are sim ticks."""
+
+    cause_tick: int  # the error starts growing: the plan begins to bend
+    onset_tick: int  # the robot's side reaches the stems
+    disengage_tick: int  # drive mode turns manual (a mode-message tick)
+    reengage_tick: int  # drive mode turns autonomous again
+    side: str  # "left" or "right": the row it went into
+    peak_error_m: float
+
+
+@dataclass(frozen=True)
+class NearMiss:
+    """A perception error that bent the plan and faded before the robot hit anything."""
+
+    start_tick: int
+    end_tick: int
+    side: str
+    max_offset_m: float
+
+
+@dataclass(frozen=True)
+class Occlusion:
+    """A leaf over the lens and/or a plant right at the LiDAR: seen, but no failure."""
+
+    start_tick: int
+    end_tick: int
+    kind: str  # "camera", "lidar" or "both"
+    side: float  # -1 right, +1 left: where the leaf comes from
+    coverage: float  # camera: fraction of the image covered at the peak
+    bearing_rad: float  # LiDAR: centre of the blocked sector (0 = straight ahead)
+    width_rad: float  # LiDAR: width of the blocked sector
+
+
+@dataclass(frozen=True)
+class Drive:
+    """The robot's state at every sim tick, and what happened."""
+
+    x_m: F64
+    y_m: F64
+    psi_rad: F64
+    v_mps: F64
+    belief_error_m: F64
+    mode: I8
+    failures: list[Failure] = field(default_factory=list)
+    near_misses: list[NearMiss] = field(default_factory=list)
+    occlusions: list[Occlusion] = field(default_factory=list)
+
+
+def plan_xy(y_belief_m: float, psi_rad: float) -> F64:
+    """The MPC plan ``(19, 3)`` as (x, y, yaw) in the robot frame, points 0.2 m apart.
+
+    The plan leaves the robot along its heading and rejoins the centre line the robot
+    believes in (at lateral offset ``-y_belief_m`` from itself) ``PLAN_BLEND_M`` ahead.
+    """
+    s = np.linspace(0.0, PLAN_STEP_M * (PLAN_POINTS + 2), 96)
+    lat = _hermite(s, y_belief_m, psi_rad)
+    d_x, d_y = s, lat - y_belief_m
+    c, sn = math.cos(psi_rad), math.sin(psi_rad)
+    xr = c * d_x + sn * d_y
+    yr = -sn * d_x + c * d_y
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(xr), np.diff(yr)))])
+    want = PLAN_STEP_M * np.arange(1, PLAN_POINTS + 1)
+    px = np.interp(want, arc, xr)
+    py = np.interp(want, arc, yr)
+    eps = 0.01
+    yaw = np.arctan2(np.interp(want + eps, arc, yr) - py, np.interp(want + eps, arc, xr) - px)
+    return np.stack([px, py, yaw], axis=1)
+
+
+def _hermite(s: F64, y0: float, psi: float) -> F64:
+    """Believed lateral position along the plan: a cubic from (y0, slope tan psi) to (0, 0)."""
+    tau = np.clip(s / PLAN_BLEND_M, 0.0, 1.0)
+    slope = math.tan(max(-1.2, min(1.2, psi)))
+    h00 = 2 * tau**3 - 3 * tau**2 + 1
+    h10 = tau**3 - 2 * tau**2 + tau
+    return np.asarray(y0 * h00 + PLAN_BLEND_M * slope * h10, dtype=np.float64)
+
+
+def _lookahead_curvature(y_belief: float, psi: float) -> float:
+    """Pure-pursuit curvature towards the plan point ``LOOKAHEAD_M`` ahead (scalar maths)."""
+    tau = min(LOOKAHEAD_M / PLAN_BLEND_M, 1.0)
+    slope = math.tan(max(-1.2, min(1.2, psi)))
+    lat = y_belief * (2 * tau**3 - 3 * tau**2 + 1) + PLAN_BLEND_M * slope * (
+        tau**3 - 2 * tau**2 + tau
+    )
+    d_x, d_y = LOOKAHEAD_M, lat - y_belief
+    c, sn = math.cos(psi), math.sin(psi)
+    xr, yr = c * d_x + sn * d_y, -sn * d_x + c * d_y
+    kappa = 2.0 * yr / (xr * xr + yr * yr)
+    return max(-MAX_CURVATURE, min(MAX_CURVATURE, kappa))
+
+
+def _smooth(u: float) -> float:
+    u = min(max(u, 0.0), 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
+def _next_mode_tick(k: int) -> int:
+    return -(-k // MODE_EVERY) * MODE_EVERY
+
+
+@dataclass
+class _Event:
+    kind: str  # "failure" or "near"
+    start: int
+    sign: float
+    peak: float
+    up: int
+    hold: int
+    down: int  # 0 for a failure: the error stays until the human takes over
+    max_offset: float = 0.0
+
+    def error(self, k: int) -> float:
+        t = k - self.start
+        if t < self.up:
+            return self.sign * self.peak * _smooth(t / self.up)
+        if self.kind == "failure" or t < self.up + self.hold:
+            return self.sign * self.peak
+        return self.sign * self.peak * (1.0 - _smooth((t - self.up - self.hold) / self.down))
+
+    def done(self, k: int) -> bool:
+        return self.kind == "near" and k - self.start >= self.up + self.hold + self.down
+
+
+def simulate(  # noqa: PLR0915 (one state machine, easiest read in one loop)
+    n_ticks: int, style: DayStyle, knobs: Knobs, rng_events: np.random.Generator,
+    rng_noise: np.random.Generator,
+) -> Drive:
+    """Drive ``n_ticks`` sim ticks: the state arrays and the failure/near-miss/occlusion log."""
+    w = style.weediness
+    rate_fail = (0.4 + 1.2 * w) / knobs.failure_every_s if knobs.failures else 0.0
+    rate_near = (0.6 + 0.8 * w) / knobs.near_miss_every_s
+    rate_all = rate_fail + rate_near
+    # Perception noise: an Ornstein-Uhlenbeck process (sd 2 cm, 1.5 s), and wheel slip.
+    tau_ticks = 1.5 * SIM_RATE_HZ
+    a = math.exp(-1.0 / tau_ticks)
+    kicks = rng_noise.normal(0.0, 0.02 * math.sqrt(1 - a * a), n_ticks)
+    slip = rng_noise.normal(0.0, 0.0015, n_ticks)
+    out = {name: np.zeros(n_ticks) for name in ("x", "y", "psi", "v", "e")}
+    mode = np.full(n_ticks, AUTONOMOUS, dtype=np.int8)
+    failures: list[Failure] = []
+    near: list[NearMiss] = []
+    x, y, psi, v, noise = 0.0, 0.0, 0.0, knobs.speed_mps, 0.0
+    phase = "auto"
+    event: _Event | None = None
+    next_event = _gap(rng_events, rate_all, 0)
+    onset = disengage = reengage = 0
+    y0 = psi0 = 0.0
+    for k in range(n_ticks):
+        noise = a * noise + kicks[k]
+        if phase == "auto" and event is None and k >= next_event and k < n_ticks - 14 * SIM_RATE_HZ:
+            event = _draw_event(rng_events, k, rate_fail / rate_all if rate_all else 0.0)
+        e = noise + (event.error(k) if event is not None else 0.0)
+        if phase in ("auto", "stuck"):
+            kappa = _lookahead_curvature(y + e, psi)
+            target_v = knobs.speed_mps if phase == "auto" else 0.0
+            v += (target_v - v) * _DT / (0.8 if phase == "auto" else 0.25)
+            psi += v * kappa * _DT + slip[k]
+            x += v * math.cos(psi) * _DT
+            y += v * math.sin(psi) * _DT
+            if event is not None:
+                event.max_offset = max(event.max_offset, abs(y))
+            if phase == "auto" and abs(y) >= FAIL_OFFSET_M:
+                phase, onset = "stuck", k
+                reaction = rng_events.uniform(*knobs.reaction_s)
+                disengage = _next_mode_tick(k + round(reaction * SIM_RATE_HZ))
+            if phase == "stuck":
+                y = math.copysign(min(abs(y), FAIL_OFFSET_M + 0.06), y)
+                if k >= disengage:
+                    phase, y0, psi0 = "manual", y, psi
+                    span = rng_events.uniform(*knobs.reposition_s)
+                    reengage = _next_mode_tick(k + round(span * SIM_RATE_HZ))
+        if phase == "manual":
+            mode[k] = MANUAL
+            s = _smooth((k - disengage) / max(reengage - disengage, 1))
+            y, psi, v = y0 * (1 - s), psi0 * (1 - s), 0.15
+            x += v * _DT
+            if k + 1 >= reengage:
+                failures.append(_failure(event, onset, disengage, reengage, y0))
+                phase, event = "auto", None
+                next_event = k + _gap(rng_events, rate_all, 0)
+        if phase == "auto" and event is not None and event.done(k):
+            near.append(NearMiss(event.start, k, _side(event.sign), event.max_offset))
+            event = None
+            next_event = _gap(rng_events, rate_all, k)
+        out["x"][k], out["y"][k], out["psi"][k], out["v"][k], out["e"][k] = x, y, psi, v, e
+    return Drive(out["x"], out["y"], out["psi"], out["v"], out["e"], mode, failures, near)
+
+
+def _failure(event: _Event | None, onset: int, disengage: int, reengage: int, y: float) -> Failure:
+    start = event.start if event is not None else onset
+    peak = event.peak if event is not None else 0.0
+    return Failure(start, onset, disengage, reengage, "left" if y > 0 else "right", peak)
+
+
+def _side(sign: float) -> str:
+    # A positive error makes the robot believe it is left of where it is: it steers right.
+    return "right" if sign > 0 else "left"
+
+
+def _gap(rng: np.random.Generator, rate_per_s: float, now: int) -> int:
+    """Ticks until the next event: at least 4 s, then exponential with the event rate."""
+    if rate_per_s <= 0:
+        return 1 << 62
+    return now + round((4.0 + rng.exponential(1.0 / rate_per_s)) * SIM_RATE_HZ)
+
+
+def _draw_event(rng: np.random.Generator, k: int, p_failure: float) -> _Event:
+    sign = float(rng.choice([-1.0, 1.0]))
+    hz = SIM_RATE_HZ
+    if rng.random() < p_failure:
+        return _Event("failure", k, sign, float(rng.uniform(0.4, 0.6)),
+                      round(rng.uniform(2.5, 4.5) * hz), 0, 0)
+    return _Event("near", k, sign, float(rng.uniform(0.07, 0.15)),
+                  round(rng.uniform(1.5, 3.0) * hz), round(rng.uniform(0.0, 1.0) * hz),
+                  round(rng.uniform(1.5, 3.0) * hz))
+
+
+def draw_occlusions(
+    n_ticks: int, style: DayStyle, knobs: Knobs, rng: np.random.Generator
+) -> list[Occlusion]:
+    """Occlusion intervals over the whole recording; weedier days have more."""
+    rate = (0.4 + 1.2 * style.weediness) / knobs.occlusion_every_s
+    found: list[Occlusion] = []
+    t = rng.exponential(1.0 / rate) + 2.0
+    while True:
+        start = round(t * SIM_RATE_HZ)
+        length = round(rng.uniform(0.6, 3.0) * SIM_RATE_HZ)
+        if start + length >= n_ticks:
+            return found
+        kind = str(rng.choice(["camera", "lidar", "both"], p=[0.35, 0.35, 0.3]))
+        found.append(Occlusion(
+            start, start + length, kind, float(rng.choice([-1.0, 1.0])),
+            float(rng.uniform(0.3, 0.8)), float(rng.uniform(-1.0, 1.0)),
+            float(rng.uniform(0.5, 2.2)),
+        ))
+        t = (start + length) / SIM_RATE_HZ + 1.0 + rng.exponential(1.0 / rate)
