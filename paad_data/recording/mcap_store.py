@@ -16,10 +16,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
 
+import lz4.frame  # type: ignore[import-untyped]
+import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message, Schema
-from mcap.stream_reader import breakup_chunk
 
 from paad_data.errors import TruncatedRecordingError
 from paad_data.recording.merge import merge_chunks
@@ -31,6 +32,7 @@ log = logging.getLogger(__name__)
 MAGIC = b"\x89MCAP0\r\n"
 OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_DATA_END, OP_FOOTER = 3, 4, 5, 6, 0x0F, 2
 _PREFIX = struct.Struct("<BQ")
+_MSG_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _MAX_CHUNK = 1 << 31  # a (decompressed) chunk larger than this is damage, not data
 _SEGMENT_MSGS = 2000  # loose top-level messages are read in groups of this many
 
@@ -72,12 +74,35 @@ def _records(buf: bytes) -> Iterator[tuple[int, bytes]]:
         pos += _PREFIX.size + length
 
 
-def _chunk_records(body: bytes) -> Sequence[object]:
-    chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+def _decompress(chunk: Chunk) -> bytes:
     if chunk.uncompressed_size > _MAX_CHUNK:
         raise ValueError(f"chunk claims {chunk.uncompressed_size} bytes")
-    records: Sequence[object] = breakup_chunk(chunk)
-    return records
+    if chunk.compression == "zstd":
+        data = bytes(zstandard.decompress(chunk.data, max_output_size=chunk.uncompressed_size))
+    elif chunk.compression == "lz4":
+        data = bytes(lz4.frame.decompress(chunk.data))
+    elif not chunk.compression:
+        data = chunk.data
+    else:
+        raise ValueError(f"chunk compression {chunk.compression!r} is not supported")
+    if len(data) != chunk.uncompressed_size:
+        raise ValueError("chunk does not decompress to its stated size")
+    return data
+
+
+def _chunk_records(body: bytes) -> Iterator[object]:
+    """A chunk's records; messages are parsed here directly (mcap's stream parser is the
+    slowest part of reading otherwise), other records with mcap's classes."""
+    data = _decompress(Chunk.read(ReadDataStream(io.BytesIO(body))))
+    for op, rec in _records(data):
+        if op == OP_MESSAGE:
+            if len(rec) < _MSG_HEAD.size:
+                raise ValueError("message record too short")
+            channel_id, sequence, log_time, publish_time = _MSG_HEAD.unpack_from(rec)
+            yield Message(channel_id=channel_id, sequence=sequence, log_time=log_time,
+                          publish_time=publish_time, data=rec[_MSG_HEAD.size :])
+        elif op in (OP_SCHEMA, OP_CHANNEL):
+            yield from _messages_in(op, rec)
 
 
 class _RecordScan:
@@ -103,7 +128,7 @@ class _RecordScan:
             if len(body) < length:
                 return
             try:
-                records = list(_messages_in(op, body))
+                records: Sequence[object] = list(_messages_in(op, body))
             except Exception as err:  # a damaged record ends what can be read
                 log.info("%s: scan stopped at byte %d: %s", self._file, self.end, err)
                 return

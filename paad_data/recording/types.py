@@ -60,6 +60,11 @@ def parse_definition(msgtype: str, definition: Definition) -> Typesdict:
     return dict(get_types_from_msg(definition.text, msgtype))
 
 
+def _fields(fielddef: Any) -> list[tuple[str, Any]]:
+    """A type's fields, compared as rosbags compares them (names case-insensitive)."""
+    return [(name.lower(), desc) for name, desc in fielddef[1]]
+
+
 def _referenced(fields: Sequence[tuple[str, Any]]) -> Iterator[str]:
     """Names of the message types that ``fields`` refer to (nested arrays included)."""
     for _, desc in fields:
@@ -103,6 +108,7 @@ class TypeResolver:
         builtin = Stores.ROS1_NOETIC if encoding == ENC_ROS1 else Stores.LATEST
         self._builtin = _get_typestore(builtin).fielddefs
         self._stores: dict[str, Any] = {}
+        self._shared = _get_typestore(Stores.EMPTY)
         self._pool_cache: dict[str, Typesdict] = {}
 
     def sources_text(self) -> str:
@@ -152,9 +158,15 @@ class TypeResolver:
             if pooled is not None:
                 typs.update({k: v for k, v in pooled.items() if k not in typs})
         self._close_over(typs, msgtype, topic)
-        store = _get_typestore(Stores.EMPTY)
+        # One store for the recording while definitions agree (code generation is the
+        # slow part of registering); a topic whose types conflict gets its own.
+        have = self._shared.fielddefs
+        clash = any(name in have and _fields(have[name]) != _fields(typs[name]) for name in typs)
+        store = _get_typestore(Stores.EMPTY) if clash else self._shared
+        new = typs if clash else {k: v for k, v in typs.items() if k not in have}
         try:
-            store.register(typs)
+            if new:
+                store.register(new)
         except (TypesysError, SyntaxError, ValueError) as err:
             raise MessageTypeError(
                 f"{self._path}: topic {topic}: cannot build type {msgtype}: "
