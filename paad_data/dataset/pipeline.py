@@ -4,8 +4,9 @@ render the path images and write the shard (under a temporary name)."""
 from __future__ import annotations
 
 import logging
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -106,6 +107,8 @@ class RecordingPass:
         self.writer: ShardWriter | None = None
         self._bad_frames: set[int] = set()
         self._last_mode: tuple[int, bool] | None = None
+        self._decoder: ThreadPoolExecutor | None = None
+        self._queued: deque[tuple[Sample, Future[tuple[Any, list[int]]]]] = deque()
 
     def run(self, writer_path: Path | None) -> Outcome:
         with open_recording(self.path, self.msg_dirs) as rec:
@@ -123,6 +126,8 @@ class RecordingPass:
             try:
                 self._stream(rec, out)
             except BaseException:
+                if self._decoder is not None:
+                    self._decoder.shutdown(cancel_futures=True)
                 if self.writer is not None:
                     self.writer.abort()
                 raise
@@ -174,6 +179,7 @@ class RecordingPass:
                 self.progress(status)
         for sample in aligner.finish():
             self._emit(sample, out)
+        self._drain(out)
         out.n_ticks = aligner.n_ticks
         out.silent_roles = aligner.silent_roles()
         out.drops.update({k: v for k, v in aligner.drops.items() if v})
@@ -210,32 +216,55 @@ class RecordingPass:
         return auto
 
     def _emit(self, sample: Sample, out: Outcome) -> None:
+        """Queue a sample: its frame decodes on a helper thread (cv2 frees the GIL) while
+        the main thread reads on; samples reach the writer in tick order."""
         if self.writer is None:  # inspect: no decoding
             out.n_samples += 1
             return
-        cam = out.camera
-        image = None
+        if self._decoder is None:
+            self._decoder = ThreadPoolExecutor(1, thread_name_prefix="frame-decode")
+        self._queued.append((sample, self._decoder.submit(self._decode, sample, out.camera)))
+        while self._queued and (len(self._queued) > 8 or self._queued[0][1].done()):
+            self._write_next(out)
+
+    def _drain(self, out: Outcome) -> None:
+        while self._queued:
+            self._write_next(out)
+        if self._decoder is not None:
+            self._decoder.shutdown()
+            self._decoder = None
+
+    def _decode(self, sample: Sample, cam: CameraConfig) -> tuple[Any, list[int]]:
+        """The first decodable frame of the chosen one and its fresh fallbacks."""
+        bad: list[int] = []
         for time_ns, msg in (sample.inputs["camera"], *sample.camera_fallbacks):
             if time_ns in self._bad_frames:
                 continue
             image = decode_image(msg, cam.width_px, cam.height_px)
             if image is not None:
-                break
+                return image, bad
             self._bad_frames.add(time_ns)
+            bad.append(time_ns)
+        return None, bad
+
+    def _write_next(self, out: Outcome) -> None:
+        sample, future = self._queued.popleft()
+        image, bad = future.result()
+        for time_ns in bad:
             out.skips["undecodable_image"] += 1
             log.warning("%s: camera frame at %d ns does not decode; skipped", self.path, time_ns)
         if image is None:
             out.drops["damaged_input"] += 1
             return
-        lidar_msg = sample.inputs["lidar"]
+        assert self.writer is not None
         ranges, _ = lidar_ranges(
-            lidar_msg, self.config.topics.lidar.n_beams,
+            sample.inputs["lidar"], self.config.topics.lidar.n_beams,
             self.config.topics.lidar.on_wrong_beams == "resample",
         )
         path_xy = sample.inputs["plan"]
         self.writer.append({
             names.ARR_IMAGE: image,
-            names.ARR_PATH_IMAGE: projection.render_path_image(path_xy, cam),
+            names.ARR_PATH_IMAGE: projection.render_path_image(path_xy, out.camera),
             names.ARR_PATH_XY: path_xy,
             names.ARR_LIDAR: ranges if ranges is not None else np.nan,
             names.ARR_LABEL: sample.label,
