@@ -30,6 +30,7 @@ from paad_data.synth.robot import (
     PLAN_EVERY,
     SIM_RATE_HZ,
     Occlusion,
+    believed_pose,
     draw_occlusions,
     plan_xy,
     simulate,
@@ -167,7 +168,7 @@ def _write(
                 noise = rng_sensor.normal(0.0, 0.008, N_BEAMS)
                 payload = cast_scan(field, *pose, noise=noise, occlusions=occ_at(k))
             elif role == m.PLAN:
-                payload = plan_xy(float(drive.y_m[k] + drive.belief_error_m[k]), pose[2])
+                payload = plan_xy(*believed_pose(drive, k))
             else:
                 payload = int(drive.mode[k])
             writer.write(m.Outgoing(role, idx, int(tick_ns[k]), int(logs[role][idx]), payload))

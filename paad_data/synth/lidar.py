@@ -84,7 +84,8 @@ def _far_rows(ranges: F64, field: Field, ly: float, psi_rad: float) -> None:
     right = float(far[far < 0].max())
     miss = ~np.isfinite(ranges)
     sin_phi = np.sin(ANGLES[miss] + psi_rad)
-    wall = np.where(sin_phi > 0, left - ly, right - ly) / np.where(sin_phi == 0, 1e-12, sin_phi)
+    sin_phi = np.where(np.abs(sin_phi) < 1e-6, 1e-6, sin_phi)
+    wall = np.where(sin_phi > 0, left - ly, right - ly) / sin_phi
     ranges[miss] = np.where((wall > 0) & (wall <= RANGE_MAX_M), wall, np.inf)
 
 

@@ -35,6 +35,8 @@ PLAN_POINTS = 19
 PLAN_STEP_M = 0.2
 PLAN_BLEND_M = 2.0  # the plan rejoins the (believed) centre line this far ahead
 LOOKAHEAD_M = 0.6
+TURN_LAG_S = 0.3
+FAIL_TURN_RAD_S = (0.07, 0.12)  # how fast a failing perception's row direction turns
 FAIL_OFFSET_M = 0.22  # robot half-width 0.16 m: its side is in the stems
 MAX_CURVATURE = 3.0
 _DT = 1.0 / SIM_RATE_HZ
@@ -46,8 +48,8 @@ class Failure:
 
     cause_tick: int  # the error starts growing: the plan begins to bend
     onset_tick: int  # the robot's side reaches the stems
-    disengage_tick: int  # drive mode turns manual (a mode-message tick)
-    reengage_tick: int  # drive mode turns autonomous again
+    disengage_tick: int | None  # drive mode turns manual (a mode-message tick); None: after the end
+    reengage_tick: int | None  # drive mode turns autonomous again; None: after the end
     side: str  # "left" or "right": the row it went into
     peak_error_m: float
 
@@ -83,11 +85,18 @@ class Drive:
     y_m: F64
     psi_rad: F64
     v_mps: F64
-    belief_error_m: F64
+    belief_error_m: F64  # believed minus true lateral offset
+    belief_heading_error_rad: F64  # true minus believed heading
     mode: I8
     failures: list[Failure] = field(default_factory=list)
     near_misses: list[NearMiss] = field(default_factory=list)
     occlusions: list[Occlusion] = field(default_factory=list)
+
+
+def believed_pose(drive: Drive, k: int) -> tuple[float, float]:
+    """(lateral offset, heading) the robot believes it has at tick ``k``: the plan's input."""
+    return (float(drive.y_m[k] + drive.belief_error_m[k]),
+            float(drive.psi_rad[k] - drive.belief_heading_error_rad[k]))
 
 
 def plan_xy(y_belief_m: float, psi_rad: float) -> F64:
@@ -154,11 +163,30 @@ class _Event:
     down: int  # 0 for a failure: the error stays until the human takes over
     max_offset: float = 0.0
 
-    def error(self, k: int) -> float:
+    def heading_error(self, k: int) -> float:
+        """A failing perception sees the rows turned: eases in over ``up`` ticks, then keeps
+        turning at ``peak`` rad/s, so the believed centre line swings into a row."""
+        if self.kind != "failure":
+            return 0.0
         t = k - self.start
+        ease = min(t, self.up) ** 2 / (2 * self.up) + max(t - self.up, 0)
+        return self.sign * self.peak * ease / SIM_RATE_HZ
+
+    def lock(self, k: int) -> float:
+        """How much of its true offset a failing perception misses (it locks onto the
+        wrong line, so it believes it is nearly centred)."""
+        if self.kind != "failure":
+            return 0.0
+        return 0.7 * min((k - self.start) / self.up, 1.0)
+
+    def error(self, k: int) -> float:
+        """Lateral belief error of a near miss, in metres (0 for a failure)."""
+        t = k - self.start
+        if self.kind == "failure":
+            return 0.0
         if t < self.up:
             return self.sign * self.peak * _smooth(t / self.up)
-        if self.kind == "failure" or t < self.up + self.hold:
+        if t < self.up + self.hold:
             return self.sign * self.peak
         return self.sign * self.peak * (1.0 - _smooth((t - self.up - self.hold) / self.down))
 
@@ -180,11 +208,11 @@ def simulate(  # noqa: PLR0915 (one state machine, easiest read in one loop)
     a = math.exp(-1.0 / tau_ticks)
     kicks = rng_noise.normal(0.0, 0.02 * math.sqrt(1 - a * a), n_ticks)
     slip = rng_noise.normal(0.0, 0.0015, n_ticks)
-    out = {name: np.zeros(n_ticks) for name in ("x", "y", "psi", "v", "e")}
+    out = {name: np.zeros(n_ticks) for name in ("x", "y", "psi", "v", "e", "e_psi")}
     mode = np.full(n_ticks, AUTONOMOUS, dtype=np.int8)
     failures: list[Failure] = []
     near: list[NearMiss] = []
-    x, y, psi, v, noise = 0.0, 0.0, 0.0, knobs.speed_mps, 0.0
+    x, y, psi, v, noise, omega = 0.0, 0.0, 0.0, knobs.speed_mps, 0.0, 0.0
     phase = "auto"
     event: _Event | None = None
     next_event = _gap(rng_events, rate_all, 0)
@@ -192,14 +220,17 @@ def simulate(  # noqa: PLR0915 (one state machine, easiest read in one loop)
     y0 = psi0 = 0.0
     for k in range(n_ticks):
         noise = a * noise + kicks[k]
-        if phase == "auto" and event is None and k >= next_event and k < n_ticks - 14 * SIM_RATE_HZ:
+        if phase == "auto" and event is None and next_event <= k < n_ticks - 8 * SIM_RATE_HZ:
             event = _draw_event(rng_events, k, rate_fail / rate_all if rate_all else 0.0)
-        e = noise + (event.error(k) if event is not None else 0.0)
+        e = noise + (event.error(k) - event.lock(k) * y if event is not None else 0.0)
+        e_psi = event.heading_error(k) if event is not None else 0.0
         if phase in ("auto", "stuck"):
-            kappa = _lookahead_curvature(y + e, psi)
+            kappa = _lookahead_curvature(y + e, psi - e_psi)
             target_v = knobs.speed_mps if phase == "auto" else 0.0
             v += (target_v - v) * _DT / (0.8 if phase == "auto" else 0.25)
-            psi += v * kappa * _DT + slip[k]
+            # Skid steering turns with a lag: the plan runs ahead of the robot's heading.
+            omega += (v * kappa - omega) * _DT / TURN_LAG_S
+            psi += omega * _DT + slip[k]
             x += v * math.cos(psi) * _DT
             y += v * math.sin(psi) * _DT
             if event is not None:
@@ -217,7 +248,7 @@ def simulate(  # noqa: PLR0915 (one state machine, easiest read in one loop)
         if phase == "manual":
             mode[k] = MANUAL
             s = _smooth((k - disengage) / max(reengage - disengage, 1))
-            y, psi, v = y0 * (1 - s), psi0 * (1 - s), 0.15
+            y, psi, v, omega = y0 * (1 - s), psi0 * (1 - s), 0.15, 0.0
             x += v * _DT
             if k + 1 >= reengage:
                 failures.append(_failure(event, onset, disengage, reengage, y0))
@@ -228,10 +259,18 @@ def simulate(  # noqa: PLR0915 (one state machine, easiest read in one loop)
             event = None
             next_event = _gap(rng_events, rate_all, k)
         out["x"][k], out["y"][k], out["psi"][k], out["v"][k], out["e"][k] = x, y, psi, v, e
-    return Drive(out["x"], out["y"], out["psi"], out["v"], out["e"], mode, failures, near)
+        out["e_psi"][k] = e_psi
+    if phase == "stuck":  # the recording ends before the human takes over
+        failures.append(_failure(event, onset, None, None, y))
+    elif phase == "manual":
+        failures.append(_failure(event, onset, disengage, None, y0))
+    return Drive(out["x"], out["y"], out["psi"], out["v"], out["e"], out["e_psi"], mode,
+                 failures, near)
 
 
-def _failure(event: _Event | None, onset: int, disengage: int, reengage: int, y: float) -> Failure:
+def _failure(
+    event: _Event | None, onset: int, disengage: int | None, reengage: int | None, y: float
+) -> Failure:
     start = event.start if event is not None else onset
     peak = event.peak if event is not None else 0.0
     return Failure(start, onset, disengage, reengage, "left" if y > 0 else "right", peak)
@@ -253,9 +292,9 @@ def _draw_event(rng: np.random.Generator, k: int, p_failure: float) -> _Event:
     sign = float(rng.choice([-1.0, 1.0]))
     hz = SIM_RATE_HZ
     if rng.random() < p_failure:
-        return _Event("failure", k, sign, float(rng.uniform(0.4, 0.6)),
-                      round(rng.uniform(2.5, 4.5) * hz), 0, 0)
-    return _Event("near", k, sign, float(rng.uniform(0.07, 0.15)),
+        return _Event("failure", k, sign, float(rng.uniform(*FAIL_TURN_RAD_S)),
+                      round(rng.uniform(1.0, 2.0) * hz), 0, 0)
+    return _Event("near", k, sign, float(rng.uniform(0.1, 0.2)),
                   round(rng.uniform(1.5, 3.0) * hz), round(rng.uniform(0.0, 1.0) * hz),
                   round(rng.uniform(1.5, 3.0) * hz))
 

@@ -42,7 +42,9 @@ def build_truth(
         stamp = int(tick_ns[min(tick, len(tick_ns) - 1)])
         return {"ns": stamp, "s": round((stamp - start_ns) / 1e9, 6)}
 
-    def mode_at(tick: int) -> dict[str, float | int]:
+    def mode_at(tick: int | None) -> dict[str, float | int] | None:
+        if tick is None:  # after the end of the recording
+            return None
         return at(tick) | {"log_ns": int(mode_log_ns[tick // MODE_EVERY])}
 
     failures = [
@@ -53,7 +55,8 @@ def build_truth(
             "onset": at(f.onset_tick),
             "disengage": mode_at(f.disengage_tick),
             "reengage": mode_at(f.reengage_tick),
-            "reaction_s": round((f.disengage_tick - f.onset_tick) / SIM_RATE_HZ, 4),
+            "reaction_s": None if f.disengage_tick is None
+            else round((f.disengage_tick - f.onset_tick) / SIM_RATE_HZ, 4),
         }
         for f in drive.failures
     ]
@@ -76,7 +79,10 @@ def build_truth(
         "day_style": dataclasses.asdict(style),
         "knobs": dataclasses.asdict(knobs),
         "failures": failures,
-        "disengagements_ns": [f["disengage"]["ns"] for f in failures],  # type: ignore[index]
+        "disengagements_ns": [at(f.disengage_tick)["ns"] for f in drive.failures
+                              if f.disengage_tick is not None],
+        "reengagements_ns": [at(f.reengage_tick)["ns"] for f in drive.failures
+                             if f.reengage_tick is not None],
         "near_misses": [
             {"start": at(n.start_tick), "end": at(n.end_tick), "side": n.side,
              "max_offset_m": round(n.max_offset_m, 4)}

@@ -12,23 +12,25 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from paad_data.synth import FORMATS, write_recording
+from paad_data.synth import FORMATS, Knobs, write_recording
 from paad_data.synth.messages import typestore
 
 SEED = 5
-MINUTES = 0.3
+MINUTES = 0.4
 DAY = 1
+# Frequent failures, so that 24 s hold at least one disengagement and re-engagement.
+KNOBS = Knobs(failure_every_s=6.0, weediness=0.9)
 
 
 @pytest.fixture(scope="session")
 def recordings(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """One 18 s recording per format, all from the same seed and day."""
+    """One 24 s recording per format, all from the same seed, day and knobs."""
     root = tmp_path_factory.mktemp("synth")
     names = {"bag": "r.bag", "ros2": "r2", "ros2-mcap": "r2m", "mcap": "r.mcap",
              "mcap-cdr": "rc.mcap"}
     return {
         fmt: write_recording(root / fmt / names[fmt], fmt=fmt, seed=SEED, minutes=MINUTES,
-                             day_index=DAY)
+                             day_index=DAY, knobs=KNOBS)
         for fmt in FORMATS
     }
 
