@@ -76,3 +76,24 @@ PATH_IMAGE_H: Final = IMAGE_H - CROP_TOP  # 128
 N_PATH_POINTS: Final = 9
 N_LIDAR_BEAMS: Final = 1081
 HORIZON: Final = 10
+
+# The published PAAD dataset format: a CSV of bracketed lists plus one image file per row
+# (docs/dataset-format.md, "The published PAAD format").
+PAAD_COL_IMAGE: Final = "image_name"
+PAAD_COL_PATH_X: Final = "pred_traj_x"  # forward coordinate of each path point, metres
+PAAD_COL_PATH_Y: Final = "pred_traj_y"  # lateral (left) coordinate, metres
+PAAD_COL_LIDAR: Final = "lidar_scan"  # N_LIDAR_BEAMS ranges, metres
+PAAD_COL_LABEL: Final = "label"  # HORIZON integers 0/1
+PAAD_CSV_COLUMNS: Final = (
+    PAAD_COL_IMAGE, PAAD_COL_PATH_X, PAAD_COL_PATH_Y, PAAD_COL_LIDAR, PAAD_COL_LABEL,
+)
+PAAD_CSV_PREFIX: Final = "labeled_data_"  # export: labeled_data_<split>.csv
+PAAD_IMAGES_PREFIX: Final = "images_"  # export: images_<split>/
+PUBLISHED_SPLIT_NAME: Final = "published"  # splits/published/: the published partition
+ATTR_SOURCE: Final = "source"  # imported shards: {"format", "csv", "images_dir", "split", ...}
+
+# The dataset card (`paad-data card`): DATASET/README.md and its pictures in DATASET/card/.
+CARD_FILE: Final = "README.md"
+CARD_DIR: Final = "card"
+CARD_TIMELINE: Final = "timeline.png"
+CARD_PREVIEW: Final = "preview.png"

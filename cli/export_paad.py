@@ -1,0 +1,40 @@
+"""``paad-data export-paad``: a dataset (or one split file of it) as the published PAAD
+format, CSV plus PNG images, for the reference training code."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from paad_data.cli._common import console, err_console
+
+from paad_data import names
+
+
+def export_paad(
+    dataset: Path = typer.Argument(
+        Path(names.DEFAULT_DATASET_DIR), help="Dataset folder (default ./dataset)."
+    ),
+    split: Path | None = typer.Option(
+        None, "--split", help="Split file to export (e.g. DATASET/splits/default/train.parquet)."
+    ),
+    output: Path = typer.Option(..., "--output", "-o", help="Folder to write into."),
+) -> None:
+    """Write OUTPUT/labeled_data_<split>.csv and OUTPUT/images_<split>/ (all: whole dataset)."""
+    from rich.progress import Progress, TextColumn, TimeElapsedColumn
+
+    from paad_data.dataset.paad_format import export_paad as run_export
+
+    with Progress(TextColumn("{task.description}"), TextColumn("{task.completed} rows"),
+                  TimeElapsedColumn(), console=err_console, transient=True) as bar:
+        task = bar.add_task("export", total=None)
+        result = run_export(
+            dataset, output, split_file=split,
+            progress=lambda n: bar.update(task, completed=n) if n % 64 == 0 else None,
+        )
+    console.print(f"wrote {result.csv}: {result.n_rows} rows ({result.n_mirrored} mirrored), "
+                  f"images in {result.images_dir}", highlight=False, soft_wrap=True)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("export-paad")(export_paad)

@@ -1,0 +1,59 @@
+"""``paad-data import-paad``: the published PAAD CSV + images into a paad-data dataset."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from paad_data.cli._common import console, err_console
+
+from paad_data import names
+
+
+def import_paad(  # noqa: PLR0917 - typer options
+    csv_file: Path = typer.Argument(..., help="The published CSV (labeled_data_*.csv)."),
+    images_dir: Path = typer.Argument(..., help="Folder of the images the CSV names."),
+    output: Path | None = typer.Option(
+        None, "--output", "-o", help="Dataset folder (default ./dataset, or paad.toml's)."
+    ),
+    split_name: str | None = typer.Option(
+        None, "--split-name",
+        help="train or test: also write splits/published/<name>.parquet (the published "
+             "partition, once both CSVs are imported into one dataset).",
+    ),
+    skip_bad: bool = typer.Option(
+        False, "--skip-bad", help="Skip (and count) rows that do not parse, instead of failing."
+    ),
+    config_file: Path | None = typer.Option(
+        None, "--config", help="Extraction config (TOML): camera and chunk settings."
+    ),
+) -> None:
+    """Import CSV_FILE and IMAGES_DIR as one shard; bad rows are reported by line number."""
+    from rich.progress import Progress, TextColumn, TimeElapsedColumn
+
+    from paad_data.config import load_config
+    from paad_data.dataset.paad_format import import_paad as run_import
+    from paad_data.dataset.project import default_dataset_dir
+
+    dataset = output if output is not None else default_dataset_dir()
+    with Progress(TextColumn("{task.description}"), TextColumn("{task.completed} rows"),
+                  TimeElapsedColumn(), console=err_console, transient=True) as bar:
+        task = bar.add_task(csv_file.name, total=None)
+        result = run_import(
+            csv_file, images_dir, dataset, split_name=split_name, skip_bad=skip_bad,
+            config=load_config(config_file),
+            progress=lambda n: bar.update(task, completed=n) if n % 64 == 0 else None,
+        )
+    line = (f"{result.csv}: {result.n_samples} datapoints ({result.n_anomalous} anomalous) "
+            f"into shard {result.shard}, day {result.day} (placeholder)")
+    if result.skipped_lines:
+        shown = ", ".join(map(str, result.skipped_lines[:10]))
+        line += f"; skipped {len(result.skipped_lines)} bad row(s): line(s) {shown}"
+    console.print(line, highlight=False, soft_wrap=True)
+    if result.split_folder is not None:
+        console.print(f"wrote {result.split_folder} ({names.PUBLISHED_SPLIT_NAME} partition)",
+                      highlight=False, soft_wrap=True)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("import-paad")(import_paad)

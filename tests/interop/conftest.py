@@ -1,0 +1,8 @@
+"""Fixtures: small sets in the published PAAD format (see paad_set.py)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
