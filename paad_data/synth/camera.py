@@ -38,9 +38,10 @@ class CameraRenderer:
 
     def __init__(
         self, field: Field, style: DayStyle, rng: np.random.Generator, quality: int = 85,
-        camera: CameraConfig = CameraConfig(),
+        camera: CameraConfig = CameraConfig(), *, draft: bool = False,
     ) -> None:
         self._field = field
+        self._draft = draft
         self._cam = camera
         self._quality = [int(cv2.IMWRITE_JPEG_QUALITY), quality]
         # Colours sit a little dark: the per-frame noise adds _NOISE_OFFSET on average.
@@ -72,8 +73,8 @@ class CameraRenderer:
         for occ, progress in occlusions:
             if occ.kind in ("camera", "both"):
                 _lens_leaf(img, occ, progress, self._palette[4])
-        k = frame % _N_NOISE
-        cv2.add(img, self._noise[k], dst=img)
+        if not self._draft:
+            cv2.add(img, self._noise[frame % _N_NOISE], dst=img)
         return img
 
     def encode(self, img: U8) -> U8:
@@ -111,6 +112,8 @@ class CameraRenderer:
         ahead, u, v = self._project(fld.points[lo:hi], cx, cy, psi)
         depth = ahead.mean(axis=1)
         seen = (ahead > NEAR_M).all(axis=1) & (depth <= fld.view_m[lo:hi])
+        if self._draft:
+            seen &= fld.shade[lo:hi] == 0
         width_px = self._cam.focal_px * fld.width_m[lo:hi][seen] / depth[seen]
         bucket = np.searchsorted(_WIDTH_BUCKETS, width_px).clip(0, len(_WIDTH_BUCKETS) - 1)
         key = bucket * _N_SHADES + fld.shade[lo:hi][seen]
@@ -130,12 +133,13 @@ def _wall_corners(field: Field) -> F64:
     """Corners (rows, 4, 3) of each row's foliage wall relative to the camera's X, far first."""
     n_near = 2 * N_ROWS_EACH_SIDE
     walls = []
-    for i, row_y in enumerate(field.row_y.tolist()):
+    # Walls beyond the first far row lie wholly behind it in the image: not drawn.
+    for i, row_y in enumerate(field.row_y[: n_near + 2].tolist()):
         start = WINDOW_M[1] - 0.3 if i < n_near else 1.0
         walls.append([[start, row_y, 0.0], [start + 45.0, row_y, 0.0],
                       [start + 45.0, row_y, 0.9], [start, row_y, 0.9]])
     corners = np.array(walls, dtype=np.float64)
-    return corners[np.argsort(-np.abs(field.row_y), kind="stable")]
+    return corners[np.argsort(-np.abs(field.row_y[: n_near + 2]), kind="stable")]
 
 
 def _darker(bgr: tuple[int, int, int], by: int) -> tuple[int, int, int]:

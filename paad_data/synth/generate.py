@@ -150,7 +150,7 @@ def _write(
     drive = simulate(n_ticks, style, knobs, rng_events, rng_noise)
     drive = dataclasses.replace(drive, occlusions=draw_occlusions(n_ticks, style, knobs, rng_occ))
     field = build_field(rng_field, float(drive.x_m.max()) + 1.0, style, knobs)
-    camera = CameraRenderer(field, style, rng_cam, knobs.jpeg_quality)
+    camera = CameraRenderer(field, style, rng_cam, knobs.jpeg_quality, draft=knobs.draft_camera)
     tick_ns = start_ns + np.arange(n_ticks, dtype=np.int64) * 1_000_000_000 // SIM_RATE_HZ
     ticks = {role: np.arange(0, n_ticks, _EVERY[role], dtype=np.int64) for role in m.ROLES}
     logs = {role: _receive_times(tick_ns[ticks[role]], role, rng_sensor) for role in m.ROLES}

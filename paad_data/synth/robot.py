@@ -51,7 +51,7 @@ class Failure:
     disengage_tick: int | None  # drive mode turns manual (a mode-message tick); None: after the end
     reengage_tick: int | None  # drive mode turns autonomous again; None: after the end
     side: str  # "left" or "right": the row it went into
-    peak_error_m: float
+    turn_rad_s: float  # how fast the perceived row direction turned
 
 
 @dataclass(frozen=True)

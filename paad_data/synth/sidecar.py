@@ -50,7 +50,7 @@ def build_truth(
     failures = [
         {
             "side": f.side,
-            "peak_error_m": round(f.peak_error_m, 4),
+            "perception_turn_rad_s": round(f.turn_rad_s, 4),
             "cause": at(f.cause_tick),
             "onset": at(f.onset_tick),
             "disengage": mode_at(f.disengage_tick),

@@ -41,6 +41,9 @@ class Knobs:
     brightness: float | None = None  # 0.55 (overcast dawn) .. 1.25 (bright noon)
     jpeg_quality: int = 85
     failures: bool = True  # False: perception errors never happen (near misses still do)
+    # True: the camera draws stems and rows only, without leaves, weeds or noise (about
+    # 3x faster; same geometry and LiDAR). For tests that do not look at the pixels.
+    draft_camera: bool = False
 
 
 @dataclass(frozen=True)

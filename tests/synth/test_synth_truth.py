@@ -126,3 +126,16 @@ def test_start_times_are_working_hours_in_their_own_slot(
         assert b - a > minutes * 60e9  # never overlapping
     names = {recording_name("ros2", s) for s in starts}
     assert len(names) == per_day
+
+
+def test_draft_camera_keeps_everything_but_the_pixels(tmp_path: Path) -> None:
+    from paad_data.synth import Knobs
+
+    full = synthesize(tmp_path / "full", days=1, recordings_per_day=1, minutes=0.05,
+                      fmt="bag", seed=6)
+    draft = synthesize(tmp_path / "draft", days=1, recordings_per_day=1, minutes=0.05,
+                       fmt="bag", seed=6, knobs=Knobs(draft_camera=True))
+    a, b = digest(full[0]), digest(draft[0])
+    assert a[TOPICS["camera"]] != b[TOPICS["camera"]]
+    for role in ("lidar", "plan", "mode"):
+        assert a[TOPICS[role]] == b[TOPICS[role]], role
