@@ -18,8 +18,9 @@ from paad_data.synth.messages import typestore
 SEED = 5
 MINUTES = 0.4
 DAY = 1
-# Frequent failures, so that 24 s hold at least one disengagement and re-engagement.
-KNOBS = Knobs(failure_every_s=6.0, weediness=0.9)
+# Frequent failures, so that 24 s hold at least one disengagement and re-engagement; the
+# draft camera keeps the session fast (full frames are checked in test_synth_truth.py).
+KNOBS = Knobs(failure_every_s=6.0, weediness=0.9, draft_camera=True)
 
 
 @pytest.fixture(scope="session")

@@ -8,6 +8,7 @@ import itertools
 from pathlib import Path
 from zoneinfo import ZoneInfo
 
+import numpy as np
 import pytest
 from conftest import DAY, SEED, digest, raw_messages, stamp_ns
 from hypothesis import given, settings
@@ -139,3 +140,6 @@ def test_draft_camera_keeps_everything_but_the_pixels(tmp_path: Path) -> None:
     assert a[TOPICS["camera"]] != b[TOPICS["camera"]]
     for role in ("lidar", "plan", "mode"):
         assert a[TOPICS[role]] == b[TOPICS[role]], role
+    sizes = [len(msg.data) for topic, _t, _l, msg in raw_messages(full[0])
+             if topic == TOPICS["camera"]]
+    assert 14_000 < float(np.mean(sizes)) < 30_000  # about 20 KiB per full frame
