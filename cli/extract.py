@@ -28,6 +28,14 @@ def extract(  # noqa: PLR0917 - typer options
         None, "--workers", min=1, help="Parallel processes (default: one per core)."
     ),
     force: bool = typer.Option(False, "--force", help="Extract again even if unchanged."),
+    executor: str = typer.Option(
+        "local", "--executor", help="local (process pool) or dask (a Dask cluster; needs the "
+        "dask extra)."
+    ),
+    scheduler: str | None = typer.Option(
+        None, "--scheduler", help="Dask scheduler address (default: start a LocalCluster of "
+        "--workers processes)."
+    ),
     intrinsics: str | None = typer.Option(
         None, "--intrinsics", help="Camera intrinsics: config or camera-info."
     ),
@@ -38,9 +46,11 @@ def extract(  # noqa: PLR0917 - typer options
     """Extract RECORDINGS into DATASET/shards and rebuild DATASET/index.parquet."""
     import dataclasses
 
+    from paad_data.cli._cluster import make_executor
+
     from paad_data.dataset.extract import extract as run_extract
     from paad_data.dataset.project import default_dataset_dir
-    from paad_data.errors import UsageError
+    from paad_data.errors import IncompleteRunError, UsageError
 
     config = load_config(config_file)
     if print_config:
@@ -55,11 +65,16 @@ def extract(  # noqa: PLR0917 - typer options
         config = dataclasses.replace(config, camera=camera)
     dataset = output if output is not None else default_dataset_dir()
     started = time.perf_counter()
+    incomplete: IncompleteRunError | None = None
     with _ProgressView() as view:
-        results = run_extract(
-            recordings, dataset, config, msg_dirs=msg_dir, workers=workers, force=force,
-            progress=view.update,
-        )
+        pool = make_executor(executor, workers, scheduler, view.progress)
+        try:
+            results = run_extract(
+                recordings, dataset, config, msg_dirs=msg_dir, workers=workers, force=force,
+                progress=view.update, executor=pool,
+            )
+        except IncompleteRunError as err:
+            incomplete, results = err, list(err.completed)  # type: ignore[arg-type]
     total = 0
     for r in results:
         total += r.n_samples
@@ -73,6 +88,11 @@ def extract(  # noqa: PLR0917 - typer options
         f"{dataset}: {total} samples from {len(results)} recording(s) in "
         f"{time.perf_counter() - started:.1f} s", highlight=False, soft_wrap=True,
     )
+    if incomplete is not None:
+        for failure in incomplete.failed:
+            err_console.print(f"{failure.recording}: failed: {failure.error}",  # type: ignore[attr-defined]
+                              highlight=False, soft_wrap=True)
+        raise incomplete
 
 
 class _ProgressView:

@@ -6,6 +6,8 @@ prints it as one line on stderr and exits with the class's ``exit_code``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 
 class PaadError(Exception):
     """Base of every error a user can cause; ``exit_code`` is the CLI's exit status."""
@@ -88,3 +90,18 @@ class MissingExtraError(PaadError, ImportError):
         super().__init__(
             f"{package} is not installed: install it with `pip install 'paad-data[{extra}]'`"
         )
+
+
+class IncompleteRunError(PaadError):
+    """A run in which some items failed while the others completed; the message lists them.
+
+    ``completed`` and ``failed`` hold what the run returned, for the CLI to show.
+    """
+
+    exit_code = 14
+
+    def __init__(self, message: str, completed: Sequence[object] = (),
+                 failed: Sequence[object] = ()) -> None:
+        super().__init__(message)
+        self.completed = tuple(completed)
+        self.failed = tuple(failed)

@@ -7,6 +7,7 @@ with the same content and config is left alone unless ``force``.
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import hashlib
 import logging
@@ -18,7 +19,7 @@ from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import paad_data
 from paad_data import names
@@ -26,8 +27,11 @@ from paad_data.config import ExtractConfig
 from paad_data.dataset import layout
 from paad_data.dataset.index import complete_shards, write_index
 from paad_data.dataset.pipeline import Outcome, Progress, ProgressFn, RecordingPass
-from paad_data.errors import EmptyRecordingError
+from paad_data.errors import EmptyRecordingError, IncompleteRunError
 from paad_data.recording import find_recordings
+
+if TYPE_CHECKING:
+    from paad_data.dataset.executors import Executor, Failure
 
 log = logging.getLogger(__name__)
 _NS = 1_000_000_000
@@ -210,10 +214,13 @@ def extract(
     workers: int | None = None,
     force: bool = False,
     progress: ProgressFn | None = None,
+    executor: Executor | None = None,
 ) -> list[ExtractResult]:
     """Extract every recording (folders are searched) into ``dataset``, then the index.
 
     Results are the same, byte for byte, whatever the number of worker processes.
+    With ``executor`` (e.g. ``executors.DaskExecutor``), the recordings run there and
+    those that fail are reported together in IncompleteRunError once the others are done.
     """
     config = config or ExtractConfig()
     paths = find_recordings([Path(p) for p in recordings])
@@ -232,8 +239,12 @@ def extract(
         todo.append((len(results), path, known[0] if known else None))
         results.append(None)
     n_workers = min(workers or os.cpu_count() or 1, len(todo))
+    failures: list[Failure] = []
     try:
-        if n_workers <= 1:
+        if executor is not None:
+            failures = _run_on(executor, todo, results, dataset, config,
+                               msg_dirs=tuple(msg_dirs), progress=progress)
+        elif n_workers <= 1:
             for slot, path, old in todo:
                 results[slot] = extract_recording(
                     path, dataset, config, msg_dirs, progress=progress, replaces=old
@@ -243,7 +254,29 @@ def extract(
                           n_workers=n_workers, progress=progress)
     finally:
         write_index(dataset)
-    return [r for r in results if r is not None]
+    done = [r for r in results if r is not None]
+    if failures:
+        lines = "; ".join(f"{f.recording}: {f.error}" for f in failures)
+        raise IncompleteRunError(
+            f"{dataset}: {len(failures)} of {len(paths)} recording(s) failed, the index holds "
+            f"the other {len(done)}: {lines}; fix them and rerun (done ones are kept)",
+            completed=done, failed=failures)
+    return done
+
+
+def _run_on(
+    executor: Executor, todo: list[tuple[int, Path, str | None]],
+    results: list[ExtractResult | None], dataset: Path, config: ExtractConfig, *,
+    msg_dirs: tuple[Path, ...], progress: ProgressFn | None,
+) -> list[Failure]:
+    from paad_data.dataset.executors import Job
+
+    jobs = [Job(slot, path, old) for slot, path, old in todo]
+    outcome = executor.run(jobs, dataset, config, msg_dirs, progress)
+    for job in jobs:
+        if job.slot in outcome.results:
+            results[job.slot] = dataclasses.replace(outcome.results[job.slot], recording=job.path)
+    return outcome.failures
 
 
 def _run_parallel(

@@ -1,0 +1,256 @@
+"""Where extraction runs past one machine: a Dask cluster, one task per recording.
+
+Each task extracts one recording into its own shard (written under a temporary name and
+renamed when complete, as ``extract_recording`` does) and returns its ``ExtractResult``;
+the driver (``extract``) writes the index once, at the end. A task that raises, or whose
+worker dies, runs again (``retries``); a recording that fails on every attempt is reported
+as a ``Failure`` while the others complete. Dask is the optional ``dask`` extra.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+import uuid
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol
+
+from paad_data.config import ExtractConfig
+from paad_data.dataset.pipeline import Progress, ProgressFn
+from paad_data.errors import MissingExtraError, UsageError
+
+if TYPE_CHECKING:
+    from paad_data.dataset.extract import ExtractResult
+
+log = logging.getLogger(__name__)
+
+EXECUTORS = ("local", "dask")
+DEFAULT_RETRIES = 1  # one retry: a recording is reported as failed after two attempts
+CONNECT_TIMEOUT_S = 30
+
+
+@dataclass(frozen=True)
+class Job:
+    """One recording to extract: its slot in the results, its path, the shard it replaces."""
+
+    slot: int
+    path: Path
+    replaces: str | None
+
+
+@dataclass(frozen=True)
+class Failure:
+    """A recording that failed on every attempt, with the last attempt's error."""
+
+    recording: Path
+    error: str
+
+
+@dataclass(frozen=True)
+class ClusterStatus:
+    """Progress across the cluster: recordings done and failed of the total, samples written."""
+
+    total: int
+    done: int = 0
+    failed: int = 0
+    samples: int = 0
+    workers: int = 0
+
+
+ClusterStatusFn = Callable[[ClusterStatus], None]
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """The results by slot of the recordings that completed, and the failures."""
+
+    results: dict[int, ExtractResult]
+    failures: list[Failure]
+
+
+class Executor(Protocol):
+    """Runs extraction jobs somewhere and returns what completed and what failed."""
+
+    def run(
+        self, jobs: Sequence[Job], dataset: Path, config: ExtractConfig,
+        msg_dirs: tuple[Path, ...], progress: ProgressFn | None,
+    ) -> RunOutcome: ...
+
+
+def require_distributed() -> Any:
+    """The ``distributed`` module, or MissingExtraError naming the extra to install."""
+    try:
+        import distributed
+    except ImportError as err:
+        raise MissingExtraError("dask", "dask") from err
+    return distributed
+
+
+def _extract_task(
+    path: Path, dataset: Path, config: ExtractConfig, *, msg_dirs: tuple[Path, ...],
+    replaces: str | None, topic: str | None,
+) -> ExtractResult:
+    """One Dask task: one recording into its own shard; progress goes out as worker events."""
+    from paad_data.dataset.extract import extract_recording
+
+    progress: ProgressFn | None = None
+    if topic is not None:
+        from distributed import get_worker
+
+        worker = get_worker()
+
+        def progress(status: Progress) -> None:
+            worker.log_event(topic, dataclasses.asdict(status))
+
+    return extract_recording(path, dataset, config, msg_dirs, progress=progress,
+                             replaces=replaces)
+
+
+def _error_text(err: BaseException, *, retries: int) -> str:
+    if type(err).__name__ == "KilledWorker":
+        return f"its worker died on each of {retries + 1} attempts ({err})"
+    return f"{type(err).__name__}: {err}"
+
+
+class DaskExecutor:
+    """Extraction on a Dask cluster: the scheduler at ``scheduler``, or a LocalCluster.
+
+    Without ``scheduler``, a LocalCluster of ``workers`` single-threaded worker processes
+    (default: one per core) starts on 127.0.0.1 for the run and stops after it. Every
+    worker must see ``dataset`` and the recordings at the same paths (a shared filesystem).
+    """
+
+    def __init__(
+        self, scheduler: str | None = None, *, workers: int | None = None,
+        retries: int = DEFAULT_RETRIES, on_status: ClusterStatusFn | None = None,
+    ) -> None:
+        if scheduler is not None and workers is not None:
+            raise UsageError(f"--workers {workers} with --scheduler {scheduler}: a running "
+                             "scheduler has its own workers; drop --workers")
+        if retries < 0:
+            raise UsageError(f"retries {retries}: must be 0 or more")
+        self.scheduler = scheduler
+        self.workers = workers
+        self.retries = retries
+        self.on_status = on_status
+        require_distributed()
+
+    def run(
+        self, jobs: Sequence[Job], dataset: Path, config: ExtractConfig,
+        msg_dirs: tuple[Path, ...], progress: ProgressFn | None,
+    ) -> RunOutcome:
+        """Submit one task per job, gather as they complete; failures do not stop the rest."""
+        if not jobs:
+            return RunOutcome({}, [])
+        import dask
+
+        distributed = require_distributed()
+        # The scheduler counts a worker's death against a task like an exception: after
+        # ``retries`` deaths more, the task is reported (KilledWorker) instead of rerun.
+        with dask.config.set({"distributed.scheduler.allowed-failures": self.retries}):
+            cluster = self._local_cluster(distributed, len(jobs))
+        try:
+            client = self._client(distributed, cluster)
+            try:
+                return self._gather(client, distributed, jobs, dataset, config,
+                                    msg_dirs=msg_dirs, progress=progress)
+            finally:
+                client.close()
+        finally:
+            if cluster is not None:
+                cluster.close()
+
+    def _local_cluster(self, distributed: Any, n_jobs: int) -> Any:
+        if self.scheduler is not None:
+            return None
+        n = min(self.workers or os.cpu_count() or 1, n_jobs)
+        log.info("starting a LocalCluster of %d worker process(es) on 127.0.0.1", n)
+        return distributed.LocalCluster(
+            n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+            dashboard_address=None, silence_logs=logging.WARNING,
+        )
+
+    def _client(self, distributed: Any, cluster: Any) -> Any:
+        address = cluster if cluster is not None else self.scheduler
+        try:
+            return distributed.Client(address, timeout=CONNECT_TIMEOUT_S)
+        except (OSError, TimeoutError) as err:
+            raise UsageError(f"--scheduler {self.scheduler}: no Dask scheduler answered "
+                             f"({err}); start one with `dask scheduler` or fix the address"
+                             ) from err
+
+    def _gather(
+        self, client: Any, distributed: Any, jobs: Sequence[Job], dataset: Path,
+        config: ExtractConfig, *, msg_dirs: tuple[Path, ...], progress: ProgressFn | None,
+    ) -> RunOutcome:
+        topic = None
+        if progress is not None:
+            topic = f"paad-extract-{uuid.uuid4().hex}"
+            client.subscribe_topic(topic, _relay(progress))
+        dataset = dataset.resolve()
+        futures = {}
+        for job in jobs:
+            future = client.submit(
+                _extract_task, job.path.resolve(), dataset, config, msg_dirs=msg_dirs,
+                replaces=job.replaces, topic=topic, retries=self.retries, pure=False,
+                key=f"paad-extract-{job.slot}-{uuid.uuid4().hex[:8]}",
+            )
+            futures[future.key] = (job, future)
+        results: dict[int, ExtractResult] = {}
+        failures: dict[int, Failure] = {}
+        status = ClusterStatus(total=len(jobs), workers=_n_workers(client))
+        self._show(status)
+        for future in distributed.as_completed([f for _, f in futures.values()]):
+            job = futures[future.key][0]
+            if future.status == "finished":
+                result = future.result()
+                results[job.slot] = result
+                status = dataclasses.replace(status, done=status.done + 1,
+                                             samples=status.samples + result.n_samples)
+            else:
+                err = _exception(future)
+                failures[job.slot] = Failure(job.path, _error_text(err, retries=self.retries))
+                log.error("%s: failed: %s", job.path, failures[job.slot].error)
+                status = dataclasses.replace(status, failed=status.failed + 1)
+            self._show(dataclasses.replace(status, workers=_n_workers(client)))
+        if topic is not None:
+            client.unsubscribe_topic(topic)
+        return RunOutcome(results, [failures[s] for s in sorted(failures)])
+
+    def _show(self, status: ClusterStatus) -> None:
+        if self.on_status is not None:
+            self.on_status(status)
+
+
+_PROGRESS_FIELDS = tuple(f.name for f in dataclasses.fields(Progress))
+
+
+def _relay(progress: ProgressFn) -> Callable[[tuple[float, dict[str, Any]]], None]:
+    """A topic handler: the worker's event (``(time, msg)``, msg with extra keys) as Progress."""
+
+    def handle(event: tuple[float, dict[str, Any]]) -> None:
+        msg = event[1]
+        try:
+            progress(Progress(**{k: msg[k] for k in _PROGRESS_FIELDS if k in msg}))
+        except Exception:  # a progress display must never fail the run
+            log.debug("progress event %r not shown", msg, exc_info=True)
+
+    return handle
+
+
+def _exception(future: Any) -> BaseException:
+    try:
+        err: BaseException = future.exception()
+    except BaseException as cancelled:  # a cancelled future raises instead
+        return cancelled
+    return err
+
+
+def _n_workers(client: Any) -> int:
+    try:
+        return len(client.nthreads())
+    except Exception:  # a status line must never fail the run
+        return 0
