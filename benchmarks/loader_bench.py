@@ -1,0 +1,211 @@
+"""Training reads: the chunked shard loader against a loader in the reference's style.
+
+Writes a synthetic dataset (zarr shards as the extractor writes them, blosc-lz4, chunks of
+32; images are smooth colour fields with sensor noise, which compress about as little as
+camera frames do) plus, for the reference-style loader, a CSV of text lists and one PNG per
+sample. Then it times delivering normalised batches of 16 to the main process:
+
+- chunked: ``ChunkStream`` over a paad-balanced train split (shuffled chunk order, shuffle
+  buffer, flip rows mirrored), N DataLoader workers, ``prepare`` in the main process;
+- reference: a map-style Dataset that parses the CSV row's text lists, reads the PNG, draws
+  the path and normalises per item, with a shuffling DataLoader.
+
+Usage: python benchmarks/loader_bench.py [--samples 2400] [--workers 2] [--epochs 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import torch
+import zarr
+from torch.utils.data import DataLoader, Dataset
+from zarr.codecs import BloscCodec
+
+from paad_data import names
+from paad_data.dataset.layout import index_path, shard_path
+from paad_data.model.augment import Jitter, prepare
+from paad_data.model.data import ChunkStream, fields_for, make_loader, read_split
+from paad_data.render import render_path_image
+
+
+def synth_samples(rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
+    small = rng.integers(0, 255, (n, 8, 10, 3), dtype=np.uint8)
+    image = np.stack([cv2.resize(s, (names.IMAGE_W, names.IMAGE_H)) for s in small])
+    noise = rng.integers(-8, 9, (16, *image.shape[1:]), dtype=np.int16)  # a bank of noise
+    image = np.clip(image + noise[rng.integers(0, 16, n)], 0, 255).astype(np.uint8)
+    x = np.arange(1, 10, dtype=np.float32) * 0.2
+    curve = rng.normal(0, 0.2, n).astype(np.float32)
+    path_xy = np.stack([np.broadcast_to(x, (n, 9)), curve[:, None] * x**2], -1)
+    anomalous = rng.random(n) < 0.1
+    label = (anomalous[:, None] & (np.arange(10) >= 4)).astype(np.uint8)
+    return {
+        names.ARR_IMAGE: image,
+        names.ARR_PATH_IMAGE: np.stack([render_path_image(p) for p in path_xy]),
+        names.ARR_PATH_XY: path_xy.astype(np.float32),
+        names.ARR_LIDAR: rng.uniform(0.1, 5.0, (n, names.N_LIDAR_BEAMS)).astype(np.float32),
+        names.ARR_LABEL: label,
+        names.ARR_STAMP: np.arange(n, dtype=np.int64) * 333_333_333,
+        "anomalous": anomalous,
+    }
+
+
+def blosc_lz4(itemsize: int) -> BloscCodec:
+    """The extractor's default codec: blosc-lz4, byte shuffle for multi-byte types only."""
+    shuffle = "shuffle" if itemsize > 1 else "noshuffle"
+    return BloscCodec(cname="lz4", clevel=5, shuffle=shuffle, typesize=itemsize)
+
+
+def write_dataset(root: Path, n: int, shards: int, rng: np.random.Generator) -> Path:
+    """Shards, index and a train split (every row, plus each anomaly mirrored)."""
+    rows = []
+    per = n // shards
+    for s in range(shards):
+        data = synth_samples(rng, per)
+        group = zarr.open_group(str(shard_path(root, f"s{s}")), mode="w", zarr_format=3)
+        for key in names.SHARD_ARRAYS:
+            value = data[key]
+            group.create_array(key, shape=value.shape, dtype=value.dtype,
+                               chunks=(32, *value.shape[1:]),
+                               compressors=blosc_lz4(value.dtype.itemsize))[:] = value
+        rows += [(f"s{s}", i, bool(data["anomalous"][i])) for i in range(per)]
+    index = {
+        names.COL_SHARD: [r[0] for r in rows], names.COL_ROW: [r[1] for r in rows],
+        names.COL_STAMP: [0] * len(rows), names.COL_RECORDING: [r[0] for r in rows],
+        names.COL_DAY: ["2020-09-01"] * len(rows), names.COL_ANOMALOUS: [r[2] for r in rows],
+        names.COL_FIRST_FAILURE: [4 if r[2] else -1 for r in rows],
+        names.COL_RECORDING_START: [0] * len(rows),
+    }
+    pq.write_table(pa.table(index), index_path(root))
+    train = pa.table(index)
+    mirrored = train.filter(pa.array(index[names.COL_ANOMALOUS]))
+    train = pa.concat_tables([train, mirrored])
+    flip = [False] * (train.num_rows - mirrored.num_rows) + [True] * mirrored.num_rows
+    train = train.append_column(names.COL_FLIP, pa.array(flip))
+    train = train.append_column(names.COL_WEIGHT,
+                                pa.array(np.ones(train.num_rows, np.float32)))
+    split = root / names.SPLITS_DIR / names.DEFAULT_SPLIT_NAME
+    split.mkdir(parents=True)
+    pq.write_table(train, split / "train.parquet")
+    return split / "train.parquet"
+
+
+def write_reference_style(folder: Path, dataset: Path, n: int) -> Path:
+    """A CSV of text lists (image file, path points, LiDAR ranges, labels) and PNGs."""
+    folder.mkdir(parents=True)
+    group = zarr.open_group(str(shard_path(dataset, "s0")), mode="r")
+    n = min(n, group[names.ARR_IMAGE].shape[0])
+    images = np.asarray(group[names.ARR_IMAGE][:n])
+    xy = np.asarray(group[names.ARR_PATH_XY][:n])
+    lidar = np.asarray(group[names.ARR_LIDAR][:n])
+    label = np.asarray(group[names.ARR_LABEL][:n])
+    table = folder / "labels.csv"
+    with table.open("w", newline="") as f:
+        writer = csv.writer(f)
+        for i in range(n):
+            name = f"{i:06d}.png"
+            cv2.imwrite(str(folder / name), images[i][:, :, ::-1])
+            writer.writerow([name, str(xy[i, :, 0].tolist()), str(xy[i, :, 1].tolist()),
+                             str(lidar[i].tolist()), str(label[i].tolist())])
+    return table
+
+
+class ReferenceStyle(Dataset[dict[str, torch.Tensor]]):
+    """Per item: parse text lists, read the PNG, draw the path, normalise (CPU, numpy)."""
+
+    mean = np.array([0.485, 0.456, 0.406], np.float32)
+    std = np.array([0.229, 0.224, 0.225], np.float32)
+
+    def __init__(self, table: Path) -> None:
+        self.folder = table.parent
+        with table.open() as f:
+            self.rows = list(csv.reader(f))
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        name, xs, ys, lidar_text, label_text = self.rows[i]
+        image = cv2.imread(str(self.folder / name))[:, :, ::-1].astype(np.float32) / 255.0
+        image = ((image - self.mean) / self.std).transpose(2, 0, 1)
+        x = np.array([float(v) for v in xs.strip("[]").split(",")], np.float32)
+        y = np.array([float(v) for v in ys.strip("[]").split(",")], np.float32)
+        u = 160 - 460 * y / np.abs(x)
+        v = 120 + 460 * 0.23 / np.abs(x)
+        canvas = np.zeros((240, 320), np.uint8)
+        pts = np.stack([u, v], 1).round().astype(np.int32).reshape(-1, 1, 2)
+        cv2.polylines(canvas, [pts], False, 255, 6)
+        path = canvas[112:].astype(np.float32)[None] / 255.0
+        lidar = np.array([float(v) for v in lidar_text.strip("[]").split(",")], np.float32)
+        lidar = np.clip(lidar, 0, 1.85) / 1.85
+        label = np.array([float(v) for v in label_text.strip("[]").split(",")], np.float32)
+        return {"image": torch.from_numpy(np.ascontiguousarray(image)),
+                "path": torch.from_numpy(path), "lidar": torch.from_numpy(lidar),
+                "label": torch.from_numpy(label)}
+
+
+def time_chunked(dataset: Path, split: Path, workers: int, epochs: int, jitter: bool
+                 ) -> list[float]:
+    rows = read_split(dataset, split)
+    stream = ChunkStream(dataset, rows, fields_for(("camera", "lidar"), "camera"),
+                         batch_size=16, shuffle=True, seed=0)
+    loader = make_loader(stream, workers=workers)
+    gen = torch.Generator().manual_seed(0)
+    rates = []
+    for _ in range(epochs):
+        started, seen = time.perf_counter(), 0
+        for batch in loader:
+            inputs = prepare(batch, torch.device("cpu"), Jitter() if jitter else None, gen)
+            seen += inputs.image.shape[0]
+        rates.append(seen / (time.perf_counter() - started))
+    del loader
+    return rates
+
+
+def time_reference(table: Path, workers: int) -> float:
+    loader = DataLoader(ReferenceStyle(table), batch_size=16, shuffle=True, num_workers=workers)
+    started, seen = time.perf_counter(), 0
+    for batch in loader:
+        seen += batch["image"].shape[0]
+    return seen / (time.perf_counter() - started)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=2400)
+    parser.add_argument("--reference-samples", type=int, default=800)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--epochs", type=int, default=2)
+    parser.add_argument("--keep", type=Path, help="write the data here and keep it")
+    args = parser.parse_args()
+    root = args.keep or Path(tempfile.mkdtemp(prefix="paad-loader-bench-"))
+    try:
+        dataset = root / "dataset"
+        t0 = time.perf_counter()
+        split = write_dataset(dataset, args.samples, 4, np.random.default_rng(0))
+        table = write_reference_style(root / "reference", dataset, args.reference_samples)
+        print(f"wrote {args.samples} samples in {time.perf_counter() - t0:.1f} s")
+        ref = time_reference(table, args.workers)
+        print(f"reference-style loader, {args.workers} workers: {ref:,.0f} samples/s")
+        for jitter in (False, True):
+            rates = time_chunked(dataset, split, args.workers, args.epochs, jitter)
+            text = ", ".join(f"{r:,.0f}" for r in rates)
+            what = "with colour jitter" if jitter else "normalised"
+            print(f"chunked loader, {args.workers} workers, {what}: {text} samples/s "
+                  f"per epoch ({rates[-1] / ref:.1f}x the reference style)")
+    finally:
+        if args.keep is None:
+            shutil.rmtree(root, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,67 @@
+"""``paad-data evaluate``: F1 at 0.5 and PR-AUC of a checkpoint on a split, per day."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import typer
+from paad_data.cli._common import console
+from rich.table import Table
+
+
+def evaluate(  # noqa: PLR0917 (typer maps each parameter to an option)
+    checkpoint: Path = typer.Argument(..., help="A checkpoint: RUN_DIR/best.pt or last.pt."),
+    split: Path = typer.Option(
+        ..., "--split", help="Split file to score, e.g. DATASET/splits/default/test.parquet."
+    ),
+    dataset: Path | None = typer.Option(
+        None, "--dataset", help="Dataset folder (default: the one the run trained on)."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout."),
+    device: str = typer.Option("auto", "--device", help="auto, cpu or cuda."),
+    output: Path | None = typer.Option(
+        None, "-o", "--output", help="Report folder (default RUN_DIR/eval-<split name>)."
+    ),
+) -> None:
+    """Score SPLIT over every (datapoint, step); write predictions, PR curve, score density."""
+    from paad_data.model.evaluate import evaluate as run_evaluate
+
+    result = run_evaluate(checkpoint, split, dataset=dataset, out_dir=output, device=device)
+    if as_json:
+        typer.echo(json.dumps(_finite(result.to_dict()), indent=2))
+        return
+    table = Table(title=f"{checkpoint} on {split}")
+    for column in ("day", "datapoints", "anomalous", "failure steps", "F1 at 0.5", "PR-AUC"):
+        table.add_column(column, justify="left" if column == "day" else "right")
+    for i, s in enumerate(result.scores):
+        last = i == len(result.scores) - 1
+        table.add_row(
+            f"[bold]{s.name}[/]" if last else s.name, str(s.datapoints), str(s.anomalous),
+            str(s.positive_steps), _num(s.f1), _num(s.pr_auc),
+            end_section=i == len(result.scores) - 2,
+        )
+    console.print(table)
+    console.print(f"wrote {result.predictions}, {result.report}, {result.pr_curve.name}, "
+                  f"{result.density.name}", highlight=False, soft_wrap=True)
+
+
+def _num(value: float) -> str:
+    return f"{value:.4f}" if math.isfinite(value) else "n/a"
+
+
+def _finite(data: Any) -> Any:
+    """NaN (a day without failures has no PR-AUC) becomes null, so the JSON is valid."""
+    if isinstance(data, dict):
+        return {k: _finite(v) for k, v in data.items()}
+    if isinstance(data, list):
+        return [_finite(v) for v in data]
+    if isinstance(data, float) and not math.isfinite(data):
+        return None
+    return data
+
+
+def register(app: typer.Typer) -> None:
+    app.command("evaluate")(evaluate)

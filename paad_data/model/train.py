@@ -1,0 +1,308 @@
+"""Training PAAD: epochs over the training split, scored after each on the test split (or
+val, where the split has one), with metrics.csv, best.pt, last.pt, config.json and the
+learning curve written to the run folder as it goes; ``resume`` continues a run."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import logging
+import math
+import os
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+
+from paad_data import names
+from paad_data.errors import TrainingError
+from paad_data.model.augment import Jitter, prepare
+from paad_data.model.checkpoint import read_checkpoint, save_checkpoint
+from paad_data.model.data import (
+    KEY_WEIGHT,
+    ChunkStream,
+    SplitRows,
+    fields_for,
+    make_loader,
+    read_split,
+)
+from paad_data.model.device import default_workers, place
+from paad_data.model.evaluate import predict_rows
+from paad_data.model.loss import paad_loss
+from paad_data.model.metrics import average_precision, f1_at
+from paad_data.model.network import PAAD
+from paad_data.model.resnet import ResNet18, load_backbone_weights
+from paad_data.model.train_config import TrainConfig
+from paad_data.viz.figures import learning_curve
+
+log = logging.getLogger(__name__)
+CONFIG_FILE = "config.json"
+METRICS_FILE = "metrics.csv"
+BEST_FILE = "best.pt"
+LAST_FILE = "last.pt"
+CURVE_FILE = "learning_curve.png"
+
+
+@dataclass(frozen=True)
+class EpochRecord:
+    """One line of metrics.csv (epochs count from 1)."""
+
+    epoch: int
+    loss: float
+    bce: float
+    recon: float
+    kl: float
+    eval_split: str
+    pr_auc: float
+    f1: float
+    train_s: float
+    samples_per_s: float
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    run_dir: Path
+    config: TrainConfig
+    history: list[EpochRecord]
+    best_epoch: int
+    best_pr_auc: float
+    best_f1: float
+    best: Path
+    last: Path
+    metrics: Path
+    curve: Path
+
+
+class Progress(Protocol):
+    """What the CLI shows: a bar per phase of each epoch, and each epoch's scores."""
+
+    def start(self, phase: str, epoch: int, total: int) -> None: ...
+    def advance(self, n: int) -> None: ...
+    def epoch_done(self, record: EpochRecord) -> None: ...
+
+
+class _Quiet:
+    def start(self, phase: str, epoch: int, total: int) -> None:
+        pass
+
+    def advance(self, n: int) -> None:
+        pass
+
+    def epoch_done(self, record: EpochRecord) -> None:
+        pass
+
+
+def default_run_dir(root: Path = Path("runs")) -> Path:
+    return root / datetime.now().strftime("%Y%m%d-%H%M%S")
+
+
+def resume_config(run_dir: Path, epochs: int | None = None) -> TrainConfig:
+    """The config of the run in ``run_dir`` (from last.pt), with ``epochs`` raised if given."""
+    config = _config_from(read_checkpoint(run_dir / LAST_FILE))
+    return dataclasses.replace(config, epochs=epochs) if epochs is not None else config
+
+
+def _config_from(state: dict[str, Any]) -> TrainConfig:
+    return TrainConfig.from_dict(state["config"])
+
+
+def train(config: TrainConfig, run_dir: Path, progress: Progress | None = None,
+          *, resume: bool = False) -> TrainResult:
+    """Train (or, with ``resume``, continue) the run in ``run_dir``; see the module doc."""
+    device = place(config.device, config.model.backbone).device
+    train_rows, eval_name, eval_rows = _read_rows(config)
+    model, optimizer = _build(config, device)
+    run = _Run(config, run_dir, progress or _Quiet(), device, model, optimizer, eval_name,
+               eval_rows)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if resume:
+        state = read_checkpoint(run_dir / LAST_FILE)
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        run.history = [EpochRecord(**r) for r in state["history"]]
+        run.best = (float(state["best"][0]), int(state["best"][1]), float(state["best"][2]))
+    else:
+        _write_text(run_dir / CONFIG_FILE, json.dumps(config.to_dict(), indent=2))
+
+    fields = fields_for(config.model.modalities, config.model.path_view)
+    workers = config.workers if config.workers is not None else default_workers(device)
+    jitter = Jitter() if config.jitter and "camera" in config.model.modalities else None
+    # On a CPU the workers normalise (and jitter), beside the training process; on a GPU
+    # uint8 batches travel (4x fewer bytes) and the GPU normalises them.
+    in_workers = device.type == "cpu" and workers > 0
+    stream = ChunkStream(config.dataset, train_rows, fields, batch_size=config.batch_size,
+                         shuffle=True, seed=config.seed, start_epoch=len(run.history),
+                         buffer_samples=config.buffer_samples, normalise=in_workers,
+                         jitter=jitter if in_workers else None)
+    run.eval_stream = ChunkStream(config.dataset, eval_rows, fields, batch_size=64,
+                                  shuffle=False)
+    run.jitter = None if in_workers else jitter
+    threads = torch.get_num_threads()
+    if device.type == "cpu":
+        # The workers have cores of their own: more threads here than cores left makes
+        # torch's thread pool spin against them (10x slower steps were measured).
+        torch.set_num_threads(max(1, (os.cpu_count() or 1) - workers))
+    log.info("training on %s (%s backbone, %d workers, %d threads): %d train rows, %d %s rows",
+             device, config.model.backbone, workers, torch.get_num_threads(), len(train_rows),
+             len(eval_rows), eval_name)
+    loader = make_loader(stream, workers=workers, pin_memory=device.type == "cuda")
+    try:
+        for epoch in range(len(run.history) + 1, config.epochs + 1):
+            run.epoch(epoch, loader, len(train_rows))
+    finally:
+        torch.set_num_threads(threads)
+        del loader  # shuts the workers down
+    if not run.history:
+        raise TrainingError(f"{run_dir}: no epoch to run (--epochs {config.epochs})")
+    best_score, best_epoch, best_f1 = run.best
+    return TrainResult(run_dir, config, run.history, best_epoch, best_score, best_f1,
+                       run_dir / BEST_FILE, run_dir / LAST_FILE, run_dir / METRICS_FILE,
+                       run_dir / CURVE_FILE)
+
+
+@dataclass
+class _Run:
+    """The state of a training run between epochs."""
+
+    config: TrainConfig
+    run_dir: Path
+    shown: Progress
+    device: torch.device
+    model: PAAD
+    optimizer: torch.optim.Adam
+    eval_name: str
+    eval_rows: SplitRows
+    eval_stream: ChunkStream | None = None
+    jitter: Jitter | None = None
+    history: list[EpochRecord] = field(default_factory=list)
+    best: tuple[float, int, float] = (-math.inf, 0, math.nan)  # (PR-AUC, epoch, F1)
+
+    def epoch(self, epoch: int, loader: Iterable[dict[str, torch.Tensor]], n_train: int
+              ) -> None:
+        """Train one epoch, score the eval split, write checkpoints, metrics and the curve."""
+        assert self.eval_stream is not None
+        config, run_dir = self.config, self.run_dir
+        self.shown.start("train", epoch, n_train)
+        loss, bce, recon, kl, train_s, seen = _train_epoch(
+            self.model, self.optimizer, loader, config, device=self.device, epoch=epoch,
+            shown=self.shown, jitter=self.jitter)
+        self.shown.start(self.eval_name, epoch, len(self.eval_rows))
+        probs = predict_rows(self.model, self.eval_stream, self.device,
+                             amp=self.device.type == "cuda")
+        self.shown.advance(len(self.eval_rows))
+        labels = self.eval_rows.label
+        pr_auc, f1 = average_precision(labels, probs), f1_at(labels, probs)
+        record = EpochRecord(epoch, loss, bce, recon, kl, self.eval_name, pr_auc, f1, train_s,
+                             seen / train_s if train_s > 0 else math.nan)
+        self.history.append(record)
+        metrics = dataclasses.asdict(record)
+        score = pr_auc if math.isfinite(pr_auc) else -1.0
+        if score > self.best[0]:
+            self.best = (score, epoch, f1)
+            save_checkpoint(run_dir / BEST_FILE, self.model, config, epoch=epoch,
+                            metrics=metrics)
+        save_checkpoint(run_dir / LAST_FILE, self.model, config, epoch=epoch, metrics=metrics,
+                        extra={"optimizer": self.optimizer.state_dict(),
+                               "history": [dataclasses.asdict(r) for r in self.history],
+                               "best": list(self.best)})
+        _write_metrics(run_dir / METRICS_FILE, self.history)
+        _plot(run_dir / CURVE_FILE, self.history)
+        self.shown.epoch_done(record)
+        log.debug("epoch %d: loss %.4f, %s PR-AUC %.4f, F1 %.4f", epoch, loss, self.eval_name,
+                  pr_auc, f1)
+
+
+def _read_rows(config: TrainConfig) -> tuple[SplitRows, str, SplitRows]:
+    """The training rows (labels shuffled for the control run) and the rows scored after
+    each epoch: val where the split has it, else test."""
+    split = config.split
+    train_rows = read_split(config.dataset, split / f"{names.SPLIT_TRAIN}.parquet")
+    eval_name = names.SPLIT_VAL if (split / f"{names.SPLIT_VAL}.parquet").is_file() \
+        else names.SPLIT_TEST
+    eval_rows = read_split(config.dataset, split / f"{eval_name}.parquet")
+    if config.shuffle_labels:
+        perm = np.random.default_rng([config.seed, 7]).permutation(len(train_rows))
+        train_rows = train_rows.with_labels(train_rows.label[perm])
+    return train_rows, eval_name, eval_rows
+
+
+def _build(config: TrainConfig, device: torch.device) -> tuple[PAAD, torch.optim.Adam]:
+    """The seeded model (with backbone weights loaded) on ``device``, and its optimiser."""
+    torch.manual_seed(config.seed)
+    model = PAAD(config.model)
+    if config.backbone_weights is not None:
+        if model.image_cnn is None or not isinstance(model.image_cnn.backbone, ResNet18):
+            raise TrainingError(f"--backbone-weights {config.backbone_weights}: only the "
+                                "resnet18 backbone with the camera modality takes weights")
+        load_backbone_weights(model.image_cnn.backbone, config.backbone_weights)
+    model.to(device)
+    if device.type == "cuda":
+        model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+    params = [p for p in model.parameters() if p.requires_grad]
+    return model, torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay)
+
+
+def _train_epoch(
+    model: PAAD, optimizer: torch.optim.Adam, loader: Iterable[dict[str, torch.Tensor]],
+    config: TrainConfig, *, device: torch.device, epoch: int, shown: Progress,
+    jitter: Jitter | None,
+) -> tuple[float, float, float, float, float, int]:
+    """One pass over the loader: mean loss, BCE, reconstruction, KL, seconds, samples."""
+    seed = config.seed * 100_003 + epoch  # dropout, sampling and jitter: fixed per epoch
+    torch.manual_seed(seed)
+    gen = torch.Generator(device=device)
+    gen.manual_seed(seed)
+    cuda = device.type == "cuda"
+    model.train()
+    sums = torch.zeros(4, device=device)
+    seen = 0
+    started = time.perf_counter()
+    for batch in loader:
+        inputs = prepare(batch, device, jitter, gen)
+        labels = batch[names.ARR_LABEL].to(device, non_blocking=True)
+        weight = batch[KEY_WEIGHT].to(device, non_blocking=True)
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=cuda):
+            out = model(inputs)
+        parts = paad_loss(out, labels, weight, inputs.lidar, config.alpha)
+        optimizer.zero_grad(set_to_none=True)
+        parts.total.backward()  # type: ignore[no-untyped-call]
+        optimizer.step()
+        n = len(labels)
+        sums += torch.stack([p.detach() for p in parts]) * n
+        seen += n
+        shown.advance(n)
+    seconds = time.perf_counter() - started
+    loss, bce, recon, kl = (sums / max(seen, 1)).tolist()
+    if not math.isfinite(loss):
+        raise TrainingError(f"epoch {epoch}: the loss is {loss}; lower --lr or --alpha")
+    return loss, bce, recon, kl, seconds, seen
+
+
+def _write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f"{names.TMP_PREFIX}{path.name}")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(path)
+
+
+def _write_metrics(path: Path, history: list[EpochRecord]) -> None:
+    tmp = path.with_name(f"{names.TMP_PREFIX}{path.name}")
+    with tmp.open("w", newline="", encoding="utf-8") as f:
+        writer = csv.DictWriter(f, fieldnames=[x.name for x in dataclasses.fields(EpochRecord)])
+        writer.writeheader()
+        writer.writerows(dataclasses.asdict(r) for r in history)
+    tmp.replace(path)
+
+
+def _plot(path: Path, history: list[EpochRecord]) -> None:
+    split = history[-1].eval_split
+    learning_curve([r.epoch for r in history], {
+        "train BCE": [r.bce for r in history],
+        f"{split} PR-AUC": [r.pr_auc for r in history],
+        f"{split} F1 at 0.5": [r.f1 for r in history],
+    }, path)

@@ -1,0 +1,300 @@
+"""``paad-data card``: DATASET/README.md, a dataset card.
+
+It lists the source recordings (hashes, days, topics), the extraction config, the
+datapoints and anomalies per day and the split folders, and shows a timeline of each
+recording's autonomous and manual periods and disengagements, and a preview grid. The
+drive mode is not stored in the shards: it is re-read from each recording still at its
+recorded path (same size); otherwise the timeline shows what the shard knows (the
+datapoints kept, and the disengagements their labels imply), and says so.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from paad_data import names
+from paad_data.align.labels import disengagements
+from paad_data.align.stamps import StampTracker
+from paad_data.config import ExtractConfig, config_to_toml
+from paad_data.dataset import layout
+from paad_data.dataset.decode import field_value
+from paad_data.errors import PaadError
+from paad_data.recording import header_stamp_ns, open_recording
+from paad_data.viz import preview, timeline
+
+log = logging.getLogger(__name__)
+_NS = 1_000_000_000
+SOURCE_RECORDING = "recording"
+SOURCE_SHARD = "shard"
+
+
+@dataclass(frozen=True)
+class ShardFacts:
+    """What the card needs of one shard: its attributes, stamps and labels."""
+
+    shard: str
+    attrs: dict[str, Any]
+    stamps_ns: npt.NDArray[np.int64]
+    labels: npt.NDArray[np.uint8]
+
+    @property
+    def anomalous(self) -> npt.NDArray[np.bool_]:
+        return np.asarray(self.labels.astype(bool).any(axis=1))
+
+    @property
+    def config(self) -> dict[str, Any]:
+        return dict(self.attrs.get(names.ATTR_CONFIG) or {})
+
+    @property
+    def period_ns(self) -> int:
+        rate = float((self.config.get("sampling") or {}).get("rate_hz", 3.0))
+        return round(_NS / rate)
+
+    @property
+    def imported(self) -> bool:
+        return bool((self.attrs.get(names.ATTR_SOURCE) or {}).get("format"))
+
+
+@dataclass(frozen=True)
+class CardResult:
+    readme: Path
+    timeline: Path
+    preview: Path | None
+    timeline_sources: dict[str, str] = field(default_factory=dict)  # shard -> where from
+
+
+def read_shards(dataset: Path) -> list[ShardFacts]:
+    """Every shard the index names, in name order."""
+    index = layout.read_index(dataset)
+    out = []
+    for shard in sorted(set(index[names.COL_SHARD].to_pylist())):
+        group = layout.open_shard(dataset, shard)
+        out.append(ShardFacts(shard, group.attrs.asdict(),
+                              np.asarray(group[names.ARR_STAMP][:], dtype=np.int64),
+                              np.asarray(group[names.ARR_LABEL][:], dtype=np.uint8)))
+    return out
+
+
+def _size(path: Path) -> int:
+    if path.is_file():
+        return path.stat().st_size
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+
+
+def recording_timeline(facts: ShardFacts) -> timeline.TimelineRow | None:
+    """The drive-mode timeline re-read from the recording, or None when it is not at its
+    recorded path any more (or changed size, or cannot be read)."""
+    rec = facts.attrs.get(names.ATTR_RECORDING) or {}
+    path = Path(str(rec.get("path", "")))
+    if facts.imported or not path.exists() or _size(path) != rec.get("size"):
+        return None
+    try:
+        config = ExtractConfig.from_dict(facts.config, source=f"shard {facts.shard}")
+        mode = config.topics.mode
+        topic = str(facts.attrs[names.ATTR_TOPICS]["mode"]["topic"])
+        tracker = StampTracker(mode.stamp)
+        times, auto = [], []
+        with open_recording(path) as reader:
+            start_ns, end_ns = reader.info.start_ns, reader.info.end_ns
+            for message in reader.messages([topic]):
+                t = tracker.time_ns(header_stamp_ns(message.msg), message.log_time_ns)
+                if t is None:
+                    continue
+                times.append(t)
+                auto.append(int(field_value(message.msg, mode.field, topic))
+                            == mode.autonomous_value)
+    except (PaadError, KeyError, TypeError) as err:
+        log.warning("%s: drive mode not re-read from %s (%s)", facts.shard, path, err)
+        return None
+    order = np.argsort(np.asarray(times, dtype=np.int64), kind="stable")
+    t_ns = np.asarray(times, dtype=np.int64)[order]
+    a = np.asarray(auto, dtype=bool)[order]
+    marks = [(int(t), "disengagement") for t in disengagements(t_ns, a)]
+    return timeline.TimelineRow(
+        str(rec.get("name", facts.shard)), start_ns, end_ns, timeline.mode_spans(t_ns, a, end_ns),
+        marks, facts.stamps_ns, facts.anomalous, note="drive mode re-read from the recording",
+    )
+
+
+def shard_timeline(facts: ShardFacts) -> timeline.TimelineRow:
+    """What the shard alone tells: the runs of datapoints kept and the disengagements
+    their labels imply (estimated to within one tick)."""
+    rec = facts.attrs.get(names.ATTR_RECORDING) or {}
+    period = facts.period_ns
+    start = int(facts.attrs.get(names.ATTR_START_NS, facts.stamps_ns[0]))
+    end = int(facts.stamps_ns[-1]) + period * max(facts.labels.shape[1], 1)
+    marks = [(t, "disengagement") for t in
+             timeline.estimated_disengagements(facts.stamps_ns, facts.labels, period)]
+    note = ("imported: no drive mode, placeholder times" if facts.imported
+            else "from the shard alone (mode not re-read)")
+    return timeline.TimelineRow(
+        str(rec.get("name", facts.shard)), start, end,
+        timeline.sampled_spans(facts.stamps_ns, period), marks, facts.stamps_ns,
+        facts.anomalous, note=note,
+    )
+
+
+def _table(header: list[str], rows: list[list[str]]) -> list[str]:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    out.extend("| " + " | ".join(r) + " |" for r in rows)
+    return [*out, ""]
+
+
+def _counts(d: dict[str, Any]) -> str:
+    return ", ".join(f"{k} {v}" for k, v in sorted(d.items())) or "none"
+
+
+def _pct(a: int, n: int) -> str:
+    return f"{100.0 * a / n:.1f} %" if n else "-"
+
+
+def per_day_rows(shards: list[ShardFacts]) -> list[list[str]]:
+    """``day, recordings, datapoints, anomalous, share`` rows plus a total row."""
+    days: dict[str, list[int]] = {}
+    for f in shards:
+        d = days.setdefault(str(f.attrs.get(names.ATTR_DAY)), [0, 0, 0])
+        d[0] += 1
+        d[1] += len(f.stamps_ns)
+        d[2] += int(f.anomalous.sum())
+    rows = [[day, str(r), str(n), str(a), _pct(a, n)] for day, (r, n, a) in sorted(days.items())]
+    r, n, a = (sum(v[i] for v in days.values()) for i in range(3))
+    return [*rows, ["**all**", str(r), str(n), str(a), _pct(a, n)]]
+
+
+def _splits_section(dataset: Path) -> list[str]:
+    root = dataset / names.SPLITS_DIR
+    found = sorted(root.glob(f"**/{names.SPLIT_SUMMARY_FILE}")) if root.is_dir() else []
+    rows = []
+    for summary_path in found:
+        if any(p.startswith(names.TMP_PREFIX) for p in summary_path.relative_to(root).parts):
+            continue
+        try:
+            summary = json.loads(summary_path.read_text(encoding="utf-8"))
+        except ValueError:
+            continue
+        folder = summary_path.parent.relative_to(root).as_posix()
+        for split, info in (summary.get("splits") or {}).items():
+            before, after = info.get("before", {}), info.get("after", {})
+            rows.append([folder, split, ", ".join(info.get("days", [])),
+                         str(before.get("datapoints", "")), str(before.get("anomalous", "")),
+                         str(after.get("datapoints", "")), str(after.get("mirrored", ""))])
+    if not rows:
+        return ["No split folder yet: see `paad-data split`.", ""]
+    return _table(["folder", "split", "days", "datapoints", "anomalous", "used", "mirrored"],
+                  rows)
+
+
+def _topics_section(shards: list[ShardFacts]) -> list[str]:
+    roles = ("camera", "lidar", "plan", "mode")
+    rows = []
+    for f in shards:
+        topics = f.attrs.get(names.ATTR_TOPICS) or {}
+        rec = (f.attrs.get(names.ATTR_RECORDING) or {}).get("name", f.shard)
+        cells = [topics.get(r) or {} for r in roles]
+        rows.append([str(rec)] + [f"`{c.get('topic', '?')}` ({c.get('type', '?')})"
+                                  for c in cells])
+    return _table(["recording", *roles], rows)
+
+
+def _config_section(shards: list[ShardFacts]) -> list[str]:
+    groups: dict[str, list[ShardFacts]] = {}
+    for f in shards:
+        groups.setdefault(str(f.attrs.get(names.ATTR_CONFIG_HASH)), []).append(f)
+    out = []
+    for digest, members in groups.items():
+        who = ", ".join(str((m.attrs.get(names.ATTR_RECORDING) or {}).get("name")) for m in members)
+        out.append(f"Config `{digest[:12]}` (used for: {who}):")
+        out.append("")
+        try:
+            text = config_to_toml(ExtractConfig.from_dict(members[0].config))
+        except PaadError:
+            text = json.dumps(members[0].config, indent=2)
+        out.extend(["```toml", text.rstrip(), "```", ""])
+    return out
+
+
+def card_markdown(dataset: Path, shards: list[ShardFacts], sources: dict[str, str],
+                  *, has_preview: bool) -> str:
+    """The card's text (pure, given what was read)."""
+    meta = layout.read_dataset_meta(dataset)
+    n = sum(len(f.stamps_ns) for f in shards)
+    a = sum(int(f.anomalous.sum()) for f in shards)
+    days = sorted({str(f.attrs.get(names.ATTR_DAY)) for f in shards})
+    lines = [
+        f"# Dataset card: {dataset.resolve().name}", "",
+        f"Written by `paad-data card` (dataset format {meta.get('format_version', '?')}, "
+        f"written by paad-data {meta.get('paad_data_version', '?')}). See "
+        "docs/dataset-format.md for the layout.", "",
+        f"**{n} datapoints, {a} anomalous ({_pct(a, n)}), from {len(shards)} recording(s) "
+        f"over {len(days)} day(s).**", "",
+        "## Datapoints per day", "",
+        *_table(["day", "recordings", "datapoints", "anomalous", "anomalous share"],
+                per_day_rows(shards)),
+        "## Source recordings", "",
+    ]
+    rows = []
+    for f in shards:
+        rec = f.attrs.get(names.ATTR_RECORDING) or {}
+        rows.append([str(rec.get("name")), str(f.attrs.get(names.ATTR_DAY)),
+                     f"`{rec.get('sha256', '?')}`", str(len(f.stamps_ns)),
+                     str(int(f.anomalous.sum())), _counts(f.attrs.get(names.ATTR_DROPS) or {}),
+                     _counts(f.attrs.get(names.ATTR_SKIPS) or {}), f"`{f.shard}`"])
+    lines += _table(["recording", "day", "sha256", "datapoints", "anomalous", "dropped ticks",
+                     "skipped messages", "shard"], rows)
+    lines += ["Recorded paths:", ""]
+    lines += [f"- `{(f.attrs.get(names.ATTR_RECORDING) or {}).get('path')}`" for f in shards]
+    lines += ["", "## Topics", "", *_topics_section(shards), "## Extraction config", "",
+              *_config_section(shards), "## Splits", "", *_splits_section(dataset),
+              "## Timeline", "",
+              f"![autonomous and manual periods]({names.CARD_DIR}/{names.CARD_TIMELINE})", "",
+              "Green: autonomous; orange: manual; red marks: disengagements; ticks under each "
+              "bar: the datapoints kept (red: anomalous). Blue bars: runs of datapoints, where "
+              "the drive mode was not re-read.", ""]
+    for f in shards:
+        name = (f.attrs.get(names.ATTR_RECORDING) or {}).get("name")
+        how = ("drive mode re-read from the recording" if sources[f.shard] == SOURCE_RECORDING
+               else "from the shard alone (the recording is not at its recorded path, or this "
+                    "shard was imported): datapoints kept, disengagements estimated from labels")
+        lines.append(f"- {name}: {how}")
+    lines.append("")
+    if has_preview:
+        lines += ["## Preview", "",
+                  f"![datapoints]({names.CARD_DIR}/{names.CARD_PREVIEW})", "",
+                  "Camera image with the planned path (green to red by the label of each step, "
+                  "a red cross at the first failure step) and the LiDAR scan from above.", ""]
+    return "\n".join(lines)
+
+
+def write_card(dataset: Path, *, n_preview: int = 8, seed: int = 0,
+               reread: bool = True) -> CardResult:
+    """Write DATASET/README.md with DATASET/card/timeline.png and preview.png."""
+    dataset = Path(dataset)
+    shards = read_shards(dataset)
+    folder = dataset / names.CARD_DIR
+    folder.mkdir(exist_ok=True)
+    rows, sources = [], {}
+    for f in shards:
+        row = recording_timeline(f) if reread else None
+        sources[f.shard] = SOURCE_RECORDING if row is not None else SOURCE_SHARD
+        rows.append(row if row is not None else shard_timeline(f))
+    timeline_png = folder / names.CARD_TIMELINE
+    preview.write_png(timeline_png, timeline.render_timeline(
+        rows, title=f"{dataset.resolve().name}: drive mode and datapoints per recording"))
+    preview_png: Path | None = None
+    if n_preview > 0 and shards:
+        preview_png = folder / names.CARD_PREVIEW
+        preview.preview_dataset(dataset, preview_png, n=n_preview, which=preview.Which.MIXED,
+                                seed=seed, cols=2, scale=0.75)
+    text = card_markdown(dataset, shards, sources, has_preview=preview_png is not None)
+    readme = dataset / names.CARD_FILE
+    tmp = readme.with_name(f"{names.TMP_PREFIX}{readme.name}")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(readme)
+    return CardResult(readme, timeline_png, preview_png, sources)

@@ -1,0 +1,152 @@
+"""A small learnable PAAD dataset, written with zarr and pyarrow as the extractor and the
+splitter write theirs (common.md's format), so the trainer can be tested before they land.
+
+Anomalous samples have a plan bending strongly to one side and LiDAR returns close ahead;
+the first failure step grows with the obstacle's distance. Normal samples drive straight on
+with open LiDAR. A model that learns reaches a PR-AUC near 1; shuffled labels do not.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+import zarr
+from zarr.codecs import BloscCodec
+
+from paad_data import names
+from paad_data.dataset.layout import index_path, shard_path, split_dir
+from paad_data.render import render_path_image
+
+TICK_NS = 333_333_333
+DAYS = ("2020-09-01", "2020-09-02", "2020-09-03", "2020-09-04")
+
+
+@dataclass(frozen=True)
+class TinyDataset:
+    root: Path
+    splits: Path  # the default split folder (train: the first days, test: the last)
+
+
+def _samples(rng: np.random.Generator, n: int, rate: float) -> dict[str, np.ndarray]:
+    anomalous = rng.random(n) < rate
+    x = np.arange(1, names.N_PATH_POINTS + 1, dtype=np.float32) * 0.2
+    curve = rng.normal(0.0, 0.04, n).astype(np.float32)
+    side = np.where(rng.random(n) < 0.5, -1.0, 1.0).astype(np.float32)
+    curve = np.where(anomalous, side * rng.uniform(0.5, 0.9, n).astype(np.float32), curve)
+    path_xy = np.stack([np.broadcast_to(x, (n, x.size)), curve[:, None] * x**2], axis=-1)
+    path_xy[rng.random(n) < 0.2, -2:] = np.nan  # some plans end early
+    lidar = rng.uniform(1.2, 3.0, (n, names.N_LIDAR_BEAMS)).astype(np.float32)
+    near_m = rng.uniform(0.15, 0.6, n).astype(np.float32)
+    ahead = slice(names.N_LIDAR_BEAMS // 2 - 120, names.N_LIDAR_BEAMS // 2 + 120)
+    lidar[anomalous, ahead] = near_m[anomalous, None]
+    first = np.where(anomalous, np.clip((near_m - 0.15) / 0.05, 0, 9).astype(np.int8), -1)
+    steps = np.arange(names.HORIZON)
+    label = (anomalous[:, None] & (steps[None, :] >= first[:, None])).astype(np.uint8)
+    colour = rng.integers(40, 200, (n, 1, 1, 3))
+    rows = np.arange(names.IMAGE_H).reshape(1, -1, 1, 1) // 8
+    image = np.clip(colour + rows, 0, 255).astype(np.uint8)
+    image = np.broadcast_to(image, (n, names.IMAGE_H, names.IMAGE_W, 3)).copy()
+    image[:, :, : names.IMAGE_W // 4] //= 2  # a left-right asymmetry, so flips are visible
+    path_image = np.stack([render_path_image(p) for p in path_xy])
+    return {
+        names.ARR_IMAGE: image, names.ARR_PATH_IMAGE: path_image,
+        names.ARR_PATH_XY: path_xy.astype(np.float32), names.ARR_LIDAR: lidar,
+        names.ARR_LABEL: label, "anomalous": anomalous, "first": first,
+    }
+
+
+def write_tiny_dataset(
+    root: Path,
+    *,
+    days: tuple[str, ...] = DAYS,
+    per_day: int = 70,
+    rate: float = 0.25,
+    chunk: int = 32,
+    seed: int = 0,
+    test_days: int = 1,
+) -> TinyDataset:
+    """Write one shard per day (``per_day`` samples), the index and a paad-balanced split."""
+    rng = np.random.default_rng(seed)
+    index: list[dict[str, object]] = []
+    for d, day in enumerate(days):
+        data = _samples(rng, per_day, rate)
+        shard = f"rec-{day}"
+        start_ns = 1_598_918_400_000_000_000 + d * 86_400_000_000_000
+        stamps = start_ns + np.arange(per_day, dtype=np.int64) * TICK_NS
+        group = zarr.open_group(str(shard_path(root, shard)), mode="w", zarr_format=3)
+        arrays = {k: data[k] for k in names.SHARD_ARRAYS if k in data}
+        arrays[names.ARR_STAMP] = stamps
+        for key, value in arrays.items():
+            group.create_array(
+                key, shape=value.shape, dtype=value.dtype,
+                chunks=(chunk, *value.shape[1:]),
+                compressors=BloscCodec(cname="lz4", clevel=5, typesize=value.dtype.itemsize,
+                                       shuffle="shuffle" if value.dtype.itemsize > 1
+                                       else "noshuffle"),
+            )[:] = value
+        group.attrs.update({
+            names.ATTR_DAY: day, names.ATTR_START_NS: int(start_ns),
+            names.ATTR_N_SAMPLES: per_day, names.ATTR_RECORDING: {"name": shard},
+        })
+        index.extend(
+            {
+                names.COL_SHARD: shard, names.COL_ROW: i, names.COL_STAMP: int(stamps[i]),
+                names.COL_RECORDING: shard, names.COL_DAY: day,
+                names.COL_ANOMALOUS: bool(data["anomalous"][i]),
+                names.COL_FIRST_FAILURE: int(data["first"][i]),
+                names.COL_RECORDING_START: int(start_ns),
+            }
+            for i in range(per_day)
+        )
+    table = _index_table(index)
+    pq.write_table(table, index_path(root))
+    splits = split_dir(root)
+    write_split(splits, table, train_days=days[:-test_days], test_days=days[-test_days:])
+    return TinyDataset(root, splits)
+
+
+def _index_table(rows: list[dict[str, object]]) -> pa.Table:
+    types = {
+        names.COL_SHARD: pa.string(), names.COL_ROW: pa.int64(), names.COL_STAMP: pa.int64(),
+        names.COL_RECORDING: pa.string(), names.COL_DAY: pa.string(),
+        names.COL_ANOMALOUS: pa.bool_(), names.COL_FIRST_FAILURE: pa.int8(),
+        names.COL_RECORDING_START: pa.int64(),
+    }
+    return pa.table({c: pa.array([r[c] for r in rows], types[c]) for c in names.INDEX_COLUMNS})
+
+
+def write_split(
+    folder: Path, index: pa.Table, *, train_days: tuple[str, ...], test_days: tuple[str, ...]
+) -> None:
+    """A split by day: train holds every anomaly twice (the second mirrored), test is untouched."""
+    folder.mkdir(parents=True, exist_ok=True)
+    rows = index.to_pylist()
+    plain = [r for r in rows if r[names.COL_DAY] in train_days]
+    mirrored = [r for r in plain if r[names.COL_ANOMALOUS]]
+    train = plain + mirrored
+    flips = [False] * len(plain) + [True] * len(mirrored)
+    test = [r for r in rows if r[names.COL_DAY] in test_days]
+    for name, part, flip in ((names.SPLIT_TRAIN, train, flips),
+                             (names.SPLIT_TEST, test, [False] * len(test))):
+        table = _index_table(part)
+        table = table.append_column(names.COL_FLIP, pa.array(flip, pa.bool_()))
+        table = table.append_column(
+            names.COL_WEIGHT, pa.array(np.ones(len(part), np.float32), pa.float32())
+        )
+        pq.write_table(table, folder / f"{name}.parquet")
+    (folder / names.SPLIT_SUMMARY_FILE).write_text(
+        json.dumps({"train_days": list(train_days), "test_days": list(test_days)}),
+        encoding="utf-8",
+    )
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> TinyDataset:
+    """Four days of 70 samples, chunks of 32 (so the last chunk of a shard is partial)."""
+    return write_tiny_dataset(tmp_path_factory.mktemp("tiny") / "dataset")
