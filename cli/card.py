@@ -1,0 +1,34 @@
+"""``paad-data card``: write DATASET/README.md, a dataset card with a timeline and a preview."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from paad_data.cli._common import console
+
+from paad_data import names
+
+
+def card(
+    dataset: Path = typer.Argument(
+        Path(names.DEFAULT_DATASET_DIR), help="Dataset folder (default ./dataset)."
+    ),
+    n_preview: int = typer.Option(8, "--n", min=0, help="Datapoints in the preview (0: none)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the preview's choice of datapoints."),
+    no_reread: bool = typer.Option(
+        False, "--no-reread", help="Do not re-read the recordings' drive mode; use the shards."
+    ),
+) -> None:
+    """Write DATASET/README.md (sources, config, counts per day) with card/*.png pictures."""
+    from paad_data.viz.card import SOURCE_RECORDING, write_card
+
+    result = write_card(dataset, n_preview=n_preview, seed=seed, reread=not no_reread)
+    reread = sum(1 for s in result.timeline_sources.values() if s == SOURCE_RECORDING)
+    console.print(f"wrote {result.readme} (timeline: {reread} of "
+                  f"{len(result.timeline_sources)} recording(s) re-read)",
+                  highlight=False, soft_wrap=True)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("card")(card)

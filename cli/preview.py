@@ -1,0 +1,62 @@
+"""``paad-data preview``: a grid of datapoints of a dataset, or what extraction would make
+at one moment of a recording (``--at SECONDS``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from paad_data.cli._common import console
+
+
+def preview(  # noqa: PLR0917 - typer options
+    target: Path = typer.Argument(
+        ..., help="A dataset folder, or a recording (with --at SECONDS)."
+    ),
+    output: Path = typer.Option(..., "--output", "-o", help="Picture to write (.png)."),
+    split: Path | None = typer.Option(None, "--split", help="Draw from this split file."),
+    n: int = typer.Option(16, "--n", help="How many datapoints."),
+    anomalous: bool = typer.Option(False, "--anomalous", help="Only anomalous datapoints."),
+    normal: bool = typer.Option(False, "--normal", help="Only normal datapoints."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the choice of datapoints."),
+    cols: int | None = typer.Option(None, "--cols", min=1, help="Tiles per row."),
+    scale: float = typer.Option(1.0, "--scale", help="Resize the picture by this factor."),
+    at: float | None = typer.Option(
+        None, "--at", help="Recording mode: seconds from the recording's start."
+    ),
+    config_file: Path | None = typer.Option(
+        None, "--config", help="Extraction config (TOML), for --at."
+    ),
+    msg_dir: list[Path] = typer.Option(
+        [], "--msg-dir", help="Folder of .msg definitions for custom types (repeatable), for --at."
+    ),
+) -> None:
+    """Draw datapoints: camera image with the path (green to red by label), LiDAR from above."""
+    from paad_data.config import load_config
+    from paad_data.errors import UsageError
+    from paad_data.viz.preview import Which, preview_dataset
+
+    if at is not None:
+        from paad_data.viz.frame import preview_frame
+
+        if target.is_dir() and (target / "index.parquet").is_file():
+            raise UsageError(f"{target} is a dataset: --at takes a recording")
+        frame = preview_frame(target, at, output, config=load_config(config_file),
+                              msg_dirs=msg_dir, scale=scale)
+        t_s = (frame.tick_ns - frame.start_ns) / 1e9
+        console.print(f"wrote {output}: the datapoint at {t_s:.2f} s of {target}",
+                      highlight=False, soft_wrap=True)
+        return
+    if anomalous and normal:
+        raise UsageError("--anomalous and --normal exclude each other")
+    if target.is_file():
+        raise UsageError(f"{target} is a file: a recording needs --at SECONDS")
+    which = Which.ANOMALOUS if anomalous else Which.NORMAL if normal else Which.ANY
+    result = preview_dataset(target, output, split_file=split, n=n, which=which, seed=seed,
+                             cols=cols, scale=scale)
+    console.print(f"wrote {result.path}: {len(result.rows)} datapoints, "
+                  f"{result.size[0]} x {result.size[1]} px", highlight=False, soft_wrap=True)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("preview")(preview)

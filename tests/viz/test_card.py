@@ -1,0 +1,124 @@
+"""paad-data card: the dataset card, its timeline and preview, on bags and on the synthetic set."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from paad_data.cli.main import app
+from typer.testing import CliRunner
+
+from paad_data import names
+from paad_data.dataset.extract import extract
+from paad_data.viz import timeline
+from paad_data.viz.card import (
+    SOURCE_RECORDING,
+    SOURCE_SHARD,
+    read_shards,
+    shard_timeline,
+    write_card,
+)
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "extract"))
+sys.path.insert(0, str(Path(__file__).parents[1] / "interop"))
+from bags import BagSpec, write_bag
+from paad_set import make_rows, write_set
+
+DISENGAGE_S = 6.0
+
+
+@pytest.fixture
+def bag_dataset(tmp_path):
+    path = write_bag(tmp_path / "run.bag", BagSpec(duration_s=12.0, manual=[(DISENGAGE_S, 9.0)]))
+    extract([path], tmp_path / "ds", workers=1)
+    return path, tmp_path / "ds"
+
+
+def _red_columns(img: np.ndarray, rows: slice) -> np.ndarray:
+    band = img[rows].astype(int)
+    red = (band[:, :, 0] > 180) & (band[:, :, 1] < 60) & (band[:, :, 2] < 60)
+    return np.flatnonzero(red.any(axis=0))
+
+
+def test_card_lists_sources_and_draws_the_disengagement(bag_dataset):
+    path, dataset = bag_dataset
+    from paad_data.dataset.extract import recording_sha256
+
+    result = write_card(dataset)
+    assert result.timeline_sources and set(result.timeline_sources.values()) == {SOURCE_RECORDING}
+    text = result.readme.read_text()
+    assert result.readme == dataset / names.CARD_FILE
+    assert recording_sha256(path) in text
+    assert "2022-04-15" in text and "/terrasentia/nav_mode" in text
+    assert "[topics.camera]" in text  # the extraction config
+    assert f"]({names.CARD_DIR}/{names.CARD_TIMELINE})" in text
+    assert f"]({names.CARD_DIR}/{names.CARD_PREVIEW})" in text
+    img = cv2.cvtColor(cv2.imread(str(result.timeline)), cv2.COLOR_BGR2RGB)
+    top = 34
+    assert img.shape == (top + timeline.ROW_PX + 64, 1100, 3)
+    # The disengagement mark sits at 6 s on an axis of the recording's length (about 12 s).
+    cols = _red_columns(img, slice(top - 8, top + 2))
+    assert cols.size
+    expected = timeline.NAME_PX + DISENGAGE_S / 12.0 * (1100 - 20 - timeline.NAME_PX)
+    assert abs(cols.mean() - expected) < 8
+    manual = (np.abs(img[top + 8].astype(int) - timeline.COLOURS["manual"]).max(axis=1) < 10)
+    assert manual.any()
+    preview_png = cv2.imread(str(result.preview))
+    assert preview_png is not None and preview_png.shape[0] > 200
+
+
+def test_card_without_the_recording_draws_what_the_shard_knows(bag_dataset, tmp_path):
+    path, dataset = bag_dataset
+    path.rename(tmp_path / "moved.bag")
+    result = write_card(dataset, n_preview=0)
+    assert set(result.timeline_sources.values()) == {SOURCE_SHARD}
+    assert result.preview is None
+    text = result.readme.read_text()
+    assert "from the shard alone" in text and "## Preview" not in text
+    img = cv2.cvtColor(cv2.imread(str(result.timeline)), cv2.COLOR_BGR2RGB)
+    top = 34
+    cols = _red_columns(img, slice(top - 8, top + 2))
+    row = shard_timeline(read_shards(dataset)[0])  # the axis ends where the shard's data ends
+    span_s = (row.end_ns - row.start_ns) / 1e9
+    expected = timeline.NAME_PX + DISENGAGE_S / span_s * (1100 - 20 - timeline.NAME_PX)
+    assert cols.size and abs(cols.mean() - expected) < 8  # estimated from the labels
+
+
+def test_estimated_disengagements_from_labels():
+    period = 1_000_000_000 // 3
+    stamps = np.arange(10) * period
+    labels = np.zeros((10, 10), np.uint8)
+    for k in range(10):
+        labels[k, max(0, 12 - k):] = 1  # a failure 12 ticks after the first
+    assert timeline.estimated_disengagements(stamps, labels, period) == [12 * period]
+    assert timeline.estimated_disengagements(stamps, np.zeros((10, 10)), period) == []
+
+
+def test_card_on_an_imported_set_lists_the_published_split(tmp_path):
+    from paad_data.dataset.paad_format import import_paad
+
+    csv_path, images = write_set(tmp_path / "src", make_rows(6))
+    import_paad(csv_path, images, tmp_path / "ds", split_name="train")
+    runner = CliRunner()
+    result = runner.invoke(app, ["card", str(tmp_path / "ds"), "--n", "2"])
+    assert result.exit_code == 0, result.output
+    text = (tmp_path / "ds" / names.CARD_FILE).read_text()
+    assert f"| {names.PUBLISHED_SPLIT_NAME} | train | 1970-01-01 | 6 |" in text
+    assert "imported" in text
+
+
+def test_card_renders_on_the_synthetic_set(tmp_path):
+    synth = pytest.importorskip("paad_data.synth")
+    recordings = synth.synthesize(tmp_path / "rec", days=2, recordings_per_day=1, minutes=0.3,
+                                  fmt="bag", seed=0)
+    extract(recordings, tmp_path / "ds", workers=1)
+    result = write_card(tmp_path / "ds", n_preview=4)
+    text = result.readme.read_text()
+    for rec in recordings:
+        assert rec.name in text
+    img = cv2.imread(str(result.timeline))
+    assert img.shape == (34 + 2 * timeline.ROW_PX + 64, 1100, 3)
+    assert cv2.imread(str(result.preview)) is not None
