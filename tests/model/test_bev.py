@@ -16,7 +16,7 @@ def test_straight_path_runs_up_the_centre() -> None:
     img = render_bev_path_image(xy)
     assert img.shape == (128, 320) and img.dtype == np.uint8
     cols = np.flatnonzero(img.any(axis=0))
-    assert 154 <= cols.min() and cols.max() <= 165
+    assert cols.min() >= 154 and cols.max() <= 165
     rows = np.flatnonzero(img.any(axis=1))
     assert rows.min() < 20 and rows.max() > 100  # 0.2 m .. 1.8 m ahead
 
@@ -39,4 +39,5 @@ def test_mirrored_path_is_the_mirror_image_within_a_pixel(y: np.ndarray) -> None
     kernel = np.ones((3, 5), np.uint8)
     assert np.all(b[cv2.dilate(a, kernel) == 0] == 0)
     assert np.all(a[cv2.dilate(b, kernel) == 0] == 0)
-    assert abs(int(a.astype(bool).sum()) - int(b.astype(bool).sum())) <= 0.1 * a.astype(bool).sum() + 20
+    on_a, on_b = int(a.astype(bool).sum()), int(b.astype(bool).sum())
+    assert abs(on_a - on_b) <= 0.1 * on_a + 20
