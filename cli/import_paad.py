@@ -10,7 +10,7 @@ from paad_data.cli._common import console, err_console
 from paad_data import names
 
 
-def import_paad(  # noqa: PLR0917 - typer options
+def import_paad(
     csv_file: Path = typer.Argument(..., help="The published CSV (labeled_data_*.csv)."),
     images_dir: Path = typer.Argument(..., help="Folder of the images the CSV names."),
     output: Path | None = typer.Option(

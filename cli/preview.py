@@ -9,7 +9,7 @@ import typer
 from paad_data.cli._common import console
 
 
-def preview(  # noqa: PLR0917 - typer options
+def preview(
     target: Path = typer.Argument(
         ..., help="A dataset folder, or a recording (with --at SECONDS)."
     ),
