@@ -37,9 +37,10 @@ def preview(
     from paad_data.viz.preview import Which, preview_dataset
 
     if at is not None:
+        from paad_data import names
         from paad_data.viz.frame import preview_frame
 
-        if target.is_dir() and (target / "index.parquet").is_file():
+        if target.is_dir() and (target / names.INDEX_FILE).is_file():
             raise UsageError(f"{target} is a dataset: --at takes a recording")
         frame = preview_frame(target, at, output, config=load_config(config_file),
                               msg_dirs=msg_dir, scale=scale)
