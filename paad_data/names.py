@@ -97,3 +97,8 @@ CARD_FILE: Final = "README.md"
 CARD_DIR: Final = "card"
 CARD_TIMELINE: Final = "timeline.png"
 CARD_PREVIEW: Final = "preview.png"
+
+# `paad-data replay` outputs in OUT_DIR: one row per step, the counts, a picture per recording.
+REPLAY_SCORES_FILE: Final = "scores.csv"
+REPLAY_REPORT_FILE: Final = "report.json"
+REPLAY_TIMELINE_DIR: Final = "timelines"  # timelines/<recording name>.png
