@@ -1,4 +1,5 @@
-"""Message to array: camera frames, LiDAR ranges, plan points, drive mode, intrinsics.
+"""Message to array: camera frames, LiDAR ranges, plan points, drive mode, intrinsics;
+and ``RawReader``, which reads what extraction needs from raw messages' bytes.
 
 Each function returns None for a damaged message (the caller skips and counts it) and
 raises only for problems of the whole topic (a field path the type does not have).
@@ -6,7 +7,7 @@ raises only for problems of the whole topic (a field path the type does not have
 
 from __future__ import annotations
 
-import math
+import logging
 from typing import Any
 
 import numpy as np
@@ -14,7 +15,14 @@ import numpy.typing as npt
 
 from paad_data.config import CameraConfig
 from paad_data.errors import TopicError
+from paad_data.recording.base import RawMessage, Recording
+from paad_data.recording.raw import (
+    raw_compressed_image_data,
+    raw_laser_scan,
+    raw_pose_array_xy,
+)
 
+log = logging.getLogger(__name__)
 U8 = npt.NDArray[np.uint8]
 F32 = npt.NDArray[np.float32]
 _RAW_ENCODINGS = {"rgb8": 3, "bgr8": 3, "mono8": 1}
@@ -23,20 +31,29 @@ _RAW_ENCODINGS = {"rgb8": 3, "bgr8": 3, "mono8": 1}
 def decode_image(msg: Any, width: int, height: int) -> U8 | None:
     """An RGB ``(height, width, 3)`` frame from a CompressedImage (JPEG/PNG) or a raw
     Image (rgb8, bgr8, mono8), resized with INTER_AREA if needed; None if undecodable."""
+    encoding = getattr(msg, "encoding", None)
+    if encoding is None:  # CompressedImage
+        return decode_compressed(msg.data, width, height)
+    rgb = _raw_to_rgb(msg, str(encoding))
+    if rgb is None:
+        return None
+    return _sized(rgb, width, height)
+
+
+def decode_compressed(data: Any, width: int, height: int) -> U8 | None:
+    """An RGB ``(height, width, 3)`` frame from JPEG or PNG bytes; None if undecodable."""
     import cv2
 
-    encoding = getattr(msg, "encoding", None)
-    rgb: Any
-    if encoding is None:  # CompressedImage
-        data = np.frombuffer(msg.data, dtype=np.uint8)
-        bgr: Any = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
-        if bgr is None:
-            return None
-        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-    else:
-        rgb = _raw_to_rgb(msg, str(encoding))
-        if rgb is None:
-            return None
+    buf = np.frombuffer(data, dtype=np.uint8)
+    bgr: Any = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
+    if bgr is None:
+        return None
+    return _sized(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), width, height)
+
+
+def _sized(rgb: Any, width: int, height: int) -> U8:
+    import cv2
+
     if rgb.shape[:2] != (height, width):
         rgb = cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA)
     return np.ascontiguousarray(rgb)
@@ -84,17 +101,29 @@ def lidar_ranges(msg: Any, n_beams: int, resample: bool) -> tuple[F32 | None, bo
 def plan_points(msg: Any, n_points: int) -> F32 | None:
     """The plan's first ``n_points`` (x, y) as float32, NaN rows past its end; None for a
     damaged plan (fewer than 2 poses, or NaN in the poses used)."""
+    return points_from_xy(*pose_xy(msg, n_points), n_points)
+
+
+def pose_xy(msg: Any, n_first: int) -> tuple[int, npt.NDArray[np.float64]]:
+    """A PoseArray's or Path's pose count and the (x, y) of its first ``n_first`` poses."""
     poses = msg.poses
-    if len(poses) < 2:
+    xy = np.empty((min(len(poses), n_first), 2), dtype=np.float64)
+    for i, pose in enumerate(poses[:n_first]):
+        position = getattr(pose, "pose", pose).position  # nav_msgs/Path holds PoseStamped
+        xy[i, 0] = float(position.x)
+        xy[i, 1] = float(position.y)
+    return len(poses), xy
+
+
+def points_from_xy(count: int, xy: npt.NDArray[np.float64], n_points: int) -> F32 | None:
+    """Plan points from a pose count and the first poses' (x, y); see ``plan_points``."""
+    if count < 2:
+        return None
+    used = xy[:n_points]
+    if not np.isfinite(used).all():
         return None
     out = np.full((n_points, 2), np.nan, dtype=np.float32)
-    for i, pose in enumerate(poses[:n_points]):
-        position = getattr(pose, "pose", pose).position  # nav_msgs/Path holds PoseStamped
-        x, y = float(position.x), float(position.y)
-        if not (math.isfinite(x) and math.isfinite(y)):
-            return None
-        out[i, 0] = x
-        out[i, 1] = y
+    out[: len(used)] = used
     return out
 
 
@@ -122,3 +151,76 @@ def camera_from_info(msg: Any, camera: CameraConfig) -> CameraConfig:
     sx = camera.width_px / width if width else 1.0
     sy = camera.height_px / height if height else 1.0
     return replace(camera, focal_px=k[0] * sx, cx_px=k[2] * sx, cy_px=k[5] * sy)
+
+
+_IMAGE_T = "sensor_msgs/msg/CompressedImage"
+_SCAN_T = "sensor_msgs/msg/LaserScan"
+_POSES_T = "geometry_msgs/msg/PoseArray"
+
+
+class RawReader:
+    """What each role needs of a raw message: read from its bytes where the type's layout
+    is known, else decoded. The bytes path is trusted per topic only once it agreed with a
+    full decode of the topic's first message; that decode also catches a wrong definition.
+
+    Views: camera, a CompressedImage's data (memoryview) or the decoded message; lidar,
+    anything with ``ranges`` and ``range_max``; plan, ``(pose count, first poses' xy)``;
+    mode, the decoded message. None: damaged bytes (skipped, counted by the recording).
+    """
+
+    def __init__(self, rec: Recording, n_path_points: int) -> None:
+        self._rec = rec
+        self._n = n_path_points
+        self._trusted: dict[str, bool] = {}
+        self._last: tuple[RawMessage, Any] | None = None
+
+    def view(self, role: str, raw: RawMessage) -> Any:
+        trusted = self._trusted.get(raw.topic)
+        if trusted:
+            fast = self._from_bytes(role, raw)
+            if fast is not None:
+                return fast
+        msg = self._rec.decode(raw)
+        if msg is None:
+            return None
+        self._last = (raw, msg)
+        value = self._from_msg(role, msg)
+        if trusted is None:
+            fast = self._from_bytes(role, raw)
+            self._trusted[raw.topic] = fast is not None and _same(role, fast, value)
+            log.debug("%s: reading from the bytes: %s", raw.topic, self._trusted[raw.topic])
+        return value
+
+    def decoded(self, raw: RawMessage) -> Any:
+        """``raw`` decoded (reusing the decode ``view`` made, if any)."""
+        if self._last is not None and self._last[0] is raw:
+            return self._last[1]
+        return self._rec.decode(raw)
+
+    def _from_bytes(self, role: str, raw: RawMessage) -> Any:
+        msgtype = raw.msgtype
+        if role == "camera" and msgtype == _IMAGE_T:
+            return raw_compressed_image_data(raw)
+        if role == "lidar" and msgtype == _SCAN_T:
+            return raw_laser_scan(raw)
+        if role == "plan" and msgtype == _POSES_T:
+            return raw_pose_array_xy(raw, self._n)
+        return None
+
+    def _from_msg(self, role: str, msg: Any) -> Any:
+        if role == "camera" and not hasattr(msg, "encoding"):
+            return np.ascontiguousarray(msg.data, dtype=np.uint8).data
+        if role == "plan":
+            return pose_xy(msg, self._n)
+        return msg
+
+
+def _same(role: str, fast: Any, value: Any) -> bool:
+    """Whether a bytes-path view equals the decoded one (a layout check)."""
+    if role == "camera":
+        return bytes(fast) == bytes(value)
+    if role == "lidar":
+        return bool(np.array_equal(np.asarray(fast.ranges, np.float32),
+                                   np.asarray(value.ranges, np.float32), equal_nan=True)
+                    and float(fast.range_max) == float(value.range_max))
+    return bool(fast[0] == value[0] and np.array_equal(fast[1], value[1], equal_nan=True))

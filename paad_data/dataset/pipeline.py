@@ -18,16 +18,19 @@ from paad_data.align import AlignSettings, Sample, StampTracker, StreamingAligne
 from paad_data.align.stamps import DEFAULT_JUMP_NS
 from paad_data.config import CameraConfig, ExtractConfig, TopicConfig
 from paad_data.dataset.decode import (
+    RawReader,
     camera_from_info,
+    decode_compressed,
     decode_image,
     field_value,
     lidar_ranges,
-    plan_points,
+    points_from_xy,
 )
 from paad_data.dataset.topics import RoleTopic, resolve_camera_info, resolve_topics
 from paad_data.dataset.writer import ArraySpec, ShardWriter
 from paad_data.recording import header_stamp_ns, open_recording
 from paad_data.recording.base import Recording, RecordingInfo
+from paad_data.recording.raw import raw_header_stamp_ns
 from paad_data.render import projection
 
 log = logging.getLogger(__name__)
@@ -108,7 +111,7 @@ class RecordingPass:
         self._bad_frames: set[int] = set()
         self._last_mode: tuple[int, bool] | None = None
         self._decoder: ThreadPoolExecutor | None = None
-        self._queued: deque[tuple[Sample, Future[tuple[Any, list[int]]]]] = deque()
+        self._queued: deque[tuple[Sample, Future[tuple[Any, list[int], Any]]]] = deque()
 
     def run(self, writer_path: Path | None) -> Outcome:
         with open_recording(self.path, self.msg_dirs) as rec:
@@ -149,30 +152,37 @@ class RecordingPass:
                    "mode": t.mode.stamp}
         trackers = {role: StampTracker(src) for role, src in sources.items()}
         aligner = StreamingAligner(align_settings(self.config))
+        reader = RawReader(rec, self.config.camera.n_path_points)
         status = Progress(self.path.name, total_messages=sum(
             out.info.topics[rt.topic].count for rt in out.topics.values()))
         self._last_mode = None
         count = 0
-        for message in rec.messages(list(role_of)):
+        for raw in rec.raw_messages(list(role_of)):
             count += 1
-            role = role_of[message.topic]
+            role = role_of[raw.topic]
+            view = reader.view(role, raw)
+            if view is None:  # damaged bytes: skipped and counted by the recording
+                continue
+            stamp_ns = raw_header_stamp_ns(raw)
+            if stamp_ns is None:
+                stamp_ns = header_stamp_ns(reader.decoded(raw))
             tracker = trackers[role]
             had_fallback = tracker.fallback
-            time_ns = tracker.time_ns(header_stamp_ns(message.msg), message.log_time_ns)
+            time_ns = tracker.time_ns(stamp_ns, raw.log_time_ns)
             if tracker.fallback is not None and had_fallback is None:
                 out.skips[f"{role}_{tracker.fallback}"] += 1
                 log.warning(
                     "%s: topic %s: header stamps %s at %d ns; using receive times from here",
-                    self.path, message.topic, tracker.fallback.replace("stamp_", "go "),
-                    message.log_time_ns,
+                    self.path, raw.topic, tracker.fallback.replace("stamp_", "go "),
+                    raw.log_time_ns,
                 )
             if time_ns is None:
                 out.skips["duplicate_message"] += 1
                 continue
-            payload = self._payload(role, time_ns, message.msg, out)
+            payload = self._payload(role, time_ns, view, out)
             if payload is None:
                 continue
-            for sample in aligner.push(role, time_ns, message.log_time_ns, payload):
+            for sample in aligner.push(role, time_ns, raw.log_time_ns, payload):
                 self._emit(sample, out)
             if count % PROGRESS_EVERY == 0 and self.progress is not None:
                 status.messages, status.samples = count, out.n_samples
@@ -187,24 +197,24 @@ class RecordingPass:
             status.messages, status.samples, status.done = count, out.n_samples, True
             self.progress(status)
 
-    def _payload(self, role: str, time_ns: int, msg: Any, out: Outcome) -> Any:
+    def _payload(self, role: str, time_ns: int, view: Any, out: Outcome) -> Any:
         """What the aligner keeps of a message (undecoded where possible); None: skipped."""
         t = self.config.topics
         if role == "camera":
-            return (time_ns, msg)
+            return (time_ns, view)
         if role == "lidar":
-            if len(msg.ranges) != t.lidar.n_beams:
+            if len(view.ranges) != t.lidar.n_beams:
                 if t.lidar.on_wrong_beams != "resample":
                     out.skips["wrong_beam_count"] += 1
                     return None
                 out.skips["resampled_beams"] += 1
-            return msg
+            return view
         if role == "plan":
-            points = plan_points(msg, self.config.camera.n_path_points)
+            points = points_from_xy(view[0], view[1], self.config.camera.n_path_points)
             if points is None:
                 out.skips["damaged_plan"] += 1
             return points
-        auto = int(field_value(msg, t.mode.field, out.topics["mode"].topic)) == (
+        auto = int(field_value(view, t.mode.field, out.topics["mode"].topic)) == (
             t.mode.autonomous_value
         )
         last = self._last_mode
@@ -234,13 +244,24 @@ class RecordingPass:
             self._decoder.shutdown()
             self._decoder = None
 
-    def _decode(self, sample: Sample, cam: CameraConfig) -> tuple[Any, list[int]]:
-        """The first decodable frame of the chosen one and its fresh fallbacks."""
+    def _decode(self, sample: Sample, cam: CameraConfig) -> tuple[Any, list[int], Any]:
+        """The first decodable frame of the chosen one and its fresh fallbacks, the frames
+        that failed, and the path image (drawn here too: cv2 frees the GIL)."""
+        image, bad = self._frame(sample, cam)
+        path_image = None
+        if image is not None:
+            path_image = projection.render_path_image(sample.inputs["plan"], cam)
+        return image, bad, path_image
+
+    def _frame(self, sample: Sample, cam: CameraConfig) -> tuple[Any, list[int]]:
         bad: list[int] = []
         for time_ns, msg in (sample.inputs["camera"], *sample.camera_fallbacks):
             if time_ns in self._bad_frames:
                 continue
-            image = decode_image(msg, cam.width_px, cam.height_px)
+            if isinstance(msg, memoryview):  # a CompressedImage's data, read raw
+                image = decode_compressed(msg, cam.width_px, cam.height_px)
+            else:
+                image = decode_image(msg, cam.width_px, cam.height_px)
             if image is not None:
                 return image, bad
             self._bad_frames.add(time_ns)
@@ -249,7 +270,7 @@ class RecordingPass:
 
     def _write_next(self, out: Outcome) -> None:
         sample, future = self._queued.popleft()
-        image, bad = future.result()
+        image, bad, path_image = future.result()
         for time_ns in bad:
             out.skips["undecodable_image"] += 1
             log.warning("%s: camera frame at %d ns does not decode; skipped", self.path, time_ns)
@@ -264,7 +285,7 @@ class RecordingPass:
         path_xy = sample.inputs["plan"]
         self.writer.append({
             names.ARR_IMAGE: image,
-            names.ARR_PATH_IMAGE: projection.render_path_image(path_xy, out.camera),
+            names.ARR_PATH_IMAGE: path_image,
             names.ARR_PATH_XY: path_xy,
             names.ARR_LIDAR: ranges if ranges is not None else np.nan,
             names.ARR_LABEL: sample.label,

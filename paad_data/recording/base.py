@@ -1,4 +1,5 @@
-"""What every recording back end provides: its summary and its decoded messages in order.
+"""What every recording back end provides: its summary, and its messages in order, either
+as raw bytes (``raw_messages``, decoded one by one with ``decode``) or decoded.
 
 This is the contract between ``paad_data.recording`` (opening ROS1 bags, ROS2 bag folders
 and MCAP files) and everything downstream (extraction, inspect, replay).
@@ -48,6 +49,22 @@ class Message(NamedTuple):
     msg: Any
 
 
+class RawMessage(NamedTuple):
+    """One undecoded message: its serialised bytes, and what is needed to read them.
+
+    ``encoding`` is "ros1" or "cdr"; ``header`` says the type starts with a
+    ``std_msgs/Header`` of the standard layout (so its stamp can be read from the bytes,
+    see ``paad_data.recording.raw``). Back ends fill only the first three fields.
+    """
+
+    topic: str
+    log_time_ns: int
+    data: bytes | memoryview
+    msgtype: str = ""
+    encoding: str = ""
+    header: bool = False
+
+
 class Recording(Protocol):
     """An open recording. Use as a context manager; ``messages`` streams, never holds."""
 
@@ -56,6 +73,17 @@ class Recording(Protocol):
 
     def messages(self, topics: Collection[str]) -> Iterator[Message]:
         """Decoded messages of ``topics``, in receive-time order."""
+        ...
+
+    def raw_messages(self, topics: Collection[str]) -> Iterator[RawMessage]:
+        """Undecoded messages of ``topics``, in receive-time order (streamed)."""
+        ...
+
+    def decode(self, raw: RawMessage) -> Any:
+        """The decoded message, or None for damaged bytes (counted in ``info.warnings``).
+
+        Raises RecordingError when no message of the topic has decoded yet: a wrong
+        definition, not a damaged message."""
         ...
 
     def close(self) -> None: ...

@@ -23,8 +23,9 @@ from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message, Schema
 
 from paad_data.errors import TruncatedRecordingError
+from paad_data.recording.base import RawMessage
 from paad_data.recording.merge import merge_chunks
-from paad_data.recording.reader import RawMessage, RecordingReader, TopicSpec, describe
+from paad_data.recording.reader import RecordingReader, TopicSpec, describe
 from paad_data.recording.types import ENC_CDR, ENC_ROS1, Definition, normalize_msgtype
 
 log = logging.getLogger(__name__)

@@ -1,19 +1,21 @@
 """What every back end shares: type resolution, decoding, error wrapping, count checks.
 
 A back end supplies its summary (``_info``), each topic's type and stored definition, and
-raw messages in receive-time order; this class turns them into decoded ``Message``s.
+raw messages in receive-time order; this class checks and labels them (``raw_messages``),
+decodes them one by one (``decode``), and streams decoded ``Message``s over both.
 """
 
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, NamedTuple
 
 from paad_data.errors import PaadError, RecordingError, TopicError
-from paad_data.recording.base import Message, RecordingInfo, TopicInfo
+from paad_data.recording.base import Message, RawMessage, RecordingInfo, TopicInfo
 from paad_data.recording.types import ENC_ROS1, Definition, TypeResolver
 
 log = logging.getLogger(__name__)
@@ -25,14 +27,6 @@ def describe(err: BaseException) -> str:
     if len(text) > 160:
         text = text[:157] + "..."
     return f"{type(err).__name__}: {text}" if text else type(err).__name__
-
-
-class RawMessage(NamedTuple):
-    """One undecoded message from a back end."""
-
-    topic: str
-    log_time_ns: int
-    data: bytes | memoryview
 
 
 class TopicSpec(NamedTuple):
@@ -59,6 +53,10 @@ class RecordingReader:
         self._warnings: list[str] = []
         self._resolver: TypeResolver | None = None
         self._cleanups: list[Callable[[], None]] = []
+        self._topic_stores: dict[str, Any] = {}
+        self._decoded_ok: dict[str, bool] = {}
+        self._skipped: dict[str, int] = {}
+        self._lock = threading.Lock()
 
     # -- to implement -------------------------------------------------------------------
     def _raw(self, topics: Collection[str]) -> Iterator[RawMessage]:
@@ -88,7 +86,9 @@ class RecordingReader:
         start, end = (self._start_ns, self._end_ns) if count else (0, 0)
         return RecordingInfo(
             path=self.path, format=self.format_name, topics=topics, start_ns=start,
-            end_ns=end, message_count=count, warnings=tuple(self._warnings),
+            end_ns=end, message_count=count, warnings=tuple(self._warnings) + tuple(
+                f"undecodable: skipped {n} damaged messages on {topic}"
+                for topic, n in sorted(self._skipped.items()) if n),
         )
 
     def __enter__(self) -> RecordingReader:
@@ -104,7 +104,16 @@ class RecordingReader:
             self._warnings.append(text)
 
     def messages(self, topics: Collection[str]) -> Iterator[Message]:
-        """Decoded messages of ``topics`` in receive-time order, streamed."""
+        """Decoded messages of ``topics`` in receive-time order, streamed (damaged ones
+        skipped and counted)."""
+        return self._decoded(self.raw_messages(topics))
+
+    def raw_messages(self, topics: Collection[str]) -> Iterator[RawMessage]:
+        """Undecoded messages of ``topics`` in receive-time order, streamed.
+
+        Resolves the topics' types first (raising for a missing topic or type); after the
+        last message, checks that as many were read as the recording lists.
+        """
         wanted = list(dict.fromkeys(topics))
         missing = [t for t in wanted if t not in self._specs]
         if missing:
@@ -113,10 +122,51 @@ class RecordingReader:
                 f"{self.path}: no topic {', '.join(missing)}; topics present: "
                 f"{present or 'none'}"
             )
-        stores = {t: self._store_for(t) for t in wanted}
-        return self._decoded(wanted, stores)
+        extras: dict[str, tuple[str, str, bool]] = {}
+        for topic in wanted:
+            spec = self._specs[topic]
+            store = self._topic_store(topic)
+            extras[topic] = (spec.msgtype, spec.encoding,
+                             has_standard_header(store, spec.msgtype, spec.encoding))
+        return self._raw_checked(wanted, extras)
+
+    def decode(self, raw: RawMessage) -> Any:
+        """``raw`` deserialised, or None for damaged bytes (counted, see ``info.warnings``).
+
+        A topic none of whose messages has decoded yet raises RecordingError instead: the
+        definition is wrong more likely than the message. Thread-safe.
+        """
+        topic = raw.topic
+        spec = self._specs[topic]
+        store = self._topic_store(topic)
+        with self._lock:
+            try:
+                if spec.encoding == ENC_ROS1:
+                    msg = store.deserialize_ros1(raw.data, spec.msgtype)
+                else:
+                    msg = store.deserialize_cdr(raw.data, spec.msgtype)
+            except Exception as err:  # damaged bytes or a wrong definition
+                if not self._decoded_ok.get(topic):
+                    raise RecordingError(
+                        f"{self.path}: topic {topic} at {raw.log_time_ns} ns: cannot "
+                        f"decode {spec.msgtype} ({describe(err)}); check its "
+                        f"definition (--msg-dir)"
+                    ) from err
+                if not self._skipped.get(topic):
+                    log.warning("%s: topic %s at %d ns: damaged message skipped (%s)",
+                                self.path, topic, raw.log_time_ns, describe(err))
+                self._skipped[topic] = self._skipped.get(topic, 0) + 1
+                return None
+            self._decoded_ok[topic] = True
+        return msg
 
     # -- internals ----------------------------------------------------------------------
+    def _topic_store(self, topic: str) -> Any:
+        store = self._topic_stores.get(topic)
+        if store is None:
+            store = self._topic_stores[topic] = self._store_for(topic)
+        return store
+
     def _store_for(self, topic: str) -> Any:
         spec = self._specs[topic]
         if spec.encoding not in ("ros1", "cdr"):
@@ -128,9 +178,16 @@ class RecordingReader:
             self._resolver = TypeResolver(self.path, spec.encoding, self._msg_dirs)
         return self._resolver.typestore(spec.msgtype, topic, spec.definition)
 
-    def _decoded(self, wanted: list[str], stores: dict[str, Any]) -> Iterator[Message]:
-        yielded = dict.fromkeys(wanted, 0)
-        skipped = dict.fromkeys(wanted, 0)
+    def _decoded(self, raws: Iterator[RawMessage]) -> Iterator[Message]:
+        decode = self.decode
+        for raw in raws:
+            msg = decode(raw)
+            if msg is not None:
+                yield Message(raw.topic, raw.log_time_ns, msg)
+
+    def _raw_checked(self, wanted: list[str], extras: dict[str, tuple[str, str, bool]]
+                     ) -> Iterator[RawMessage]:
+        counts = dict.fromkeys(wanted, 0)
         raw_iter = self._raw(wanted)
         while True:
             try:
@@ -142,41 +199,47 @@ class RecordingReader:
             except Exception as err:  # any library failure on damaged input
                 raise RecordingError(
                     f"{self.path}: cannot read further ({describe(err)}); "
-                    f"{sum(yielded.values())} messages were read before it"
+                    f"{sum(counts.values())} messages were read before it"
                 ) from err
-            spec = self._specs[item.topic]
-            store = stores[item.topic]
-            try:
-                if spec.encoding == ENC_ROS1:
-                    msg = store.deserialize_ros1(item.data, spec.msgtype)
-                else:
-                    msg = store.deserialize_cdr(item.data, spec.msgtype)
-            except Exception as err:  # damaged bytes or a wrong definition
-                if yielded[item.topic] == 0:
-                    raise RecordingError(
-                        f"{self.path}: topic {item.topic} at {item.log_time_ns} ns: cannot "
-                        f"decode {spec.msgtype} ({describe(err)}); check its "
-                        f"definition (--msg-dir)"
-                    ) from err
-                skipped[item.topic] += 1
-                continue
-            yielded[item.topic] += 1
-            yield Message(item.topic, item.log_time_ns, msg)
-        self._after(yielded, skipped)
+            topic = item[0]
+            counts[topic] += 1
+            yield RawMessage(topic, item[1], item[2], *extras[topic])
+        self._check_counts(counts)
 
-    def _after(self, yielded: dict[str, int], skipped: dict[str, int]) -> None:
-        for topic, n in skipped.items():
-            if n:
-                self.warn(f"undecodable: skipped {n} damaged messages on {topic}")
-        for topic, n in yielded.items():
+    def _check_counts(self, counts: dict[str, int]) -> None:
+        for topic, n in counts.items():
             expected = self._specs[topic].msg_count
-            if n + skipped[topic] < expected:
+            if n < expected:
                 raise RecordingError(
                     f"{self.path}: topic {topic}: the recording lists {expected} messages "
-                    f"but only {n + skipped[topic]} could be read; the file may be damaged"
+                    f"but only {n} could be read; the file may be damaged"
                 )
-            if n + skipped[topic] > expected:
-                self._specs[topic] = self._specs[topic]._replace(msg_count=n + skipped[topic])
+            if n > expected:
+                self._specs[topic] = self._specs[topic]._replace(msg_count=n)
+
+
+def _shape(fielddefs: Any, typename: str) -> list[tuple[str, str]]:
+    """A type's fields as (name, base type or nested type name); nodetype 1 is BASE."""
+    return [(name, desc[1][0] if desc[0] == 1 else str(desc[1]))
+            for name, desc in fielddefs[typename][1]]
+
+
+def has_standard_header(store: Any, msgtype: str, encoding: str) -> bool:
+    """Whether ``msgtype`` starts with a ``std_msgs/Header`` laid out as ROS defines it
+    (ROS1: seq, stamp, frame_id; ROS2: stamp, frame_id; stamp: int32 sec, uint32 nsec)."""
+    fielddefs = store.fielddefs
+    try:
+        first = fielddefs[msgtype][1][0][1]
+        if first[0] != 2 or first[1] != "std_msgs/msg/Header":  # nodetype 2 is NAME
+            return False
+        header = _shape(fielddefs, "std_msgs/msg/Header")
+        stamp_type = dict(header).get("stamp", "")
+        stamp = _shape(fielddefs, stamp_type)
+    except (KeyError, IndexError, TypeError):
+        return False
+    want = [("seq", "uint32")] if encoding == ENC_ROS1 else []
+    want += [("stamp", stamp_type), ("frame_id", "string")]
+    return header == want and stamp == [("sec", "int32"), ("nanosec", "uint32")]
 
 
 def with_warning(info: RecordingInfo, text: str) -> RecordingInfo:

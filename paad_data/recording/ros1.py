@@ -12,8 +12,9 @@ from rosbags.rosbag1 import Reader as Ros1Reader
 
 from paad_data.errors import TruncatedRecordingError
 from paad_data.recording import ros1_scan as scan
+from paad_data.recording.base import RawMessage
 from paad_data.recording.merge import merge_chunks
-from paad_data.recording.reader import RawMessage, RecordingReader, TopicSpec
+from paad_data.recording.reader import RecordingReader, TopicSpec
 from paad_data.recording.types import ENC_ROS1, Definition, normalize_msgtype
 
 log = logging.getLogger(__name__)

@@ -22,10 +22,11 @@ from typing import Any
 from ruamel.yaml import YAML
 
 from paad_data.errors import NotARecordingError, RecordingError
+from paad_data.recording.base import RawMessage
 from paad_data.recording.detect import METADATA_FILE, SQLITE_MAGIC
 from paad_data.recording.mcap_store import MAGIC as MCAP_MAGIC
 from paad_data.recording.mcap_store import McapStore
-from paad_data.recording.reader import RawMessage, RecordingReader, TopicSpec, describe
+from paad_data.recording.reader import RecordingReader, TopicSpec, describe
 from paad_data.recording.types import ENC_CDR, Definition, normalize_msgtype
 
 try:
