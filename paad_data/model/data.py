@@ -25,6 +25,7 @@ from paad_data import names
 from paad_data.dataset.layout import open_shard, require_dataset
 from paad_data.errors import DatasetError, SplitError
 from paad_data.model.augment import Jitter, normalise_batch
+from paad_data.model.distributed import Ranks, unit_slice
 from paad_data.render.bev import render_bev_path_image
 
 log = logging.getLogger(__name__)
@@ -154,8 +155,10 @@ class ChunkStream(IterableDataset[Batch]):
         buffer_samples: int = 512,
         normalise: bool = False,
         jitter: Jitter | None = None,
+        ranks: Ranks | None = None,
     ) -> None:
         super().__init__()
+        self.ranks = ranks or Ranks()  # under torchrun, this rank reads only its units
         self.dataset = dataset
         self.rows = rows
         self.fields = fields
@@ -205,7 +208,8 @@ class ChunkStream(IterableDataset[Batch]):
         self.epoch += 1
         info = get_worker_info()
         worker, n_workers = (info.id, info.num_workers) if info is not None else (0, 1)
-        rng = np.random.default_rng([self.seed, epoch, worker])
+        part = unit_slice(self.ranks, worker, n_workers)
+        rng = np.random.default_rng([self.seed, epoch, part.start])
         gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
         units = self.units
         if self.shuffle:
@@ -213,7 +217,7 @@ class ChunkStream(IterableDataset[Batch]):
             units = [units[i] for i in order]
         buffer: list[dict[str, np.ndarray]] = []
         held = 0
-        for unit in units[worker::n_workers]:
+        for unit in units[part]:
             buffer.append(self.read_unit(unit))
             held += len(unit.positions)
             if held >= self.buffer_samples:

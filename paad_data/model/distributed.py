@@ -13,12 +13,17 @@ import logging
 import os
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 import torch
 
 from paad_data.errors import TrainingError
+
+if TYPE_CHECKING:
+    from paad_data.model.data import ChunkStream, SplitRows
 
 log = logging.getLogger(__name__)
 ENV_RANK = "RANK"
@@ -124,11 +129,12 @@ def wrap(model: torch.nn.Module, ranks: Ranks, device: torch.device) -> torch.nn
 @contextlib.contextmanager
 def uneven(model: torch.nn.Module) -> Iterator[None]:
     """Let ranks with fewer batches finish early: the chunks do not split evenly."""
-    join = getattr(model, "join", None)
-    if join is None:
+    from torch.nn.parallel import DistributedDataParallel
+
+    if not isinstance(model, DistributedDataParallel):
         yield
         return
-    with join():
+    with model.join():
         yield
 
 
@@ -160,8 +166,39 @@ def gather_rows(local: npt.NDArray[np.float32], positions: npt.NDArray[np.int64]
     return np.ascontiguousarray(out[:, :-1])
 
 
-def replace_rows(rows: object, positions: npt.NDArray[np.int64]) -> object:
-    """A SplitRows of just ``positions`` (same shards), for one rank's share of the eval split."""
-    take = {f.name: getattr(rows, f.name)[positions] for f in dataclasses.fields(rows)  # type: ignore[arg-type]
-            if isinstance(getattr(rows, f.name), np.ndarray)}
-    return dataclasses.replace(rows, **take)  # type: ignore[type-var]
+def subset_rows(rows: SplitRows, positions: npt.NDArray[np.int64]) -> SplitRows:
+    """The split rows at ``positions`` only (same shards): one rank's share of a split."""
+    return dataclasses.replace(
+        rows, shard_id=rows.shard_id[positions], row=rows.row[positions],
+        flip=rows.flip[positions], weight=rows.weight[positions], day=rows.day[positions],
+        label=rows.label[positions],
+    )
+
+
+def eval_share(
+    dataset: Path, rows: SplitRows, fields: tuple[str, ...], *, batch_size: int, ranks: Ranks
+) -> tuple[ChunkStream, npt.NDArray[np.int64] | None]:
+    """The eval stream of this rank's share of ``rows`` (whole chunks, every world_size-th),
+    and the positions of its rows in ``rows``; (the whole stream, None) for one process."""
+    from paad_data.model.data import ChunkStream
+
+    whole = ChunkStream(dataset, rows, fields, batch_size=batch_size, shuffle=False)
+    if not ranks.distributed:
+        return whole, None
+    if len(whole.units) < ranks.world_size:
+        raise TrainingError(f"{rows.path}: {len(whole.units)} chunk(s) to score, fewer than "
+                            f"the {ranks.world_size} ranks; run fewer processes")
+    positions = rank_positions([u.positions for u in whole.units], ranks)
+    mine = ChunkStream(dataset, subset_rows(rows, positions), fields, batch_size=batch_size,
+                       shuffle=False)
+    return mine, positions
+
+
+def cores_per_rank(env: Mapping[str, str] | None = None) -> int:
+    """This machine's cores divided among the ranks torchrun started on it."""
+    env = os.environ if env is None else env
+    try:
+        local = max(1, int(env.get("LOCAL_WORLD_SIZE", "1")))
+    except ValueError:
+        local = 1
+    return max(1, (os.cpu_count() or 1) // local)

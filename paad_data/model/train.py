@@ -9,7 +9,6 @@ import dataclasses
 import json
 import logging
 import math
-import os
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -22,6 +21,7 @@ import torch
 
 from paad_data import names
 from paad_data.errors import TrainingError
+from paad_data.model import distributed
 from paad_data.model.augment import Jitter, prepare
 from paad_data.model.checkpoint import read_checkpoint, save_checkpoint
 from paad_data.model.data import (
@@ -115,19 +115,29 @@ def _config_from(state: dict[str, Any]) -> TrainConfig:
 def train(config: TrainConfig, run_dir: Path, progress: Progress | None = None,
           *, resume: bool = False) -> TrainResult:
     """Train (or, with ``resume``, continue) the run in ``run_dir``; see the module doc."""
-    device = place(config.device, config.model.backbone).device
+    ranks, device = distributed.start(place(config.device, config.model.backbone).device)
+    try:
+        return _train(config, run_dir, progress if ranks.is_main else None, resume=resume,
+                      ranks=ranks, device=device)
+    finally:
+        distributed.stop(ranks)
+
+
+def _train(config: TrainConfig, run_dir: Path, progress: Progress | None, *, resume: bool,
+           ranks: distributed.Ranks, device: torch.device) -> TrainResult:
     train_rows, eval_name, eval_rows = _read_rows(config)
     model, optimizer = _build(config, device)
     run = _Run(config, run_dir, progress or _Quiet(), device, model, optimizer, eval_name,
-               eval_rows)
-    run_dir.mkdir(parents=True, exist_ok=True)
+               eval_rows, ranks=ranks, stepper=distributed.wrap(model, ranks, device))
+    if ranks.is_main:
+        run_dir.mkdir(parents=True, exist_ok=True)
     if resume:
         state = read_checkpoint(run_dir / LAST_FILE)
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
         run.history = [EpochRecord(**r) for r in state["history"]]
         run.best = (float(state["best"][0]), int(state["best"][1]), float(state["best"][2]))
-    else:
+    elif ranks.is_main:
         _write_text(run_dir / CONFIG_FILE, json.dumps(config.to_dict(), indent=2))
 
     fields = fields_for(config.model.modalities, config.model.path_view)
@@ -139,15 +149,15 @@ def train(config: TrainConfig, run_dir: Path, progress: Progress | None = None,
     stream = ChunkStream(config.dataset, train_rows, fields, batch_size=config.batch_size,
                          shuffle=True, seed=config.seed, start_epoch=len(run.history),
                          buffer_samples=config.buffer_samples, normalise=in_workers,
-                         jitter=jitter if in_workers else None)
-    run.eval_stream = ChunkStream(config.dataset, eval_rows, fields, batch_size=64,
-                                  shuffle=False)
+                         jitter=jitter if in_workers else None, ranks=ranks)
+    run.eval_stream, run.eval_positions = distributed.eval_share(
+        config.dataset, eval_rows, fields, batch_size=64, ranks=ranks)
     run.jitter = None if in_workers else jitter
     threads = torch.get_num_threads()
     if device.type == "cpu":
         # The workers have cores of their own: more threads here than cores left makes
         # torch's thread pool spin against them (10x slower steps were measured).
-        torch.set_num_threads(max(1, (os.cpu_count() or 1) - workers))
+        torch.set_num_threads(max(1, distributed.cores_per_rank() - workers))
     log.info("training on %s (%s backbone, %d workers, %d threads): %d train rows, %d %s rows",
              device, config.model.backbone, workers, torch.get_num_threads(), len(train_rows),
              len(eval_rows), eval_name)
@@ -180,6 +190,9 @@ class _Run:
     eval_rows: SplitRows
     eval_stream: ChunkStream | None = None
     jitter: Jitter | None = None
+    ranks: distributed.Ranks = field(default_factory=distributed.Ranks)
+    stepper: torch.nn.Module | None = None  # the model, or its DDP wrapper under torchrun
+    eval_positions: np.ndarray | None = None  # this rank's eval rows, under torchrun
     history: list[EpochRecord] = field(default_factory=list)
     best: tuple[float, int, float] = (-math.inf, 0, math.nan)  # (PR-AUC, epoch, F1)
 
@@ -190,11 +203,14 @@ class _Run:
         config, run_dir = self.config, self.run_dir
         self.shown.start("train", epoch, n_train)
         loss, bce, recon, kl, train_s, seen = _train_epoch(
-            self.model, self.optimizer, loader, config, device=self.device, epoch=epoch,
-            shown=self.shown, jitter=self.jitter)
+            self.stepper or self.model, self.optimizer, loader, config, device=self.device,
+            epoch=epoch, shown=self.shown, jitter=self.jitter, ranks=self.ranks)
         self.shown.start(self.eval_name, epoch, len(self.eval_rows))
         probs = predict_rows(self.model, self.eval_stream, self.device,
                              amp=self.device.type == "cuda")
+        if self.eval_positions is not None:  # every rank scored its share: the whole split
+            probs = distributed.gather_rows(probs, self.eval_positions, len(self.eval_rows),
+                                            self.ranks)
         self.shown.advance(len(self.eval_rows))
         labels = self.eval_rows.label
         pr_auc, f1 = average_precision(labels, probs), f1_at(labels, probs)
@@ -203,16 +219,20 @@ class _Run:
         self.history.append(record)
         metrics = dataclasses.asdict(record)
         score = pr_auc if math.isfinite(pr_auc) else -1.0
-        if score > self.best[0]:
+        improved = score > self.best[0]
+        if improved:
             self.best = (score, epoch, f1)
-            save_checkpoint(run_dir / BEST_FILE, self.model, config, epoch=epoch,
-                            metrics=metrics)
-        save_checkpoint(run_dir / LAST_FILE, self.model, config, epoch=epoch, metrics=metrics,
-                        extra={"optimizer": self.optimizer.state_dict(),
-                               "history": [dataclasses.asdict(r) for r in self.history],
-                               "best": list(self.best)})
-        _write_metrics(run_dir / METRICS_FILE, self.history)
-        _plot(run_dir / CURVE_FILE, self.history)
+        if self.ranks.is_main:  # under torchrun, the other ranks write nothing
+            if improved:
+                save_checkpoint(run_dir / BEST_FILE, self.model, config, epoch=epoch,
+                                metrics=metrics)
+            save_checkpoint(run_dir / LAST_FILE, self.model, config, epoch=epoch,
+                            metrics=metrics,
+                            extra={"optimizer": self.optimizer.state_dict(),
+                                   "history": [dataclasses.asdict(r) for r in self.history],
+                                   "best": list(self.best)})
+            _write_metrics(run_dir / METRICS_FILE, self.history)
+            _plot(run_dir / CURVE_FILE, self.history)
         self.shown.epoch_done(record)
         log.debug("epoch %d: loss %.4f, %s PR-AUC %.4f, F1 %.4f", epoch, loss, self.eval_name,
                   pr_auc, f1)
@@ -249,11 +269,13 @@ def _build(config: TrainConfig, device: torch.device) -> tuple[PAAD, torch.optim
 
 
 def _train_epoch(
-    model: PAAD, optimizer: torch.optim.Adam, loader: Iterable[dict[str, torch.Tensor]],
-    config: TrainConfig, *, device: torch.device, epoch: int, shown: Progress,
-    jitter: Jitter | None,
+    model: torch.nn.Module, optimizer: torch.optim.Adam,
+    loader: Iterable[dict[str, torch.Tensor]], config: TrainConfig, *, device: torch.device,
+    epoch: int, shown: Progress, jitter: Jitter | None,
+    ranks: distributed.Ranks | None = None,
 ) -> tuple[float, float, float, float, float, int]:
-    """One pass over the loader: mean loss, BCE, reconstruction, KL, seconds, samples."""
+    """One pass over the loader: mean loss, BCE, reconstruction, KL, seconds, samples
+    (over every rank under torchrun: ``model`` is then the DDP wrapper)."""
     seed = config.seed * 100_003 + epoch  # dropout, sampling and jitter: fixed per epoch
     torch.manual_seed(seed)
     gen = torch.Generator(device=device)
@@ -263,21 +285,25 @@ def _train_epoch(
     sums = torch.zeros(4, device=device)
     seen = 0
     started = time.perf_counter()
-    for batch in loader:
-        inputs = prepare(batch, device, jitter, gen)
-        labels = batch[names.ARR_LABEL].to(device, non_blocking=True)
-        weight = batch[KEY_WEIGHT].to(device, non_blocking=True)
-        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=cuda):
-            out = model(inputs)
-        parts = paad_loss(out, labels, weight, inputs.lidar, config.alpha)
-        optimizer.zero_grad(set_to_none=True)
-        parts.total.backward()  # type: ignore[no-untyped-call]
-        optimizer.step()
-        n = len(labels)
-        sums += torch.stack([p.detach() for p in parts]) * n
-        seen += n
-        shown.advance(n)
+    with distributed.uneven(model):
+        for batch in loader:
+            inputs = prepare(batch, device, jitter, gen)
+            labels = batch[names.ARR_LABEL].to(device, non_blocking=True)
+            weight = batch[KEY_WEIGHT].to(device, non_blocking=True)
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=cuda):
+                out = model(inputs)
+            parts = paad_loss(out, labels, weight, inputs.lidar, config.alpha)
+            optimizer.zero_grad(set_to_none=True)
+            parts.total.backward()  # type: ignore[no-untyped-call]
+            optimizer.step()
+            n = len(labels)
+            sums += torch.stack([p.detach() for p in parts]) * n
+            seen += n
+            shown.advance(n)
     seconds = time.perf_counter() - started
+    totals = distributed.sum_across(torch.cat([sums, sums.new_tensor([seen])]),
+                                    ranks or distributed.Ranks())
+    sums, seen = totals[:4], round(float(totals[4]))
     loss, bce, recon, kl = (sums / max(seen, 1)).tolist()
     if not math.isfinite(loss):
         raise TrainingError(f"epoch {epoch}: the loss is {loss}; lower --lr or --alpha")

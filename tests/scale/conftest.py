@@ -18,7 +18,8 @@ from paad_data.synth import synthesize  # noqa: E402
 @pytest.fixture(scope="session")
 def recordings(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     out = tmp_path_factory.mktemp("recordings")
-    return synthesize(out, days=2, recordings_per_day=3, minutes=0.3, fmt="bag", seed=9)
+    # seed 1 gives failures on both days, so both splits hold anomalies
+    return synthesize(out, days=2, recordings_per_day=3, minutes=0.3, fmt="bag", seed=1)
 
 
 @pytest.fixture(scope="session")
