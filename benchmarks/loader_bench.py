@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
+import resource
 import shutil
 import tempfile
 import time
@@ -153,30 +155,44 @@ class ReferenceStyle(Dataset[dict[str, torch.Tensor]]):
                 "label": torch.from_numpy(label)}
 
 
+def _cpu_s() -> float:
+    """CPU seconds of this process and of its finished (joined) children."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(
+        resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def time_chunked(dataset: Path, split: Path, workers: int, epochs: int, jitter: bool
-                 ) -> list[float]:
+                 ) -> tuple[list[float], float]:
+    """Samples/s of each epoch, and CPU seconds per sample over all of them."""
     rows = read_split(dataset, split)
     stream = ChunkStream(dataset, rows, fields_for(("camera", "lidar"), "camera"),
-                         batch_size=16, shuffle=True, seed=0)
+                         batch_size=16, shuffle=True, seed=0, normalise=workers > 0,
+                         jitter=Jitter() if jitter else None)
+    cpu0 = _cpu_s()
     loader = make_loader(stream, workers=workers)
     gen = torch.Generator().manual_seed(0)
-    rates = []
+    rates, total = [], 0
     for _ in range(epochs):
         started, seen = time.perf_counter(), 0
         for batch in loader:
             inputs = prepare(batch, torch.device("cpu"), Jitter() if jitter else None, gen)
             seen += inputs.image.shape[0]
         rates.append(seen / (time.perf_counter() - started))
-    del loader
-    return rates
+        total += seen
+    del loader  # joins the workers, so their CPU time is counted
+    return rates, (_cpu_s() - cpu0) / total
 
 
-def time_reference(table: Path, workers: int) -> float:
+def time_reference(table: Path, workers: int) -> tuple[float, float]:
+    cpu0 = _cpu_s()
     loader = DataLoader(ReferenceStyle(table), batch_size=16, shuffle=True, num_workers=workers)
     started, seen = time.perf_counter(), 0
     for batch in loader:
         seen += batch["image"].shape[0]
-    return seen / (time.perf_counter() - started)
+    rate = seen / (time.perf_counter() - started)
+    del loader
+    return rate, (_cpu_s() - cpu0) / seen
 
 
 def main() -> None:
@@ -194,14 +210,20 @@ def main() -> None:
         split = write_dataset(dataset, args.samples, 4, np.random.default_rng(0))
         table = write_reference_style(root / "reference", dataset, args.reference_samples)
         print(f"wrote {args.samples} samples in {time.perf_counter() - t0:.1f} s")
-        ref = time_reference(table, args.workers)
-        print(f"reference-style loader, {args.workers} workers: {ref:,.0f} samples/s")
+        ref, ref_cpu = time_reference(table, args.workers)
+        cores = os.cpu_count() or 1
+        print(f"load average before timing: {os.getloadavg()[0]:.1f} on {cores} cores")
+        print(f"reference-style loader, {args.workers} workers: {ref:,.0f} samples/s; "
+              f"{ref_cpu * 1e3:.2f} CPU-ms per sample")
         for jitter in (False, True):
-            rates = time_chunked(dataset, split, args.workers, args.epochs, jitter)
+            rates, cpu = time_chunked(dataset, split, args.workers, args.epochs, jitter)
             text = ", ".join(f"{r:,.0f}" for r in rates)
-            what = "with colour jitter" if jitter else "normalised"
-            print(f"chunked loader, {args.workers} workers, {what}: {text} samples/s "
-                  f"per epoch ({rates[-1] / ref:.1f}x the reference style)")
+            what = "normalised + colour jitter" if jitter else "normalised"
+            print(f"chunked loader, {args.workers} workers, {what}: {text} samples/s per "
+                  f"epoch ({rates[-1] / ref:.1f}x the reference style); "
+                  f"{cpu * 1e3:.2f} CPU-ms per sample ({ref_cpu / cpu:.1f}x less), "
+                  f"{cores / cpu:,.0f} samples/s if all {cores} cores were free")
+        print(f"load average after: {os.getloadavg()[0]:.1f}")
     finally:
         if args.keep is None:
             shutil.rmtree(root, ignore_errors=True)

@@ -31,19 +31,25 @@ _GRID: Colour = (225, 225, 225)
 
 
 def nice_ticks(lo: float, hi: float, max_ticks: int = 6) -> list[float]:
-    """Round tick values (steps of 1, 2 or 5 times a power of ten) covering [lo, hi]."""
+    """Round tick values (steps of 1, 2 or 5 times a power of ten) covering [lo, hi]:
+    at most about ``max_ticks`` of them, and at least two."""
     if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
         return [lo]
     raw = (hi - lo) / max(max_ticks - 1, 1)
     power = 10.0 ** math.floor(math.log10(raw))
-    step = next(m * power for m in (1.0, 2.0, 5.0, 10.0) if m * power >= raw * (1 - 1e-9))
-    first = math.ceil(lo / step - 1e-9) * step
-    ticks = []
-    value = first
-    while value <= hi + step * 1e-9:
-        ticks.append(round(value, 12) + 0.0)
-        value += step
-    return ticks
+    steps = [m * power for m in (0.2, 0.5, 1.0, 2.0, 5.0, 10.0)]
+    first = next(i for i, step in enumerate(steps) if step >= raw * (1 - 1e-9))
+    for step in reversed(steps[: first + 1]):
+        ticks = _ticks(lo, hi, step)
+        if len(ticks) >= 2:
+            return ticks
+    return [lo, hi]
+
+
+def _ticks(lo: float, hi: float, step: float) -> list[float]:
+    start = math.ceil(lo / step - 1e-9)
+    stop = math.floor(hi / step + 1e-9)
+    return [round(i * step, 12) + 0.0 for i in range(start, stop + 1)]
 
 
 def _label(value: float) -> str:
