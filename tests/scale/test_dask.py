@@ -103,6 +103,23 @@ def test_a_recording_failing_twice_is_reported_and_the_rest_complete(
     assert all(r.up_to_date for r in again)
 
 
+def test_cli_reports_each_failure_and_exits_incomplete(recordings, cluster, monkeypatch, capsys,
+                                                       tmp_path) -> None:
+    from paad_data.cli.main import run
+
+    bad = bags.write_bag(tmp_path / "bad.bag", bags.BagSpec(duration_s=3, n_beams=320))
+    monkeypatch.setattr(sys, "argv", ["paad-data", "extract", str(recordings[0]), str(bad),
+                                      "-o", str(tmp_path / "ds"), "--executor", "dask",
+                                      "--scheduler", cluster.scheduler_address])
+    with pytest.raises(SystemExit) as caught:
+        run()
+    assert caught.value.code == IncompleteRunError.exit_code == 14
+    out = capsys.readouterr()
+    assert f"{recordings[0]}: extracted:" in out.out
+    assert f"{bad}: failed: EmptyRecordingError" in out.err
+    assert "paad-data: error:" in out.err and "1 of 2 recording(s) failed" in out.err
+
+
 def test_dask_executor_without_the_extra_names_it(monkeypatch) -> None:
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed fails
     with pytest.raises(MissingExtraError, match=r"pip install 'paad-data\[dask\]'"):
