@@ -1,0 +1,104 @@
+"""``paad-data replay``: stream recordings through a trained model at 10 Hz, as the robot
+would, and count the disengagements its alarms would have caught (REFERENCE.md,
+"Real-time test")."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import typer
+from paad_data.cli._common import console, err_console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+
+def replay(
+    recordings: list[Path] = typer.Argument(
+        ..., help="Recordings (ROS1 .bag, ROS2 bag folders, .mcap) or folders holding them."
+    ),
+    checkpoint: Path = typer.Option(..., "--checkpoint", help="RUN_DIR/best.pt of a train run."),
+    rate_hz: float = typer.Option(10.0, "--rate-hz", help="Steps per second of the detector."),
+    gamma: float = typer.Option(0.95, "--gamma", help="Discount of the score over the horizon."),
+    threshold: float = typer.Option(0.5, "--threshold", help="Score above which a step counts."),
+    consecutive: int = typer.Option(
+        3, "--consecutive", help="Scores in a row above the threshold that raise an alarm."
+    ),
+    window_s: float = typer.Option(
+        5.0, "--window-s", help="An alarm detects a disengagement at most this long after it."
+    ),
+    realtime: bool = typer.Option(
+        False, "--realtime", help="Pace the replay to the recording's clock (default: fast)."
+    ),
+    baseline: str | None = typer.Option(
+        None, "--baseline", help="Also score a baseline beside the model: lidar."
+    ),
+    config_file: Path | None = typer.Option(
+        None, "--dataset-config", "--config",
+        help="Extraction config (TOML) to render inputs with (default: the training dataset's).",
+    ),
+    msg_dir: list[Path] = typer.Option(
+        [], "--msg-dir", help="Folder of .msg definitions for custom types (repeatable)."
+    ),
+    device: str = typer.Option("cpu", "--device", help="auto, cpu or cuda."),
+    output: Path = typer.Option(
+        Path("replay"), "--output", "-o", help="Folder for scores.csv, report.json, timelines/."
+    ),
+) -> None:
+    """Replay RECORDINGS through the model of --checkpoint; report detections per recording."""
+    from paad_data.config import load_config
+    from paad_data.replay.report import ReplaySettings
+    from paad_data.replay.run import replay as run_replay
+
+    settings = ReplaySettings(rate_hz=rate_hz, gamma=gamma, threshold=threshold,
+                              consecutive=consecutive, window_s=window_s, realtime=realtime,
+                              baseline=baseline)
+    settings.check()
+    config = load_config(config_file) if config_file is not None else None
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TextColumn("steps"), TimeElapsedColumn())
+    with Progress(*columns, console=err_console, transient=True) as bar:
+        tasks: dict[str, Any] = {}
+
+        def progress(name: str, done: int, total: int) -> None:
+            if name not in tasks:
+                tasks[name] = bar.add_task(name, total=total)
+            bar.update(tasks[name], completed=done)
+
+        result = run_replay(recordings, output, settings, checkpoint=checkpoint, config=config,
+                            msg_dirs=msg_dir, device=device, progress=progress)
+    console.print(_table(result.report))
+    timing = result.report["timing"]["per_step_ms"]
+    console.print(
+        f"per scored step: read {timing['read']:.2f} ms, decode {timing['decode']:.2f} ms, "
+        f"render {timing['render']:.2f} ms, model {timing['model']:.2f} ms; "
+        f"{timing['steps_per_s']:.1f} steps/s in all", highlight=False)
+    console.print(f"wrote {result.scores_csv}, {result.report_json}, "
+                  f"{len(result.timelines)} timeline(s) in {result.out_dir / 'timelines'}",
+                  highlight=False, soft_wrap=True)
+
+
+def _table(report: dict[str, Any]) -> Table:
+    """The paper's real-time table: per recording and detector, the counts and lead times."""
+    s = report["settings"]
+    table = Table(title=f"replay at {s['rate_hz']:g} Hz: alarm after {s['consecutive']} "
+                        f"scores > {s['threshold']:g}, window {s['window_s']:g} s")
+    for column in ("recording", "detector", "disengagements", "detected", "missed",
+                   "false detections", "detected - false", "lead times (s)"):
+        table.add_column(column, justify="left" if column in ("recording", "detector",
+                                                              "lead times (s)") else "right")
+    rows = [(r["name"], r["detectors"]) for r in report["recordings"]]
+    rows.append(("[bold]all[/]", report["total"]))
+    for i, (name, detectors) in enumerate(rows):
+        for j, (detector, c) in enumerate(detectors.items()):
+            table.add_row(
+                name if j == 0 else "", detector, str(c["disengagements"]), str(c["detected"]),
+                str(c["missed"]), str(c["false_detections"]), str(c["detected_minus_false"]),
+                ", ".join(f"{v:.1f}" for v in c["lead_times_s"]) or "-",
+                end_section=j == len(detectors) - 1 and i >= len(rows) - 2,
+            )
+    return table
+
+
+def register(app: typer.Typer) -> None:
+    app.command("replay")(replay)

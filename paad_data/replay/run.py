@@ -1,0 +1,137 @@
+"""``paad-data replay``: stream recordings through a trained model (and the LiDAR baseline),
+score the alarms against the drive mode, and write scores.csv, timelines and report.json."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from paad_data import names
+from paad_data.config import ExtractConfig
+from paad_data.errors import DatasetError, UsageError
+from paad_data.recording import find_recordings
+from paad_data.replay.figure import save_timeline
+from paad_data.replay.report import (
+    RecordingResult,
+    ReplaySettings,
+    report_dict,
+    score_trace,
+    write_report,
+    write_scores,
+)
+from paad_data.replay.stream import (
+    Pacer,
+    Predictor,
+    ProgressFn,
+    StreamSettings,
+    Timing,
+    stream_recording,
+)
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    out_dir: Path
+    results: list[RecordingResult]
+    report: dict[str, Any]
+    scores_csv: Path
+    report_json: Path
+    timelines: list[Path]
+    timing: Timing
+
+
+def model_predictor(checkpoint: Path, device: str = "cpu") -> tuple[Predictor, int, Any]:
+    """``(predictor, horizon, train config)`` for a checkpoint: the predictor is
+    ``paad_data.model.checkpoint.predict``, the evaluator's normalisation and batching."""
+    from paad_data.model.checkpoint import load_checkpoint, predict
+    from paad_data.model.device import place
+
+    model, config = load_checkpoint(checkpoint, place(device, None).device)
+
+    def run(batch: Any) -> Any:
+        return predict(model, batch)
+
+    return run, int(config.model.horizon), config
+
+
+def dataset_config(dataset: Path) -> ExtractConfig | None:
+    """The extraction config stored in the dataset's shards (None if there is none):
+    replay must render inputs as they were rendered for training."""
+    from paad_data.dataset.layout import open_shard, shards_dir
+
+    shards = sorted(shards_dir(dataset).glob(f"*{names.SHARD_SUFFIX}"))
+    for shard in shards:
+        try:
+            stored = open_shard(dataset, shard.name[: -len(names.SHARD_SUFFIX)]).attrs.asdict()
+        except (DatasetError, OSError, ValueError):
+            continue
+        data = stored.get(names.ATTR_CONFIG)
+        if isinstance(data, dict):
+            return ExtractConfig.from_dict(data, source=f"{shard} (stored config)")
+    return None
+
+
+def replay(
+    recordings: Sequence[Path], out_dir: Path, settings: ReplaySettings, *,
+    checkpoint: Path | None = None, predictor: Predictor | None = None,
+    horizon: int = names.HORIZON, config: ExtractConfig | None = None,
+    msg_dirs: Sequence[Path] = (), device: str = "cpu", pacer: Pacer | None = None,
+    progress: ProgressFn | None = None,
+) -> ReplayResult:
+    """Replay ``recordings`` through the model of ``checkpoint`` (or ``predictor``, whose
+    outputs have ``horizon`` steps) and write the outputs into ``out_dir``.
+
+    ``config`` (how inputs are rendered) defaults to the one stored in the dataset the
+    checkpoint was trained on, else to the extraction defaults.
+    """
+    settings.check()
+    paths = find_recordings(list(recordings))
+    if not paths:
+        raise UsageError(f"{', '.join(map(str, recordings))}: no recording found")
+    if predictor is None:
+        if checkpoint is None:
+            raise UsageError("no model: give --checkpoint RUN_DIR/best.pt")
+        predictor, horizon, train_config = model_predictor(checkpoint, device)
+        if config is None:
+            config = dataset_config(Path(train_config.dataset))
+            if config is None:
+                log.warning("%s: the training dataset %s holds no stored config; rendering "
+                            "with the extraction defaults (give --config to choose)",
+                            checkpoint, train_config.dataset)
+    config = config or ExtractConfig()
+    stream = StreamSettings(rate_hz=settings.rate_hz, horizon=horizon,
+                            batch_size=settings.batch_size, realtime=settings.realtime,
+                            baseline=settings.lidar if settings.baseline else None)
+    _prepare(out_dir)
+    results, total = [], Timing()
+    for path in paths:
+        trace = stream_recording(path, config, predictor, stream, msg_dirs=tuple(msg_dirs),
+                                 pacer=pacer, progress=progress)
+        total.add(trace.timing)
+        results.append(score_trace(trace, settings))
+        log.info("%s: %d steps, %d scored, %d disengagements", path, len(trace.tick_ns),
+                 int(trace.scored.sum()), len(trace.disengagements_ns))
+    scores_csv = write_scores(out_dir / names.REPLAY_SCORES_FILE, results)
+    timeline_dir = out_dir / names.REPLAY_TIMELINE_DIR
+    timeline_dir.mkdir(exist_ok=True)
+    timelines = [save_timeline(timeline_dir / f"{r.trace.name}.png", r, settings)
+                 for r in results]
+    report = report_dict(results, settings, checkpoint, total)
+    report["outputs"] = {"scores": scores_csv.name,
+                         "timelines": [str(p.relative_to(out_dir)) for p in timelines]}
+    report_json = write_report(out_dir / names.REPLAY_REPORT_FILE, report)
+    return ReplayResult(out_dir, results, report, scores_csv, report_json, timelines, total)
+
+
+def _prepare(out_dir: Path) -> None:
+    """Create the output folder; an old report goes first, so that a replay that stops
+    half-way never leaves a report beside scores it did not count."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UsageError(f"{out_dir}: exists and is not a folder; choose another -o")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / names.REPLAY_REPORT_FILE).unlink(missing_ok=True)

@@ -1,0 +1,204 @@
+"""Replay of a recording whose every message time is known, with a stub model whose
+outputs are known per step: the steps, alarms, disengagements and counts, exactly."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import PARTIAL_BEAMS
+from replay_bags import FORWARD, T0, Spec, write_bag
+from replay_recount import read_scores, recount
+
+from paad_data import names
+from paad_data.errors import TopicError, UsageError
+from paad_data.replay.report import ReplaySettings
+from paad_data.replay.run import replay
+from paad_data.replay.stream import (
+    MANUAL,
+    NO_MODE,
+    SCORED,
+    Pacer,
+    StreamSettings,
+    stream_recording,
+)
+
+STEP_NS = 100_000_000
+N_STEPS = 202  # the last message is received at 20.0017 s: steps 0 .. 20.1 s
+# Steps (k: at k x 100 ms) where the stub predicts failure at every horizon step.
+HOT = {5, 6, 7,  # an alarm at 0.7 s, 5.3 s before the first disengagement: false
+       20, 21,  # two in a row: no alarm
+       45, 46, 47,  # an alarm at 4.7 s: detects the disengagement at 6.0 s, 1.3 s ahead
+       59, 60, *range(75, 82),  # two before manual, six manual, one after: reset, no alarm
+       165, 166, 167}  # an alarm at 16.7 s: false (no disengagement after it)
+
+
+class Stub:
+    """Known outputs per step, and a record of the steps it was asked about."""
+
+    def __init__(self) -> None:
+        self.seen: list[int] = []
+        self.batches: list[int] = []
+
+    def __call__(self, batch):
+        k = np.rint((batch[names.ARR_STAMP] - T0) / STEP_NS).astype(int)
+        assert batch[names.ARR_IMAGE].shape == (len(k), 240, 320, 3)
+        assert batch[names.ARR_PATH_IMAGE].shape == (len(k), 128, 320)
+        assert batch[names.ARR_LIDAR].shape == (len(k), 1081)
+        self.seen += k.tolist()
+        self.batches.append(len(k))
+        out = np.zeros((len(k), names.HORIZON), np.float32)
+        out[np.isin(k, list(HOT))] = 1.0
+        return out
+
+
+def _steps_s(times_ns) -> list[float]:
+    return [round((int(t) - T0) / 1e9, 3) for t in times_ns]
+
+
+@pytest.fixture(scope="module")
+def replayed(known_bag, tmp_path_factory):
+    stub = Stub()
+    out = tmp_path_factory.mktemp("out")
+    result = replay([known_bag], out, ReplaySettings(baseline="lidar"), predictor=stub)
+    return stub, result
+
+
+def test_steps_and_modes(replayed) -> None:
+    stub, result = replayed
+    trace = result.results[0].trace
+    assert len(trace.tick_ns) == N_STEPS
+    assert (np.diff(trace.tick_ns) == STEP_NS).all() and trace.tick_ns[0] == T0
+    expected = np.full(N_STEPS, SCORED)
+    expected[0] = NO_MODE  # no drive-mode message yet
+    expected[61:81] = MANUAL  # step k sees mode message k - 1: manual 6.0 .. 7.9 s
+    expected[141:161] = MANUAL
+    assert trace.status.tolist() == expected.tolist()
+    assert stub.seen == np.flatnonzero(expected == SCORED).tolist()  # only scored steps
+    assert max(stub.batches) == 32
+
+
+def test_alarms_disengagements_and_counts(replayed) -> None:
+    _, result = replayed
+    r = result.results[0]
+    assert _steps_s(r.trace.disengagements_ns) == [6.0, 14.0]
+    assert r.trace.disengagement_row.tolist() == [61, 141]
+    model = r.detections["paad"]
+    assert _steps_s(r.trace.tick_ns[model.alarms]) == [0.7, 4.7, 16.7]
+    m = model.matching
+    assert (m.n_disengagements, m.n_detected, m.n_missed, m.n_false) == (2, 1, 1, 2)
+    assert m.false_alarm.tolist() == [True, False, True]
+    assert m.lead_ns[m.detected].tolist() == [1_300_000_000]
+    assert np.allclose(model.scores[list(HOT - set(range(61, 81)))], 1.0)
+
+
+def test_lidar_baseline(replayed) -> None:
+    _, result = replayed
+    r = result.results[0]
+    blocked = r.trace.blocked
+    # Scans stamped 10.0 .. 10.5 s are seen by the steps 10.1 .. 10.5 s.
+    assert np.flatnonzero(blocked == 1.0).tolist() == list(range(101, 106))
+    partial = PARTIAL_BEAMS / (FORWARD.stop - FORWARD.start)
+    assert np.flatnonzero(np.isclose(blocked, partial)).tolist() == list(range(111, 116))
+    assert np.isnan(blocked[r.trace.status != SCORED]).all()
+    lidar = r.detections["lidar"]
+    assert _steps_s(r.trace.tick_ns[lidar.alarms]) == [10.3]
+    m = lidar.matching
+    assert (m.n_detected, m.n_missed, m.n_false) == (1, 1, 0)
+    assert m.lead_ns[m.detected].tolist() == [3_700_000_000]
+
+
+def test_report_matches_a_recount_of_scores_csv(replayed) -> None:
+    _, result = replayed
+    report = json.loads(result.report_json.read_text())
+    rows = read_scores(result.scores_csv)
+    assert list(rows) == ["known.bag"]
+    assert len(rows["known.bag"]) == N_STEPS
+    rec = report["recordings"][0]
+    for detector in ("paad", "lidar"):
+        again = recount(rows["known.bag"], detector, threshold=0.5, consecutive=3, window_s=5.0)
+        counts = rec["detectors"][detector]
+        for key in ("disengagements", "detected", "missed", "false_detections", "alarms",
+                    "lead_times_s", "alarms_ns"):
+            assert counts[key] == again[key], (detector, key)
+        assert rec["disengagements_ns"] == again["disengagements_ns"]
+        assert report["total"][detector]["detected"] == again["detected"]
+    assert report["total"]["paad"]["detected_minus_false"] == -1
+    assert report["total"]["lidar"]["detected_minus_false"] == 1
+    assert report["outputs"]["timelines"] == ["timelines/known.bag.png"]
+
+
+def test_timeline_png_shows_the_events(replayed) -> None:
+    import cv2
+
+    _, result = replayed
+    img = cv2.imread(str(result.timelines[0]))
+    assert img.shape == (480, 1280, 3)
+    duration_s = 20.0017
+    left, right = 72, 1280 - 18
+
+    def column(t_s: float) -> np.ndarray:
+        return img[:, round(left + t_s / duration_s * (right - left))]
+
+    red = (0, 0, 213)
+    assert (column(6.0) == red).all(axis=1).sum() > 100  # the disengagement line
+    assert (column(3.0) == red).all(axis=1).sum() == 0
+    manual_shade = column(7.0)[200]  # inside the first manual period
+    assert tuple(manual_shade) != (255, 255, 255)
+    assert tuple(column(12.0)[200]) == (255, 255, 255)
+
+
+def test_batches_give_the_step_by_step_results(tmp_path) -> None:
+    """The real (untrained, tiny) model: batching steps changes nothing."""
+    import torch
+
+    from paad_data.config import ExtractConfig
+    from paad_data.model.checkpoint import predict
+    from paad_data.model.network import PAAD, ModelConfig
+
+    torch.manual_seed(0)
+    model = PAAD(ModelConfig(backbone="tiny")).eval()
+    short = write_bag(tmp_path / "short.bag", Spec(duration_s=2.5, manual=[(1.0, 1.5)]))
+
+    def run(batch_size: int):
+        settings = StreamSettings(batch_size=batch_size)
+        return stream_recording(short, ExtractConfig(), lambda b: predict(model, b),
+                                settings).probabilities
+
+    one, many = run(1), run(8)
+    scored = ~np.isnan(one[:, 0])
+    assert scored.sum() == 27 - 1 - 5  # steps 0 .. 2.6 s; no mode at 0 s; manual 1.1 .. 1.5 s
+    assert np.allclose(one[scored], many[scored], atol=1e-6)
+    assert np.array_equal(np.isnan(one), np.isnan(many))
+
+
+def test_realtime_paces_to_the_recording(known_bag) -> None:
+    now = [0.0]
+    slept: list[float] = []
+
+    def sleep(seconds: float) -> None:
+        slept.append(seconds)
+        now[0] += seconds
+
+    stub = Stub()
+    from paad_data.config import ExtractConfig
+
+    trace = stream_recording(known_bag, ExtractConfig(), stub, StreamSettings(realtime=True),
+                             pacer=Pacer(clock=lambda: now[0], sleep=sleep))
+    assert trace.timing.paced_s == pytest.approx((N_STEPS - 1) * 0.1)
+    assert len(slept) == N_STEPS - 1 and all(s == pytest.approx(0.1) for s in slept)
+    assert set(stub.batches) == {1}  # one step at a time, as onboard
+
+
+def test_bad_settings_and_recordings(known_bag, tmp_path) -> None:
+    with pytest.raises(UsageError, match=r"--threshold 1\.5"):
+        replay([known_bag], tmp_path, ReplaySettings(threshold=1.5), predictor=Stub())
+    with pytest.raises(UsageError, match="--baseline radar"):
+        ReplaySettings(baseline="radar").check()
+    with pytest.raises(UsageError, match="--checkpoint"):
+        replay([known_bag], tmp_path, ReplaySettings())
+    no_mode = write_bag(tmp_path / "no_mode.bag", Spec(duration_s=1.0, with_mode=False))
+    with pytest.raises(TopicError, match="/terrasentia/nav_mode"):
+        replay([no_mode], tmp_path / "out", ReplaySettings(), predictor=Stub())
+    assert not (tmp_path / "out" / names.REPLAY_REPORT_FILE).exists()
