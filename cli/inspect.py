@@ -29,12 +29,12 @@ def inspect(
     if not paths:
         raise UsageError("no recordings found in " + ", ".join(map(str, recordings)))
     reports: list[dict[str, Any]] = []
-    failed = 0
+    failed: list[int] = []
     for path in paths:
         try:
             report = inspect_recording(path, config, msg_dir)
         except PaadError as err:
-            failed += 1
+            failed.append(err.exit_code)
             reports.append({"path": str(path), "error": str(err)})
             if not as_json:
                 err_console.print(f"{path}: error: {err}", highlight=False, soft_wrap=True)
@@ -44,8 +44,8 @@ def inspect(
             _show(report)
     if as_json:
         typer.echo(json.dumps(reports, indent=2))
-    if failed == len(paths):
-        raise typer.Exit(1)
+    if len(failed) == len(paths):  # the error's own exit code when all fail alike
+        raise typer.Exit(failed[0] if len(set(failed)) == 1 else PaadError.exit_code)
 
 
 def _show(r: dict[str, Any]) -> None:

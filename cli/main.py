@@ -65,7 +65,10 @@ _register_commands()
 def run() -> None:
     """Console entry point: run the app, turning library errors into one line."""
     try:
-        app(standalone_mode=False)
+        # Without standalone mode, click returns (not raises) a command's typer.Exit code.
+        code = app(standalone_mode=False)
+        if isinstance(code, int) and code:
+            sys.exit(code)
     except PaadError as err:
         if _state["debug"]:
             raise

@@ -49,15 +49,17 @@ class ExtractResult:
     up_to_date: bool = False
 
 
-def recording_sha256(path: Path) -> str:
-    """sha256 of a recording file, or of a folder's files (relative names and contents)."""
+def recording_sha256(path: Path, stop: threading.Event | None = None) -> str:
+    """sha256 of a recording file, or of a folder's files (relative names and contents).
+
+    Setting ``stop`` ends the hashing early (the result is then meaningless)."""
     digest = hashlib.sha256()
     files = [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file())
     for file in files:
         if path.is_dir():
             digest.update(file.relative_to(path).as_posix().encode() + b"\0")
         with file.open("rb") as src:
-            while block := src.read(1 << 22):
+            while (stop is None or not stop.is_set()) and (block := src.read(1 << 22)):
                 digest.update(block)
     return digest.hexdigest()
 
@@ -123,7 +125,9 @@ def extract_recording(
     if tmp.exists():
         shutil.rmtree(tmp)
     sha: list[str] = []
-    hasher = threading.Thread(target=lambda: sha.append(recording_sha256(path)), daemon=True)
+    stop = threading.Event()
+    hasher = threading.Thread(target=lambda: sha.append(recording_sha256(path, stop)),
+                              daemon=True)
     hasher.start()
     try:
         runner = RecordingPass(path, config, msg_dirs, progress)
@@ -133,8 +137,14 @@ def extract_recording(
         assert runner.writer is not None
         runner.writer.close(_attrs(path, sha[0], out, config))
     except BaseException:
+        stop.set()  # a failed recording is not read on in the background
+        hasher.join()
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    if out.skips:
+        log.warning("%s: skipped damaged messages: %s (the shard's %s attribute)", path,
+                    ", ".join(f"{k} {v}" for k, v in sorted(out.skips.items())),
+                    names.ATTR_SKIPS)
     name = shard_name(path, sha[0])
     _install(dataset, tmp, name, replaces)
     log.info("%s: %d samples into shard %s", path, out.n_samples, name)

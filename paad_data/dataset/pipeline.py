@@ -36,6 +36,8 @@ from paad_data.render import projection
 log = logging.getLogger(__name__)
 _NS = 1_000_000_000
 PROGRESS_EVERY = 4096
+_FALLBACK_TEXT = {"stamp_backwards": "go backwards",
+                  "stamp_jump": f"jump more than {DEFAULT_JUMP_NS / _NS:g} s from the receive time"}
 
 
 @dataclass
@@ -161,7 +163,8 @@ class RecordingPass:
             count += 1
             role = role_of[raw.topic]
             view = reader.view(role, raw)
-            if view is None:  # damaged bytes: skipped and counted by the recording
+            if view is None:  # damaged bytes: skipped (the recording warns once per topic)
+                out.skips["undecodable_message"] += 1
                 continue
             stamp_ns = raw_header_stamp_ns(raw)
             if stamp_ns is None:
@@ -173,7 +176,7 @@ class RecordingPass:
                 out.skips[f"{role}_{tracker.fallback}"] += 1
                 log.warning(
                     "%s: topic %s: header stamps %s at %d ns; using receive times from here",
-                    self.path, raw.topic, tracker.fallback.replace("stamp_", "go "),
+                    self.path, raw.topic, _FALLBACK_TEXT[tracker.fallback],
                     raw.log_time_ns,
                 )
             if time_ns is None:

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from paad_data import config as cfg
-from paad_data.errors import TopicError
+from paad_data.errors import EmptyRecordingError, TopicError
 from paad_data.recording.base import RecordingInfo
 
 log = logging.getLogger(__name__)
@@ -63,7 +63,13 @@ def resolve_topic(
 def resolve_topics(
     path: Path, info: RecordingInfo, config: cfg.ExtractConfig
 ) -> dict[str, RoleTopic]:
-    """Every role's topic; raises TopicError naming the topics present when one is missing."""
+    """Every role's topic; raises TopicError naming the topics present when one is missing
+    (EmptyRecordingError when the recording holds no message at all)."""
+    if info.message_count == 0:
+        raise EmptyRecordingError(
+            f"{path}: the recording holds no messages (topics: {topic_table(info)}); "
+            "nothing to extract"
+        )
     t = config.topics
     wanted = {"camera": t.camera.topic, "lidar": t.lidar.topic, "plan": t.plan.topic,
               "mode": t.mode.topic}

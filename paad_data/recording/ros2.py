@@ -172,6 +172,8 @@ def open_ros2(path: Path, msg_dirs: Sequence[Path] = ()) -> RecordingReader:
     meta: dict[str, Any] = {}
     if path.is_file():
         files = [path]
+        notes += [] if (path.parent / METADATA_FILE).is_file() else [
+            f"no {METADATA_FILE} beside it: read as a bare storage file"]
     elif (path / METADATA_FILE).is_file():
         meta = _load_metadata(path)
         listed = [path / Path(str(p)).name for p in meta.get("relative_file_paths") or []]

@@ -1,0 +1,71 @@
+"""Fixtures: synthetic 10 s recordings (written once per session) and an in-process CLI that
+behaves as the ``paad-data`` console entry point does (``run()``: one error line, exit code)."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import NamedTuple
+
+import pytest
+
+from paad_data.synth import Knobs, write_recording
+
+
+class Synthetic(NamedTuple):
+    bag: Path
+    mcap: Path  # standalone MCAP, ros1 profile
+    mcap_cdr: Path  # standalone MCAP, ros2 profile
+    ros2: Path  # ROS2 bag folder, sqlite3
+
+
+def write_synthetic(root: Path, seed: int, fmt: str, name: str, seconds: float = 10.0) -> Path:
+    return write_recording(root / name, fmt=fmt, seed=seed, minutes=seconds / 60,
+                           knobs=Knobs(draft_camera=True))
+
+
+@pytest.fixture(scope="session")
+def synthetic(tmp_path_factory: pytest.TempPathFactory) -> Synthetic:
+    root = tmp_path_factory.mktemp("synthetic")
+    return Synthetic(
+        write_synthetic(root, 5, "bag", "field.bag"),
+        write_synthetic(root, 5, "mcap", "field.mcap"),
+        write_synthetic(root, 5, "mcap-cdr", "field-cdr.mcap"),
+        write_synthetic(root, 5, "ros2", "field_ros2"),
+    )
+
+
+class CliResult(NamedTuple):
+    code: int
+    out: str
+    err: str
+
+    def error_line(self) -> str:
+        """The one ``paad-data: error:`` line of stderr (asserting there is exactly one)."""
+        assert "Traceback" not in self.err, self.err
+        lines = [line for line in self.err.splitlines() if line.startswith("paad-data: error:")]
+        assert len(lines) == 1, self.err
+        return lines[0]
+
+
+Cli = Callable[..., CliResult]
+
+
+@pytest.fixture
+def cli(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> Cli:
+    """``cli("extract", ...)``: run the console entry point in this process."""
+    from paad_data.cli.main import run
+
+    def invoke(*args: object) -> CliResult:
+        capsys.readouterr()
+        monkeypatch.setattr(sys, "argv", ["paad-data", *map(str, args)])
+        code = 0
+        try:
+            run()
+        except SystemExit as exc:
+            code = int(exc.code or 0)
+        captured = capsys.readouterr()
+        return CliResult(code, captured.out, captured.err)
+
+    return invoke
