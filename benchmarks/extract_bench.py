@@ -3,8 +3,9 @@
     python benchmarks/extract_bench.py [--recording BAG] [--runs 3] [--work DIR]
 
 Without --recording, a 10-minute synthetic ROS1 bag (30 Hz camera) is written with
-paad_data.synth into --work (kept for later runs). Each method runs --runs times, each
-time in a fresh process (so peak RSS is its own), single worker:
+paad_data.synth into --work (default /tmp/bench, kept for later runs). Each method runs
+--runs times, each time in a fresh process (so peak RSS and CPU time are its own), single
+worker:
 
   a  naive: decode every message and every camera frame, keep the latest of each stream,
      sample the 3 Hz ticks, write the arrays with zarr at the end;
@@ -147,8 +148,10 @@ def one(method: str, bag: Path, n_samples: int) -> None:
         n = run_extract(bag, out)
     seconds = time.perf_counter() - started
     shutil.rmtree(out, ignore_errors=True)
-    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(json.dumps({"method": method, "seconds": seconds, "samples": n, "rss_mb": rss_mb}))
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    print(json.dumps({"method": method, "seconds": seconds, "samples": n,
+                      "rss_mb": usage.ru_maxrss / 1024,
+                      "cpu_s": usage.ru_utime + usage.ru_stime}))
 
 
 def measure(method: str, bag: Path, n_samples: int) -> dict[str, float]:
@@ -163,7 +166,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--recording", type=Path)
     parser.add_argument("--runs", type=int, default=3)
-    parser.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "paad-bench")
+    parser.add_argument("--work", type=Path, default=Path("/tmp/bench"))
     parser.add_argument("--one", choices=["a", "b", "c"])
     parser.add_argument("--samples", type=int, default=0)
     args = parser.parse_args()
@@ -184,7 +187,8 @@ def main() -> None:
     for k in ("a", "b", "c"):
         rss = max(r["rss_mb"] for r in results[k])
         runs = ", ".join(f"{r['seconds']:.2f}" for r in results[k])
-        print(f"{k} {names[k]:18s} median {med[k]:6.2f} s  (runs {runs}; "
+        cpu = statistics.median(r["cpu_s"] for r in results[k])
+        print(f"{k} {names[k]:18s} median {med[k]:6.2f} s  (runs {runs}; CPU {cpu:.2f} s; "
               f"{int(results[k][0]['samples'])} samples; peak RSS {rss:.0f} MB)")
     print(f"a / c = {med['a'] / med['c']:.2f} (target >= 5)")
     print(f"c / b = {med['c'] / med['b']:.2f} (target <= 2)")

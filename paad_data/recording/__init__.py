@@ -1,5 +1,5 @@
 """Open any robot recording (ROS1 bag, ROS2 bag folder, MCAP, bare .db3) and stream its
-decoded messages in receive-time order."""
+messages in receive-time order, decoded or raw."""
 
 from __future__ import annotations
 
@@ -8,18 +8,21 @@ from pathlib import Path
 from typing import Any, cast
 
 from paad_data.errors import PaadError, RecordingError
-from paad_data.recording.base import Message, Recording, RecordingInfo, TopicInfo
+from paad_data.recording.base import Message, RawMessage, Recording, RecordingInfo, TopicInfo
 from paad_data.recording.detect import Kind, detect, find_recordings
+from paad_data.recording.raw import raw_header_stamp_ns
 from paad_data.recording.reader import RecordingReader, describe
 
 __all__ = [
     "Message",
+    "RawMessage",
     "Recording",
     "RecordingInfo",
     "TopicInfo",
     "find_recordings",
     "header_stamp_ns",
     "open_recording",
+    "raw_header_stamp_ns",
 ]
 
 
