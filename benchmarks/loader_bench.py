@@ -195,6 +195,21 @@ def time_reference(table: Path, workers: int) -> tuple[float, float]:
     return rate, (_cpu_s() - cpu0) / seen
 
 
+def time_train_epoch(dataset: Path, split: Path, run: Path) -> None:
+    """One epoch of the tiny PAAD model on the CPU (1 worker), scored on a 64-row test."""
+    from paad_data.model.network import ModelConfig
+    from paad_data.model.train import train
+    from paad_data.model.train_config import TrainConfig
+
+    table = pq.read_table(split)
+    pq.write_table(table.slice(0, 64), split.with_name("test.parquet"))
+    config = TrainConfig(dataset=dataset, split=split.parent, model=ModelConfig(backbone="tiny"),
+                         epochs=1, device="cpu", workers=1)
+    record = train(config, run).history[-1]
+    print(f"tiny PAAD, one CPU epoch of {table.num_rows} train rows: {record.train_s:.1f} s "
+          f"({record.samples_per_s:,.0f} samples/s), with colour jitter, 1 worker")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=2400)
@@ -202,6 +217,8 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--epochs", type=int, default=2)
     parser.add_argument("--keep", type=Path, help="write the data here and keep it")
+    parser.add_argument("--train-epoch", action="store_true",
+                        help="also time one epoch of the tiny model on the train split (CPU)")
     args = parser.parse_args()
     root = args.keep or Path(tempfile.mkdtemp(prefix="paad-loader-bench-"))
     try:
@@ -224,6 +241,8 @@ def main() -> None:
                   f"{cpu * 1e3:.2f} CPU-ms per sample ({ref_cpu / cpu:.1f}x less), "
                   f"{cores / cpu:,.0f} samples/s if all {cores} cores were free")
         print(f"load average after: {os.getloadavg()[0]:.1f}")
+        if args.train_epoch:
+            time_train_epoch(dataset, split, root / "run")
     finally:
         if args.keep is None:
             shutil.rmtree(root, ignore_errors=True)
