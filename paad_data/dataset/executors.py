@@ -30,6 +30,7 @@ log = logging.getLogger(__name__)
 EXECUTORS = ("local", "dask")
 DEFAULT_RETRIES = 1  # one retry: a recording is reported as failed after two attempts
 CONNECT_TIMEOUT_S = 30
+TASK_PREFIX = "paad-extract-"  # task keys: <prefix><slot>-<8 hex>-<recording file name>
 
 
 @dataclass(frozen=True)
@@ -196,7 +197,7 @@ class DaskExecutor:
             future = client.submit(
                 _extract_task, job.path.resolve(), dataset, config, msg_dirs=msg_dirs,
                 replaces=job.replaces, topic=topic, retries=self.retries, pure=False,
-                key=f"paad-extract-{job.slot}-{uuid.uuid4().hex[:8]}",
+                key=f"{TASK_PREFIX}{job.slot}-{uuid.uuid4().hex[:8]}-{job.path.name}",
             )
             futures[future.key] = (job, future)
         results: dict[int, ExtractResult] = {}

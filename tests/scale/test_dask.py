@@ -13,11 +13,11 @@ import pytest
 pytest.importorskip("distributed")
 
 from distributed import Client, LocalCluster
-from killer import KillOnce
+from killer import KillOnce, temporary_shard
 
 from paad_data import names
 from paad_data.dataset import layout
-from paad_data.dataset.executors import ClusterStatus, DaskExecutor
+from paad_data.dataset.executors import TASK_PREFIX, ClusterStatus, DaskExecutor
 from paad_data.dataset.extract import extract
 from paad_data.dataset.pipeline import Progress
 from paad_data.dataset.validate import array_checksums
@@ -62,18 +62,19 @@ def test_a_worker_killed_mid_run_still_gives_the_local_dataset(
     recordings, local_dataset, cluster, tmp_path
 ) -> None:
     marker = tmp_path / "killed"
+    dataset = tmp_path / "ds"
     with Client(cluster) as client:
-        client.register_plugin(KillOnce(marker, delay_s=0.3))
+        client.register_plugin(KillOnce(marker, layout.shards_dir(dataset)))
         try:
-            dataset = tmp_path / "ds"
             statuses: list[ClusterStatus] = []
             extract(recordings, dataset,
                     executor=DaskExecutor(cluster.scheduler_address, on_status=statuses.append))
         finally:
             client.unregister_worker_plugin(KillOnce.name)
-    key, running = marker.with_suffix(".fired").read_text().split()
-    assert key.startswith("paad-extract-")
-    assert running == "True"  # the worker died while extracting a recording
+    key, n_files = marker.with_suffix(".fired").read_text().split()
+    assert key.startswith(TASK_PREFIX)
+    assert int(n_files) > 0  # the worker died with a shard half-written
+    assert not temporary_shard(layout.shards_dir(dataset), key).exists()
     assert_same_dataset(dataset, local_dataset)
     assert (statuses[-1].done, statuses[-1].failed) == (6, 0)
 
