@@ -41,6 +41,9 @@ def replay(
         [], "--msg-dir", help="Folder of .msg definitions for custom types (repeatable)."
     ),
     device: str = typer.Option("cpu", "--device", help="auto, cpu or cuda."),
+    threads: int = typer.Option(
+        1, "--threads", help="torch CPU threads for the model (1 is fastest for the tiny one)."
+    ),
     output: Path = typer.Option(
         Path("replay"), "--output", "-o", help="Folder for scores.csv, report.json, timelines/."
     ),
@@ -66,7 +69,8 @@ def replay(
             bar.update(tasks[name], completed=done)
 
         result = run_replay(recordings, output, settings, checkpoint=checkpoint, config=config,
-                            msg_dirs=msg_dir, device=device, progress=progress)
+                            msg_dirs=msg_dir, device=device, threads=threads,
+                            progress=progress)
     console.print(_table(result.report))
     timing = result.report["timing"]["per_step_ms"]
     console.print(
@@ -83,10 +87,11 @@ def _table(report: dict[str, Any]) -> Table:
     s = report["settings"]
     table = Table(title=f"replay at {s['rate_hz']:g} Hz: alarm after {s['consecutive']} "
                         f"scores > {s['threshold']:g}, window {s['window_s']:g} s")
-    for column in ("recording", "detector", "disengagements", "detected", "missed",
-                   "false detections", "detected - false", "lead times (s)"):
-        table.add_column(column, justify="left" if column in ("recording", "detector",
-                                                              "lead times (s)") else "right")
+    for column in ("recording", "detector", "diseng.", "detected", "missed", "false",
+                   "det. - false"):
+        table.add_column(column, justify="left" if column in ("recording", "detector")
+                         else "right", no_wrap=True)
+    table.add_column("lead times (s)", overflow="fold")
     rows = [(r["name"], r["detectors"]) for r in report["recordings"]]
     rows.append(("[bold]all[/]", report["total"]))
     for i, (name, detectors) in enumerate(rows):

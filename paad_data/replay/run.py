@@ -4,7 +4,8 @@ score the alarms against the drive mode, and write scores.csv, timelines and rep
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -80,14 +81,16 @@ def replay(
     recordings: Sequence[Path], out_dir: Path, settings: ReplaySettings, *,
     checkpoint: Path | None = None, predictor: Predictor | None = None,
     horizon: int = names.HORIZON, config: ExtractConfig | None = None,
-    msg_dirs: Sequence[Path] = (), device: str = "cpu", pacer: Pacer | None = None,
-    progress: ProgressFn | None = None,
+    msg_dirs: Sequence[Path] = (), device: str = "cpu", threads: int | None = 1,
+    pacer: Pacer | None = None, progress: ProgressFn | None = None,
 ) -> ReplayResult:
     """Replay ``recordings`` through the model of ``checkpoint`` (or ``predictor``, whose
     outputs have ``horizon`` steps) and write the outputs into ``out_dir``.
 
     ``config`` (how inputs are rendered) defaults to the one stored in the dataset the
-    checkpoint was trained on, else to the extraction defaults.
+    checkpoint was trained on, else to the extraction defaults. ``threads`` sets torch's
+    CPU threads while the checkpoint's model runs (None: leave them): one is fastest for
+    the tiny model's small batches, several times so on a machine with other work.
     """
     settings.check()
     paths = find_recordings(list(recordings))
@@ -109,13 +112,14 @@ def replay(
                             baseline=settings.lidar if settings.baseline else None)
     _prepare(out_dir)
     results, total = [], Timing()
-    for path in paths:
-        trace = stream_recording(path, config, predictor, stream, msg_dirs=tuple(msg_dirs),
-                                 pacer=pacer, progress=progress)
-        total.add(trace.timing)
-        results.append(score_trace(trace, settings))
-        log.info("%s: %d steps, %d scored, %d disengagements", path, len(trace.tick_ns),
-                 int(trace.scored.sum()), len(trace.disengagements_ns))
+    with _torch_threads(threads if checkpoint is not None else None):
+        for path in paths:
+            trace = stream_recording(path, config, predictor, stream, msg_dirs=tuple(msg_dirs),
+                                     pacer=pacer, progress=progress)
+            total.add(trace.timing)
+            results.append(score_trace(trace, settings))
+            log.info("%s: %d steps, %d scored, %d disengagements", path, len(trace.tick_ns),
+                     int(trace.scored.sum()), len(trace.disengagements_ns))
     scores_csv = write_scores(out_dir / names.REPLAY_SCORES_FILE, results)
     timeline_dir = out_dir / names.REPLAY_TIMELINE_DIR
     timeline_dir.mkdir(exist_ok=True)
@@ -126,6 +130,24 @@ def replay(
                          "timelines": [str(p.relative_to(out_dir)) for p in timelines]}
     report_json = write_report(out_dir / names.REPLAY_REPORT_FILE, report)
     return ReplayResult(out_dir, results, report, scores_csv, report_json, timelines, total)
+
+
+@contextmanager
+def _torch_threads(threads: int | None) -> Iterator[None]:
+    """torch's intra-op CPU threads set to ``threads`` inside, restored after."""
+    if threads is None:
+        yield
+        return
+    if threads < 1:
+        raise UsageError(f"--threads {threads}: give at least 1")
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def _prepare(out_dir: Path) -> None:
