@@ -186,22 +186,45 @@ class ChunkStream(IterableDataset[Batch]):
             self._arrays[key] = open_shard(self.dataset, self.rows.shards[sid])[field]
         return self._arrays[key]
 
+    def _read_chunk(self, unit: ChunkUnit) -> _Chunk:
+        """The unit's whole chunk of each field: one array access each, no copy."""
+        arrays = {f: np.asarray(self._array(unit.shard_id, f)[unit.start : unit.stop])
+                  for f in self.fields}
+        return _Chunk(arrays, self.rows.row[unit.positions] - unit.start, unit.positions)
+
     def read_unit(self, unit: ChunkUnit) -> dict[str, np.ndarray]:
         """The unit's samples (flip rows mirrored), one array access per field."""
-        local = self.rows.row[unit.positions] - unit.start
-        flip = self.rows.flip[unit.positions]
+        chunk = self._read_chunk(unit)
+        n = len(unit.positions)
+        batch = self._gather({0: chunk}, np.zeros(n, np.int64), np.arange(n))
+        return {k: v.numpy() for k, v in batch.items()}
+
+    def _gather(self, chunks: dict[int, _Chunk], cid: npt.NDArray[np.int64],
+                item: npt.NDArray[np.int64]) -> Batch:
+        """A batch of the given (chunk, item) samples: each sample is copied once, from
+        its decoded chunk into the batch, mirrored on the way where its row says flip."""
+        n = len(cid)
+        picked = [chunks[int(c)] for c in cid]
+        positions = np.array([ch.positions[k] for ch, k in zip(picked, item, strict=True)],
+                             dtype=np.int64)
+        rows = [int(ch.local[k]) for ch, k in zip(picked, item, strict=True)]
+        flips = self.rows.flip[positions].tolist()
         out: dict[str, np.ndarray] = {}
         for field in self.fields:
-            data = np.asarray(self._array(unit.shard_id, field)[unit.start : unit.stop])
-            out[field] = mirror_rows(field, data[local], flip)
+            first = picked[0].arrays[field]
+            buf = np.empty((n, *first.shape[1:]), dtype=first.dtype)
+            for j in range(n):
+                src = picked[j].arrays[field][rows[j]]
+                buf[j] = mirror_sample(field, src) if flips[j] else src
+            out[field] = buf
         if names.ARR_PATH_XY in out:
             out[names.ARR_PATH_IMAGE] = np.stack(
                 [render_bev_path_image(p) for p in out.pop(names.ARR_PATH_XY)]
             )
-        out[names.ARR_LABEL] = self.rows.label[unit.positions]
-        out[KEY_WEIGHT] = self.rows.weight[unit.positions]
-        out[KEY_INDEX] = unit.positions
-        return out
+        out[names.ARR_LABEL] = self.rows.label[positions]
+        out[KEY_WEIGHT] = self.rows.weight[positions]
+        out[KEY_INDEX] = positions
+        return {k: torch.from_numpy(v) for k, v in out.items()}
 
     def __iter__(self) -> Iterator[Batch]:
         epoch = self.epoch
@@ -215,25 +238,54 @@ class ChunkStream(IterableDataset[Batch]):
         if self.shuffle:
             order = np.random.default_rng([self.seed, epoch]).permutation(len(units))
             units = [units[i] for i in order]
-        buffer: list[dict[str, np.ndarray]] = []
-        held = 0
-        for unit in units[part]:
-            buffer.append(self.read_unit(unit))
-            held += len(unit.positions)
-            if held >= self.buffer_samples:
-                merged = _merge(buffer, rng if self.shuffle else None)
-                keep = held - (self.buffer_samples // 2 if self.shuffle else 0)
+        # The shuffle buffer holds decoded chunks and a list of (chunk, item) still to send.
+        chunks: dict[int, _Chunk] = {}
+        pending = np.zeros((0, 2), dtype=np.int64)
+        for cid, unit in enumerate(units[part]):
+            chunks[cid] = self._read_chunk(unit)
+            n = len(unit.positions)
+            pending = np.concatenate([pending, np.stack([np.full(n, cid), np.arange(n)], 1)])
+            if len(pending) >= self.buffer_samples:
+                if self.shuffle:
+                    pending = pending[rng.permutation(len(pending))]
+                keep = len(pending) - (self.buffer_samples // 2 if self.shuffle else 0)
                 keep -= keep % self.batch_size
-                yield from self._finish(_batches(merged, 0, keep, self.batch_size), gen)
-                buffer = [{k: v[keep:] for k, v in merged.items()}]
-                held -= keep
-        if held:
-            merged = _merge(buffer, rng if self.shuffle else None)
-            yield from self._finish(_batches(merged, 0, held, self.batch_size), gen)
+                yield from self._send(chunks, pending[:keep], gen)
+                pending = pending[keep:]
+                live = set(pending[:, 0].tolist())
+                chunks = {c: v for c, v in chunks.items() if c in live}
+        if len(pending):
+            if self.shuffle:
+                pending = pending[rng.permutation(len(pending))]
+            yield from self._send(chunks, pending, gen)
 
-    def _finish(self, batches: Iterator[Batch], gen: torch.Generator) -> Iterator[Batch]:
-        for batch in batches:
+    def _send(self, chunks: dict[int, _Chunk], pending: npt.NDArray[np.int64],
+              gen: torch.Generator) -> Iterator[Batch]:
+        for lo in range(0, len(pending), self.batch_size):
+            part = pending[lo : lo + self.batch_size]
+            batch = self._gather(chunks, part[:, 0], part[:, 1])
             yield normalise_batch(batch, self.jitter, gen) if self.normalise else batch
+
+
+@dataclass(frozen=True)
+class _Chunk:
+    """A decoded chunk per field, with the chunk row and split position of each sample."""
+
+    arrays: dict[str, np.ndarray]
+    local: npt.NDArray[np.int64]
+    positions: npt.NDArray[np.int64]
+
+
+def mirror_sample(field: str, sample: np.ndarray) -> np.ndarray:
+    """One sample of a shard array, mirrored (a view where it can be)."""
+    if field in (names.ARR_IMAGE, names.ARR_PATH_IMAGE):
+        return sample[:, ::-1]
+    if field == names.ARR_LIDAR:
+        return sample[::-1]
+    if field == names.ARR_PATH_XY:
+        mirrored: np.ndarray = sample * np.array([1.0, -1.0], dtype=sample.dtype)
+        return mirrored
+    return sample
 
 
 def mirror_rows(field: str, data: np.ndarray, flip: npt.NDArray[np.bool_]) -> np.ndarray:
@@ -253,21 +305,6 @@ def mirror_rows(field: str, data: np.ndarray, flip: npt.NDArray[np.bool_]) -> np
     elif field == names.ARR_PATH_XY:
         out[flip, :, 1] = -data[flip, :, 1]
     return out
-
-
-def _merge(parts: list[dict[str, np.ndarray]], rng: np.random.Generator | None
-           ) -> dict[str, np.ndarray]:
-    merged = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-    if rng is None:
-        return merged
-    order = rng.permutation(len(merged[KEY_INDEX]))
-    return {k: v[order] for k, v in merged.items()}
-
-
-def _batches(data: dict[str, np.ndarray], start: int, stop: int, size: int) -> Iterator[Batch]:
-    for lo in range(start, stop, size):
-        hi = min(lo + size, stop)
-        yield {k: torch.from_numpy(np.ascontiguousarray(v[lo:hi])) for k, v in data.items()}
 
 
 def _one_thread(_worker: int) -> None:
