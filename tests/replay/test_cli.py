@@ -1,0 +1,80 @@
+"""``paad-data replay`` end to end with a real checkpoint (an untrained tiny PAAD)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+from paad_data.cli import main
+from replay_recount import read_scores, recount
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory) -> Path:
+    import torch
+
+    from paad_data.model.checkpoint import save_checkpoint
+    from paad_data.model.network import PAAD, ModelConfig
+    from paad_data.model.train_config import TrainConfig
+
+    torch.manual_seed(1)
+    root = tmp_path_factory.mktemp("run")
+    config = TrainConfig(dataset=root / "gone", split=root / "gone" / "splits",
+                         model=ModelConfig(backbone="tiny"))
+    return save_checkpoint(root / "best.pt", PAAD(config.model), config, epoch=1, metrics={})
+
+
+def _cli(monkeypatch, capsys, *args: str) -> tuple[int, str, str]:
+    monkeypatch.setenv("COLUMNS", "200")
+    monkeypatch.setattr(sys, "argv", ["paad-data", *args])
+    code = 0
+    try:
+        main.run()
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_replay_command(monkeypatch, capsys, caplog, known_bag, checkpoint, tmp_path) -> None:
+    out = tmp_path / "out"
+    code, stdout, stderr = _cli(monkeypatch, capsys, "replay", str(known_bag), "--checkpoint",
+                                str(checkpoint), "--baseline", "lidar", "--threshold", "0.3",
+                                "-o", str(out))
+    assert code == 0, stderr
+    assert "holds no stored config" in caplog.text  # the training dataset is gone: defaults
+    assert "known.bag" in stdout and "lidar" in stdout and "steps/s" in stdout
+    report = json.loads((out / "report.json").read_text())
+    assert report["settings"]["threshold"] == 0.3 and report["checkpoint"] == str(checkpoint)
+    timing = report["timing"]
+    assert timing["scored"] == 161 and timing["per_step_ms"]["model"] > 0
+    rows = read_scores(out / "scores.csv")["known.bag"]
+    assert sum(row["p0"] != "" for row in rows) == 161
+    for detector in ("paad", "lidar"):
+        again = recount(rows, detector, threshold=0.3, consecutive=3, window_s=5.0)
+        counts = report["recordings"][0]["detectors"][detector]
+        assert {k: counts[k] for k in again if k != "disengagements_ns"} == \
+            {k: again[k] for k in again if k != "disengagements_ns"}
+    assert (out / "timelines" / "known.bag.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(("args", "code", "text"), [
+    (["--gamma", "0"], 2, "--gamma 0.0: give a discount in (0, 1]"),
+    (["--consecutive", "0"], 2, "--consecutive 0"),
+    (["--baseline", "sonar"], 2, "--baseline sonar: use one of lidar"),
+])
+def test_bad_options(monkeypatch, capsys, known_bag, checkpoint, tmp_path, args, code,
+                     text) -> None:
+    got, _, stderr = _cli(monkeypatch, capsys, "replay", str(known_bag), "--checkpoint",
+                          str(checkpoint), "-o", str(tmp_path / "o"), *args)
+    assert got == code
+    assert text in stderr and len(stderr.strip().splitlines()) == 1
+
+
+def test_missing_checkpoint(monkeypatch, capsys, known_bag, tmp_path) -> None:
+    code, _, stderr = _cli(monkeypatch, capsys, "replay", str(known_bag), "--checkpoint",
+                           str(tmp_path / "nope.pt"), "-o", str(tmp_path / "o"))
+    assert code == 12 and "no such checkpoint" in stderr
+    assert not (tmp_path / "o" / "report.json").exists()
