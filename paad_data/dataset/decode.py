@@ -184,12 +184,22 @@ class RawReader:
         if msg is None:
             return None
         self._last = (raw, msg)
-        value = self._from_msg(role, msg)
+        try:
+            value = self._from_msg(role, _checked(role, msg) if trusted is None else msg)
+        except AttributeError as err:  # a definition that is not the standard one
+            raise self._wrong_fields(role, raw, str(err)) from err
         if trusted is None:
             fast = self._from_bytes(role, raw)
             self._trusted[raw.topic] = fast is not None and _same(role, fast, value)
             log.debug("%s: reading from the bytes: %s", raw.topic, self._trusted[raw.topic])
         return value
+
+    def _wrong_fields(self, role: str, raw: RawMessage, what: str) -> TopicError:
+        return TopicError(
+            f"{self._rec.info.path}: topic {raw.topic} ({role}): its {raw.msgtype or 'message'}"
+            f" definition is not the standard one ({what}); fix the recording's definition "
+            f"or set topics.{role}.topic in the config"
+        )
 
     def decoded(self, raw: RawMessage) -> Any:
         """``raw`` decoded (reusing the decode ``view`` made, if any)."""
@@ -213,6 +223,20 @@ class RawReader:
         if role == "plan":
             return pose_xy(msg, self._n)
         return msg
+
+
+_ROLE_FIELDS = {"camera": ("data",), "lidar": ("ranges", "range_max"), "plan": ("poses",)}
+
+
+def _checked(role: str, msg: Any) -> Any:
+    """``msg``, once it has every field the role reads (AttributeError naming one if not)."""
+    need = _ROLE_FIELDS.get(role, ())
+    if role == "camera" and hasattr(msg, "encoding"):  # a raw Image
+        need += ("height", "width", "step")
+    for name in need:
+        if not hasattr(msg, name):
+            raise AttributeError(f"no field {name!r}")
+    return msg
 
 
 def _same(role: str, fast: Any, value: Any) -> bool:

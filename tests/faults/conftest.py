@@ -69,3 +69,32 @@ def cli(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> 
         return CliResult(code, captured.out, captured.err)
 
     return invoke
+
+
+def extract_command(recordings: list[Path], dataset: Path, *extra: str) -> list[str]:
+    """``python -m paad_data extract REC... -o DATASET --workers 1``, as a user runs it."""
+    return [sys.executable, "-m", "paad_data", "extract", *map(str, recordings), "-o",
+            str(dataset), "--workers", "1", *extra]
+
+
+class Reference(NamedTuple):
+    """Three recordings and their uninterrupted extraction (by a real process)."""
+
+    recordings: list[Path]
+    dataset: Path
+    duration_s: float
+
+
+@pytest.fixture(scope="session")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> Reference:
+    import subprocess
+    import time
+
+    root = tmp_path_factory.mktemp("three")
+    recs = [write_synthetic(root, 20 + k, "bag", f"rec{k + 1}.bag") for k in range(3)]
+    dataset = root / "reference"
+    started = time.perf_counter()
+    proc = subprocess.run(extract_command(recs, dataset), capture_output=True, text=True,
+                          timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    return Reference(recs, dataset, time.perf_counter() - started)

@@ -71,19 +71,26 @@ def read_bag(src: Path) -> list[Item]:
 
 
 def write_bag(dst: Path, items: Iterable[Item], raw: dict[tuple[str, int], bytes] | None = None,
-              topics: dict[str, str] | None = None) -> Path:
+              topics: dict[str, str] | None = None, msgdefs: dict[str, str] | None = None
+              ) -> Path:
     """A ROS1 bag of ``items`` (``raw`` replaces the bytes of (topic, index) messages);
-    ``topics`` declares connections that may get no message."""
+    ``topics`` declares connections that may get no message; ``msgdefs`` replaces a
+    topic's stored definition text (the messages stay serialised as the standard type)."""
     store = typestore(1)
     raw = raw or {}
     with Writer1(dst) as writer:
         conns: dict[str, Any] = {}
+
+        def connect(topic: str, msgtype: str) -> None:
+            text, md5 = store.generate_msgdef(msgtype)
+            conns[topic] = writer.add_connection(
+                topic, msgtype, msgdef=(msgdefs or {}).get(topic, text), md5sum=md5)
+
         for topic, msgtype in (topics or {}).items():
-            conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
+            connect(topic, msgtype)
         for item in items:
             if item.topic not in conns:
-                conns[item.topic] = writer.add_connection(item.topic, item.msgtype,
-                                                          typestore=store)
+                connect(item.topic, item.msgtype)
             data = raw.get((item.topic, item.index))
             if data is None:
                 data = store.serialize_ros1(item.msg, item.msgtype)
@@ -92,11 +99,12 @@ def write_bag(dst: Path, items: Iterable[Item], raw: dict[tuple[str, int], bytes
 
 
 def rewrite_bag(src: Path, dst: Path, edit: Edit = keep,
-                raw: dict[tuple[str, int], bytes] | None = None) -> Path:
+                raw: dict[tuple[str, int], bytes] | None = None,
+                msgdefs: dict[str, str] | None = None) -> Path:
     """``src`` copied into a new bag through ``edit`` (messages re-sorted by receive time)."""
     out = [new for item in read_bag(src) for new in edit(item)]
     out.sort(key=lambda it: it.log_ns)
-    return write_bag(dst, out, raw)
+    return write_bag(dst, out, raw, msgdefs=msgdefs)
 
 
 def rewrite_mcap(src: Path, dst: Path, schema_for: Callable[[str, Any], tuple[str, bytes]]

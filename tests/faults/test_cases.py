@@ -176,6 +176,32 @@ def test_topic_of_an_unexpected_type(tmp_path: Path, synthetic: Synthetic, cli: 
     assert "has type sensor_msgs/msg/CompressedImage, expected geometry_msgs" in r.error_line()
 
 
+@pytest.mark.parametrize(("role", "old", "new"), [
+    ("plan", "Pose[] poses", "Pose[] posez"),
+    ("plan", "Point position", "Point positioN"),
+    ("lidar", "float32[] ranges", "float32[] rangez"),
+])
+def test_stored_definition_that_is_not_the_standard_one(
+    tmp_path: Path, synthetic: Synthetic, cli: Cli, role: str, old: str, new: str
+) -> None:
+    """Found by the fuzz test: a flipped byte in a stored definition renames a field."""
+    text, _ = typestore(1).generate_msgdef(MSGTYPES[role])
+    assert old in text
+    topic = c.TOPICS_BY_ROLE[role]
+    bag = c.rewrite_bag(synthetic.bag, tmp_path / "odd.bag",
+                        msgdefs={topic: text.replace(old, new)})
+    for command in ("extract", "inspect"):
+        r = cli(command, bag, *(["-o", tmp_path / "ds"] if command == "extract" else []))
+        if command == "inspect":  # the summary, saying why extraction would fail
+            assert r.code == 0, r
+            assert "definition is not the standard one" in r.out
+            continue
+        assert r.code == errors.TopicError.exit_code, r
+        line = r.error_line()
+        assert "odd.bag" in line and f"topic {topic} ({role})" in line, line
+        assert "definition is not the standard one" in line, line
+
+
 def test_custom_type_without_a_definition(tmp_path: Path, synthetic: Synthetic,
                                           full_samples: dict[str, int], cli: Cli) -> None:
     custom = "acme_msgs/msg/DriveState"

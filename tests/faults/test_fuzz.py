@@ -13,7 +13,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from paad_data.config import ExtractConfig
@@ -25,11 +25,16 @@ from tests.faults.corpus import tiny_bag, tiny_mcap
 EXAMPLES = int(os.environ.get("PAAD_FAULT_FUZZ_EXAMPLES", "500"))
 
 
+class Originals(dict[str, bytes]):
+    def __repr__(self) -> str:  # keeps hypothesis' report of a failing case short
+        return f"<base recordings: {', '.join(f'{k} {len(v)} bytes' for k, v in self.items())}>"
+
+
 @pytest.fixture(scope="module")
-def originals(tmp_path_factory: pytest.TempPathFactory) -> dict[str, bytes]:
+def originals(tmp_path_factory: pytest.TempPathFactory) -> Originals:
     root = tmp_path_factory.mktemp("fuzz-originals")
-    return {"bag": tiny_bag(root / "tiny.bag").read_bytes(),
-            "mcap": tiny_mcap(root / "tiny.mcap").read_bytes()}
+    return Originals(bag=tiny_bag(root / "tiny.bag").read_bytes(),
+                     mcap=tiny_mcap(root / "tiny.mcap").read_bytes())
 
 
 # Where an operation applies: a fraction of the file, or a byte offset from its start or end
@@ -98,7 +103,7 @@ _counter = itertools.count()
 @given(layout=st.sampled_from(["bag", "mcap"]),
        ops=st.lists(operation, min_size=1, max_size=4))
 def test_mutated_recordings_give_paad_errors_only(
-    originals: dict[str, bytes], tmp_path: Path, layout: str,
+    originals: Originals, tmp_path: Path, layout: str,
     ops: list[tuple[str, tuple[str, float], bytes, int]],
 ) -> None:
     case = tmp_path / f"case{next(_counter)}"
@@ -109,15 +114,19 @@ def test_mutated_recordings_give_paad_errors_only(
     try:
         report = inspect_recording(path, config)
     except PaadError as err:
+        event(f"inspect: {type(err).__name__}")
         _expected(err, path)
     else:
+        event("inspect: ok")
         assert report["messages"] >= 0
         if not report["extract"]["ok"]:
             assert report["extract"]["error"]
     try:
         results = extract([path], case / "ds", config, workers=1)
     except PaadError as err:
+        event(f"extract: {type(err).__name__}")
         _expected(err, path)
     else:
+        event("extract: ok")
         assert results[0].n_samples > 0
     shutil.rmtree(case, ignore_errors=True)
