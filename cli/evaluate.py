@@ -12,7 +12,7 @@ from paad_data.cli._common import console
 from rich.table import Table
 
 
-def evaluate(  # noqa: PLR0917 (typer maps each parameter to an option)
+def evaluate(
     checkpoint: Path = typer.Argument(..., help="A checkpoint: RUN_DIR/best.pt or last.pt."),
     split: Path = typer.Option(
         ..., "--split", help="Split file to score, e.g. DATASET/splits/default/test.parquet."

@@ -13,7 +13,7 @@ from paad_data import names
 from paad_data.errors import UsageError
 
 
-def train(  # noqa: PLR0917 (typer maps each parameter to an option)
+def train(
     dataset: Path | None = typer.Option(
         None, "--dataset", help="Dataset folder (default ./dataset, or paad.toml's)."
     ),
