@@ -13,7 +13,7 @@ from paad_data.config import config_to_toml, load_config
 _INTRINSICS = ("config", "camera-info")
 
 
-def extract(  # noqa: PLR0917 - typer options
+def extract(
     recordings: list[Path] = typer.Argument(
         None, help="Recordings (ROS1 .bag, ROS2 bag folders, .mcap) or folders holding them."
     ),

@@ -43,7 +43,7 @@ def summary_table(title: str, summary: dict[str, Any]) -> Table:
     return table
 
 
-def split(  # noqa: PLR0917 (typer maps each parameter to an option)
+def split(
     dataset: Path = typer.Argument(
         Path(names.DEFAULT_DATASET_DIR), help="Dataset folder (default ./dataset)."
     ),

@@ -21,7 +21,7 @@ class Format(StrEnum):
     MCAP_CDR = "mcap-cdr"
 
 
-def synth(  # noqa: PLR0917 (typer maps each parameter to an option)
+def synth(
     out_dir: Path = typer.Argument(..., help="Folder to write the recordings into."),
     days: int = typer.Option(7, "--days", min=1, help="Number of recording days."),
     recordings_per_day: int = typer.Option(
