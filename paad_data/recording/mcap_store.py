@@ -21,6 +21,7 @@ import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message, Schema
+from mcap.summary import Summary
 
 from paad_data.errors import TruncatedRecordingError
 from paad_data.recording.base import RawMessage
@@ -152,6 +153,33 @@ def _messages_in(op: int, body: bytes) -> Iterator[object]:
         yield Channel.read(ReadDataStream(io.BytesIO(body)))
 
 
+def check_summary(summary: Summary, size: int) -> None:
+    """Raise ValueError where a summary disagrees with itself or with the file's size.
+
+    Counts and chunk indexes are what reading trusts; a flipped byte in them would make
+    the reader yield other counts than it listed, so such a summary is not used.
+    """
+    stats = summary.statistics
+    if stats is None:
+        raise ValueError("no statistics")
+    if sum(stats.channel_message_counts.values()) != stats.message_count:
+        raise ValueError("per-channel message counts do not add up to the message count")
+    if not stats.channel_message_counts.keys() <= summary.channels.keys():
+        raise ValueError("message counts name channels the summary does not hold")
+    if stats.chunk_count != len(summary.chunk_indexes):
+        raise ValueError(f"{stats.chunk_count} chunks counted but "
+                         f"{len(summary.chunk_indexes)} indexed")
+    for ci in summary.chunk_indexes:
+        if ci.chunk_start_offset + ci.chunk_length > size:
+            raise ValueError("chunk index points past the end of the file")
+        if not ci.message_index_offsets.keys() <= summary.channels.keys():
+            raise ValueError("chunk index names channels the summary does not hold")
+        holds_messages = ci.message_end_time or ci.message_index_offsets
+        if holds_messages and not (stats.message_start_time <= ci.message_start_time
+                                   <= ci.message_end_time <= stats.message_end_time):
+            raise ValueError("chunk index times lie outside the recording's")
+
+
 class McapStore(RecordingReader):
     """One or several MCAP files read as one recording (a split ROS2 bag)."""
 
@@ -194,13 +222,15 @@ class McapStore(RecordingReader):
         if summary is None or not summary.chunk_indexes or summary.statistics is None:
             raise _NoIndexError("no summary with chunk indexes and statistics")
         stats = summary.statistics
-        size = src.seek(0, io.SEEK_END)
-        for ci in summary.chunk_indexes:
-            if ci.chunk_start_offset + ci.chunk_length > size:
-                raise ValueError("chunk index points past the end of the file")
-            self._segments.append(Segment(
-                idx, ci.chunk_start_offset, ci.chunk_length, ci.message_start_time,
-                frozenset(ci.message_index_offsets)))
+        if stats.message_count and not stats.channel_message_counts:
+            raise _NoIndexError("no per-channel message counts in the summary")
+        check_summary(summary, src.seek(0, io.SEEK_END))
+        # Only a summary that passed every check adds segments: a damaged one must leave
+        # nothing behind for the scan that replaces it.
+        self._segments.extend(
+            Segment(idx, ci.chunk_start_offset, ci.chunk_length, ci.message_start_time,
+                    frozenset(ci.message_index_offsets) or None)
+            for ci in summary.chunk_indexes)
         return _FileIndex(dict(summary.channels), dict(summary.schemas),
                           dict(stats.channel_message_counts), stats.message_start_time,
                           stats.message_end_time, profile)
@@ -303,7 +333,12 @@ class McapStore(RecordingReader):
                 src.seek(seg.offset)
                 for op, body in _records(src.read(seg.length)):
                     for rec in _messages_in(op, body):
-                        if isinstance(rec, Message) and (seg.file_idx, rec.channel_id) in wanted:
+                        if not isinstance(rec, Message):
+                            continue
+                        if rec.log_time < seg.start_ns:  # merging in order relies on it
+                            raise ValueError(f"a message at {rec.log_time} ns lies before "
+                                             f"its chunk's indexed start {seg.start_ns} ns")
+                        if (seg.file_idx, rec.channel_id) in wanted:
                             topic = self._topic_of[(seg.file_idx, rec.channel_id)]
                             yield rec.log_time, RawMessage(topic, rec.log_time, rec.data)
 

@@ -214,7 +214,9 @@ class RecordingReader:
                     f"{self.path}: topic {topic}: the recording lists {expected} messages "
                     f"but only {n} could be read; the file may be damaged"
                 )
-            if n > expected:
+            if n > expected:  # the back ends check their indexes; never silent if one slips
+                self.warn(f"topic {topic}: the recording lists {expected} messages but "
+                          f"{n} were read; counts now show what was read")
                 self._specs[topic] = self._specs[topic]._replace(msg_count=n)
 
 

@@ -14,7 +14,7 @@ from paad_data.errors import TruncatedRecordingError
 from paad_data.recording import ros1_scan as scan
 from paad_data.recording.base import RawMessage
 from paad_data.recording.merge import merge_chunks
-from paad_data.recording.reader import RecordingReader, TopicSpec
+from paad_data.recording.reader import RecordingReader, TopicSpec, describe
 from paad_data.recording.types import ENC_ROS1, Definition, normalize_msgtype
 
 log = logging.getLogger(__name__)
@@ -24,6 +24,18 @@ def _topic_name(name: str) -> str:
     """The name as rosbags' indexed reader gives it (empty path parts dropped)."""
     lead = "/" if name.startswith("/") else ""
     return lead + "/".join(part for part in name.split("/") if part)
+
+
+def _check_index(reader: Any) -> None:
+    """Raise ValueError where the chunk infos' message counts (what the bag lists) differ
+    from the chunks' index entries (what reading yields): a damaged index, so scan."""
+    listed: dict[int, int] = {}
+    for info in reader.chunk_infos:
+        for cid, n in info.connection_counts.items():
+            listed[cid] = listed.get(cid, 0) + n
+    indexed = {c.id: len(reader.indexes[c.id]) for c in reader.connections}
+    if {cid: n for cid, n in listed.items() if n} != {c: n for c, n in indexed.items() if n}:
+        raise ValueError("the chunk infos list other message counts than the chunk indexes")
 
 
 class Ros1Bag(RecordingReader):
@@ -42,13 +54,14 @@ class Ros1Bag(RecordingReader):
         except Exception as err:  # damaged or missing index: scan the records instead
             self._close_reader()
             log.info("%s: indexed read failed (%s); scanning records", path, err)
-            self._open_scanned(str(err))
+            self._open_scanned(describe(err))
 
     # -- indexed ------------------------------------------------------------------------
     def _open_indexed(self) -> None:
         reader = Ros1Reader(self.path)
         reader.open()
         self._reader = reader
+        _check_index(reader)
         starts, ends = [], []
         for name, info in reader.topics.items():
             conns = info.connections
@@ -101,6 +114,9 @@ class Ros1Bag(RecordingReader):
                       f"{size}) could not be read; {n_msgs} messages recovered")
         elif "not indexed" in reason.lower():
             self.warn("not indexed (the recording was not closed): read by scanning")
+        else:
+            self.warn(f"truncated: its index is cut off or damaged ({' '.join(reason.split())});"
+                      f" all {n_msgs} messages were read by scanning")
         counts: dict[int, int] = {}
         for chunk in self._chunks:
             for cid, n in chunk.counts.items():
