@@ -25,6 +25,11 @@ SPLITS_DIR: Final = "splits"
 DEFAULT_SPLIT_NAME: Final = "default"
 SPLIT_SUMMARY_FILE: Final = "summary.json"
 TMP_PREFIX: Final = ".tmp-"
+# A shard moved aside while its replacement is renamed in (extract --force), the note in it
+# naming that replacement, and the name it gets once it is only waiting to be deleted.
+ASIDE_PREFIX: Final = ".tmp-old+"
+REPLACED_BY_FILE: Final = "replaced-by"
+TRASH_PREFIX: Final = ".tmp-trash+"
 
 # Shard arrays (first axis: the shard's N samples).
 ARR_IMAGE: Final = "image"  # (N, 240, 320, 3) uint8 RGB

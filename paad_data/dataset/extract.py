@@ -192,19 +192,65 @@ def _attrs(path: Path, sha: str, out: Outcome, config: ExtractConfig) -> dict[st
 
 
 def _install(dataset: Path, tmp: Path, name: str, replaces: str | None) -> None:
-    """Rename the finished shard into place, moving aside the one it replaces."""
+    """Rename the finished shard into place, moving aside the ones it replaces.
+
+    Each shard moved aside gets a note naming its replacement before that is renamed in,
+    so that after a kill ``recover_installs`` knows whether to restore it or delete it. A
+    shard already named ``name`` goes first: it must not pass for the new one in between.
+    """
     final = layout.shard_path(dataset, name)
-    old = [layout.shard_path(dataset, s) for s in {replaces, name} if s]
     retired = []
-    for i, shard in enumerate(old):
-        if shard.exists():
-            aside = shard.with_name(f"{names.TMP_PREFIX}old{i}-{shard.name}")
+    for shard in dict.fromkeys(s for s in (name, replaces) if s):
+        path = layout.shard_path(dataset, shard)
+        if path.exists():
+            aside = path.with_name(f"{names.ASIDE_PREFIX}{path.name}")
             shutil.rmtree(aside, ignore_errors=True)
-            shard.replace(aside)
+            path.replace(aside)
+            (aside / names.REPLACED_BY_FILE).write_text(name, encoding="utf-8")
             retired.append(aside)
     tmp.replace(final)
     for aside in retired:
-        shutil.rmtree(aside, ignore_errors=True)
+        _delete(aside)
+
+
+def _delete(folder: Path) -> None:
+    """Remove a folder, renamed first so that a kill midway leaves nothing that looks
+    restorable (a half-deleted shard)."""
+    trash = folder.with_name(f"{names.TRASH_PREFIX}{folder.name}")
+    shutil.rmtree(trash, ignore_errors=True)
+    folder.replace(trash)
+    shutil.rmtree(trash, ignore_errors=True)
+
+
+def recover_installs(dataset: Path) -> bool:
+    """Finish or undo the shard replacements a kill interrupted; True if any was found.
+
+    A shard moved aside whose replacement was never renamed in is restored (the index names
+    it); one whose replacement is in place is deleted. Rebuild the index afterwards.
+    """
+    folder = layout.shards_dir(dataset)
+    if not folder.is_dir():
+        return False
+    found = False
+    for entry in sorted(folder.iterdir()):
+        if entry.name.startswith(names.TRASH_PREFIX):
+            shutil.rmtree(entry, ignore_errors=True)
+            continue
+        if not entry.name.startswith(names.ASIDE_PREFIX):
+            continue
+        found = True
+        original = entry.with_name(entry.name[len(names.ASIDE_PREFIX):])
+        note = entry / names.REPLACED_BY_FILE
+        new = note.read_text(encoding="utf-8").strip() if note.is_file() else ""
+        if original.exists() or (new and new in complete_shards(dataset)):
+            log.info("%s: replaced by shard %s; removing the old copy", original.name, new)
+            _delete(entry)
+        else:
+            note.unlink(missing_ok=True)
+            entry.replace(original)
+            log.warning("%s: its replacement was interrupted; the old shard is restored",
+                        original)
+    return found
 
 
 def _worker(args: tuple[Path, Path, ExtractConfig, tuple[Path, ...], str | None, Any]) -> Any:
@@ -235,6 +281,8 @@ def extract(
     config = config or ExtractConfig()
     paths = find_recordings([Path(p) for p in recordings])
     layout.shards_dir(dataset).mkdir(parents=True, exist_ok=True)
+    if recover_installs(dataset):
+        write_index(dataset)
     existing = _existing(dataset)
     results: list[ExtractResult | None] = []
     todo: list[tuple[int, Path, str | None]] = []

@@ -28,7 +28,7 @@ import paad_data
 from paad_data import names
 from paad_data.config import CameraConfig, ExtractConfig
 from paad_data.dataset import layout
-from paad_data.dataset.extract import _install, recording_sha256, shard_name
+from paad_data.dataset.extract import _install, recording_sha256, recover_installs, shard_name
 from paad_data.dataset.index import complete_shards, write_index
 from paad_data.dataset.pipeline import array_specs
 from paad_data.dataset.writer import ShardWriter
@@ -357,6 +357,8 @@ def import_paad(
     day = placeholder_day(split_name)
     shards = layout.shards_dir(dataset)
     shards.mkdir(parents=True, exist_ok=True)
+    if recover_installs(dataset):
+        write_index(dataset)
     tmp = shards / f"{names.TMP_PREFIX}import-{csv_path.stem}{names.SHARD_SUFFIX}"
     if tmp.exists():
         shutil.rmtree(tmp)

@@ -133,7 +133,12 @@ def _shard_names(dataset: Path, report: ValidationReport) -> list[str]:
         return []
     found = []
     for entry in sorted(folder.iterdir()):
-        if entry.name.startswith(names.TMP_PREFIX):
+        if entry.name.startswith(names.ASIDE_PREFIX):
+            report.warnings.append(
+                f"{entry}: a shard moved aside by an interrupted replacement; rerun "
+                "`paad-data extract` to restore it or remove it (do not delete it by hand)"
+            )
+        elif entry.name.startswith(names.TMP_PREFIX):
             report.warnings.append(
                 f"{entry}: leftover of an interrupted extraction, not counted as data; "
                 "rerun `paad-data extract` or delete it"
