@@ -32,7 +32,7 @@ class Knobs:
     row_spacing_m: float = 0.76
     plant_spacing_m: float = 0.17
     # Mean seconds of autonomous driving between events, at a weediness of 0.5.
-    failure_every_s: float = 20.0
+    failure_every_s: float = 14.0
     near_miss_every_s: float = 45.0
     occlusion_every_s: float = 35.0
     reaction_s: tuple[float, float] = (0.3, 1.5)
