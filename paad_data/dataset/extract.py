@@ -25,13 +25,14 @@ import paad_data
 from paad_data import names
 from paad_data.config import ExtractConfig
 from paad_data.dataset import layout
+from paad_data.dataset.executors import Failure
 from paad_data.dataset.index import complete_shards, write_index
 from paad_data.dataset.pipeline import Outcome, Progress, ProgressFn, RecordingPass
 from paad_data.errors import EmptyRecordingError, IncompleteRunError
 from paad_data.recording import find_recordings
 
 if TYPE_CHECKING:
-    from paad_data.dataset.executors import Executor, Failure
+    from paad_data.dataset.executors import Executor
 
 log = logging.getLogger(__name__)
 _NS = 1_000_000_000
@@ -274,9 +275,11 @@ def extract(
 ) -> list[ExtractResult]:
     """Extract every recording (folders are searched) into ``dataset``, then the index.
 
-    Results are the same, byte for byte, whatever the number of worker processes.
-    With ``executor`` (e.g. ``executors.DaskExecutor``), the recordings run there and
-    those that fail are reported together in IncompleteRunError once the others are done.
+    Results are the same, byte for byte, whatever the number of worker processes. With
+    ``executor`` (e.g. ``executors.DaskExecutor``) the recordings run there, else here. A
+    recording that fails does not stop the others: the index is written from those that
+    completed, then IncompleteRunError lists the failures; a single recording given raises
+    its own error instead.
     """
     config = config or ExtractConfig()
     paths = find_recordings([Path(p) for p in recordings])
@@ -302,14 +305,15 @@ def extract(
         if executor is not None:
             failures = _run_on(executor, todo, results, dataset, config,
                                msg_dirs=tuple(msg_dirs), progress=progress)
-        elif n_workers <= 1:
-            for slot, path, old in todo:
-                results[slot] = extract_recording(
-                    path, dataset, config, msg_dirs, progress=progress, replaces=old
-                )
         else:
-            _run_parallel(todo, results, dataset, config, msg_dirs=tuple(msg_dirs),
-                          n_workers=n_workers, progress=progress)
+            errors = _run_local(todo, results, dataset, config, msg_dirs=tuple(msg_dirs),
+                                n_workers=n_workers, progress=progress)
+            if len(paths) == 1 and errors:  # one recording: its own error and exit code
+                raise errors[0][1]
+            for path, err in errors:
+                failures.append(Failure(path, f"{type(err).__name__}: {err}"))
+                log.error("%s: failed: %s", path, failures[-1].error)
+                log.debug("%s: failure details", path, exc_info=err)
     finally:
         write_index(dataset)
     done = [r for r in results if r is not None]
@@ -337,7 +341,7 @@ def _run_on(
     return outcome.failures
 
 
-def _run_parallel(
+def _run_local(
     todo: list[tuple[int, Path, str | None]],
     results: list[ExtractResult | None],
     dataset: Path,
@@ -346,7 +350,39 @@ def _run_parallel(
     msg_dirs: tuple[Path, ...],
     n_workers: int,
     progress: ProgressFn | None,
-) -> None:
+) -> list[tuple[Path, Exception]]:
+    """Every job here, in order or in a process pool; a failure does not stop the others.
+
+    Fills ``results`` and returns the failed recordings with their errors.
+    """
+    errors: list[tuple[Path, Exception]] = []
+    if n_workers <= 1:
+        for slot, path, old in todo:
+            try:
+                results[slot] = extract_recording(path, dataset, config, msg_dirs,
+                                                  progress=progress, replaces=old)
+            except Exception as err:  # reported with the others once they are done
+                errors.append((path, err))
+        return errors
+    for slot, path, outcome in _run_parallel(todo, dataset, config, msg_dirs=msg_dirs,
+                                             n_workers=n_workers, progress=progress):
+        if isinstance(outcome, Exception):
+            errors.append((path, outcome))
+        else:
+            results[slot] = outcome
+    return errors
+
+
+def _run_parallel(
+    todo: list[tuple[int, Path, str | None]],
+    dataset: Path,
+    config: ExtractConfig,
+    *,
+    msg_dirs: tuple[Path, ...],
+    n_workers: int,
+    progress: ProgressFn | None,
+) -> list[tuple[int, Path, ExtractResult | Exception]]:
+    """Each job's result or error, from ``n_workers`` spawned processes."""
     import multiprocessing as mp
 
     ctx = mp.get_context("spawn")
@@ -364,16 +400,21 @@ def _run_parallel(
 
     drainer = threading.Thread(target=drain, daemon=True)
     drainer.start()
+    outcomes: list[tuple[int, Path, ExtractResult | Exception]] = []
     try:
         with ProcessPoolExecutor(n_workers, mp_context=ctx) as pool:
-            futures = {
-                slot: pool.submit(_worker, (path, dataset, config, msg_dirs, old, queue))
+            futures = [
+                (slot, path, pool.submit(_worker, (path, dataset, config, msg_dirs, old, queue)))
                 for slot, path, old in todo
-            }
-            for slot, future in futures.items():
-                results[slot] = future.result()
+            ]
+            for slot, path, future in futures:
+                try:
+                    outcomes.append((slot, path, future.result()))
+                except Exception as err:  # the worker's error, or its death (BrokenProcessPool)
+                    outcomes.append((slot, path, err))
     finally:
         stop.set()
         drainer.join()
         if manager is not None:
             manager.shutdown()
+    return outcomes

@@ -1,0 +1,76 @@
+"""The local executor: a failing recording does not stop the others (as with Dask)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+from bags import BagSpec, write_bag
+
+from paad_data import names
+from paad_data.dataset import layout
+from paad_data.dataset.extract import extract
+from paad_data.errors import EmptyRecordingError, IncompleteRunError
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path]:
+    root = tmp_path_factory.mktemp("bags")
+    good_a = write_bag(root / "a.bag", BagSpec(duration_s=5))
+    bad = write_bag(root / "bad.bag", BagSpec(duration_s=3, n_beams=320))  # every tick dropped
+    good_b = write_bag(root / "b.bag", BagSpec(duration_s=4))
+    return good_a, bad, good_b
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_others_complete_and_each_failure_is_listed(bags: tuple[Path, Path, Path],
+                                                    tmp_path: Path, workers: int) -> None:
+    good_a, bad, good_b = bags
+    ds = tmp_path / "ds"
+    with pytest.raises(IncompleteRunError, match=r"1 of 3 recording\(s\) failed") as caught:
+        extract([good_a, bad, good_b], ds, workers=workers)
+    err = caught.value
+    assert err.exit_code == 14
+    assert [r.recording for r in err.completed] == [good_a, good_b]  # type: ignore[attr-defined]
+    (failure,) = err.failed
+    assert failure.recording == bad  # type: ignore[attr-defined]
+    assert "EmptyRecordingError" in failure.error  # type: ignore[attr-defined]
+    assert "wrong_beam_count" in failure.error  # type: ignore[attr-defined]
+    assert str(bad) in str(err)
+    index = pq.read_table(layout.index_path(ds))
+    assert set(index[names.COL_RECORDING].to_pylist()) == {"a.bag", "b.bag"}
+    again = extract([good_a, good_b], ds, workers=workers)
+    assert all(r.up_to_date for r in again)
+
+
+def test_one_recording_raises_its_own_error(bags: tuple[Path, Path, Path],
+                                            tmp_path: Path) -> None:
+    _, bad, _ = bags
+    with pytest.raises(EmptyRecordingError, match="wrong_beam_count"):
+        extract([bad], tmp_path / "ds", workers=1)
+    assert layout.index_path(tmp_path / "ds").is_file()
+
+
+def test_cli_exits_incomplete_and_lists_the_failure(
+        bags: tuple[Path, Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from paad_data.cli.main import run
+
+    good_a, bad, _ = bags
+    ds = tmp_path / "ds"
+    for given, code in (([good_a, bad], IncompleteRunError.exit_code),
+                        ([bad], EmptyRecordingError.exit_code)):
+        monkeypatch.setattr(sys, "argv", ["paad-data", "extract", *map(str, given), "-o",
+                                          str(ds), "--workers", "1"])
+        with pytest.raises(SystemExit) as caught:
+            run()
+        assert caught.value.code == code
+        out = capsys.readouterr()
+        if len(given) == 2:
+            assert f"{good_a}: extracted:" in out.out
+            assert f"{bad}: failed: EmptyRecordingError" in out.err
+            assert "1 of 2 recording(s) failed" in out.err
+        else:
+            assert "wrong_beam_count" in out.err and "failed:" not in out.err
