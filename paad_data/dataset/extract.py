@@ -147,7 +147,7 @@ def extract_recording(
                     ", ".join(f"{k} {v}" for k, v in sorted(out.skips.items())),
                     names.ATTR_SKIPS)
     name = shard_name(path, sha[0])
-    _install(dataset, tmp, name, replaces)
+    install_shard(dataset, tmp, name, replaces)
     log.info("%s: %d samples into shard %s", path, out.n_samples, name)
     return ExtractResult(path, name, out.n_samples, dict(sorted(out.drops.items())),
                          dict(sorted(out.skips.items())))
@@ -192,8 +192,9 @@ def _attrs(path: Path, sha: str, out: Outcome, config: ExtractConfig) -> dict[st
     }
 
 
-def _install(dataset: Path, tmp: Path, name: str, replaces: str | None) -> None:
-    """Rename the finished shard into place, moving aside the ones it replaces.
+def install_shard(dataset: Path, tmp: Path, name: str, replaces: str | None) -> None:
+    """Rename the finished shard ``tmp`` into place as ``name``, replacing the shard
+    ``replaces`` (and any other already named ``name``).
 
     Each shard moved aside gets a note naming its replacement before that is renamed in,
     so that after a kill ``recover_installs`` knows whether to restore it or delete it. A

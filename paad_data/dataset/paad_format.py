@@ -28,7 +28,12 @@ import paad_data
 from paad_data import names
 from paad_data.config import CameraConfig, ExtractConfig
 from paad_data.dataset import layout
-from paad_data.dataset.extract import _install, recording_sha256, recover_installs, shard_name
+from paad_data.dataset.extract import (
+    install_shard,
+    recording_sha256,
+    recover_installs,
+    shard_name,
+)
 from paad_data.dataset.index import complete_shards, write_index
 from paad_data.dataset.pipeline import array_specs
 from paad_data.dataset.writer import ShardWriter
@@ -376,7 +381,7 @@ def import_paad(
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     name = shard_name(csv_path, sha)
-    _install(dataset, tmp, name, _imported_shard_of(dataset, csv_path))
+    install_shard(dataset, tmp, name, _imported_shard_of(dataset, csv_path))
     write_index(dataset)
     folder = write_published_split(dataset)
     log.info("%s: %d datapoints into shard %s", csv_path, len(rows.image_names), name)
