@@ -13,6 +13,7 @@ from paad_data.errors import SplitError
 from paad_data.model.augment import IMAGENET_MEAN, IMAGENET_STD, prepare
 from paad_data.model.data import (
     KEY_INDEX,
+    ChunkFiles,
     ChunkStream,
     fields_for,
     make_loader,
@@ -117,3 +118,21 @@ def test_normalisation_constants(tiny_dataset) -> None:
 def test_a_missing_split_file_names_the_command(tiny_dataset) -> None:
     with pytest.raises(SplitError, match="paad-data split"):
         read_split(tiny_dataset.root, tiny_dataset.splits / "val.parquet")
+
+
+def test_chunk_files_and_zarr_deliver_the_same_batches(tiny_dataset, monkeypatch) -> None:
+    rows = read_split(tiny_dataset.root, tiny_dataset.splits / "train.parquet")
+
+    def batches() -> list[dict[str, np.ndarray]]:
+        stream = ChunkStream(tiny_dataset.root, rows, ALL, batch_size=16, shuffle=True,
+                             seed=3, buffer_samples=64)
+        return [{k: v.numpy() for k, v in b.items()} for b in stream]
+
+    direct = batches()
+    monkeypatch.setattr(ChunkFiles, "open", classmethod(lambda cls, folder: None))
+    through_zarr = batches()
+    assert len(direct) == len(through_zarr) > 1
+    for a, b in zip(direct, through_zarr, strict=True):
+        assert a.keys() == b.keys()
+        for k in a:
+            np.testing.assert_array_equal(a[k], b[k])
