@@ -1,8 +1,14 @@
 """Issue 6's learning check: does PAAD learn the synthetic field, and only from real labels?
 
 Synthesises 7 days (5 train / 2 test by day), extracts, splits with paad balance, trains the
-tiny backbone on the CPU, then trains again with the training labels shuffled (a control:
-it must stay near the base rate). Prints the base rate, PR-AUC, F1 and times.
+tiny backbone on the CPU, then two controls with the training labels shuffled across rows:
+- "shuffled": the same balanced split. Its rows were chosen with the true labels (every
+  anomaly and its mirror, every k-th normal), so the selection itself carries label
+  information, and this control can climb above the base rate;
+- "shuffled-unbalanced": every training-day row (--balance none), so that neither the
+  labels nor the choice of rows says anything: the clean null.
+Prints the base rates (per step, and of a scorer that knows only the step index: labels
+are monotone in the horizon, so later steps are more often failures), PR-AUC, F1, times.
 
     python benchmarks/train_check.py --work /tmp/train-check --epochs 12
 """
@@ -18,9 +24,11 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from paad_data.dataset.extract import extract
+from paad_data.model.metrics import average_precision
 from paad_data.model.network import ModelConfig
 from paad_data.model.train import train
 from paad_data.model.train_config import TrainConfig
+from paad_data.split.balance import Balance
 from paad_data.split.run import SplitRequest, split_dataset
 from paad_data.synth import synthesize
 
@@ -31,6 +39,8 @@ def main() -> None:
     parser.add_argument("--days", type=int, default=7)
     parser.add_argument("--minutes", type=float, default=3.0)
     parser.add_argument("--epochs", type=int, default=12)
+    parser.add_argument("--control-epochs", type=int, default=4,
+                        help="epochs of the unbalanced control (4x the rows of the split)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
@@ -52,10 +62,15 @@ def main() -> None:
     print(f"datapoints: {len(labels)}, anomalous {labels.mean():.3f}; "
           f"test {len(test_anom)}, anomalous {test_anom.mean():.3f}")
 
+    unbalanced = split_dataset(dataset, SplitRequest(test_count=2, balance=Balance.NONE,
+                                                     name="unbalanced"))
     results = {}
-    for name, shuffle in (("real", False), ("shuffled", True)):
-        config = TrainConfig(dataset=dataset, split=split.folder,
-                             model=ModelConfig(backbone="tiny"), epochs=args.epochs,
+    runs = (("real", split.folder, False, args.epochs),
+            ("shuffled", split.folder, True, args.epochs),
+            ("shuffled-unbalanced", unbalanced.folder, True, args.control_epochs))
+    for name, folder, shuffle, epochs in runs:
+        config = TrainConfig(dataset=dataset, split=folder,
+                             model=ModelConfig(backbone="tiny"), epochs=epochs,
                              device="cpu", seed=args.seed, shuffle_labels=shuffle)
         t0 = time.perf_counter()
         result = train(config, args.work / f"run-{name}")
@@ -65,24 +80,28 @@ def main() -> None:
                          "best_epoch": result.best_epoch, "last_pr_auc": last.pr_auc,
                          "seconds": round(seconds, 1)}
         print(f"{name}: best PR-AUC {result.best_pr_auc:.4f} (F1 {result.best_f1:.4f}) at "
-              f"epoch {result.best_epoch}/{args.epochs}, last {last.pr_auc:.4f}, "
+              f"epoch {result.best_epoch}/{epochs}, last {last.pr_auc:.4f}, "
               f"{seconds:.0f} s")
-    step_rate = _step_base_rate(dataset, split.folder / "test.parquet")
-    print(json.dumps({"test_step_base_rate": step_rate, **results}, indent=1))
+    step_rate, prior_ap = _base_rates(dataset, split.folder / "test.parquet")
+    print(json.dumps({"test_step_base_rate": step_rate, "step_index_prior_pr_auc": prior_ap,
+                      **results}, indent=1))
 
 
-def _step_base_rate(dataset: Path, split_file: Path) -> float:
-    """The fraction of positive (datapoint, step) pairs: the PR-AUC of a random scorer."""
+def _base_rates(dataset: Path, split_file: Path) -> tuple[float, float]:
+    """The fraction of positive (datapoint, step) pairs (a random scorer's PR-AUC), and the
+    PR-AUC of a scorer that knows only the step index."""
     import zarr
 
     rows = pq.read_table(split_file).to_pydict()
-    total = positive = 0
+    labels = []
     for shard in sorted(set(rows["shard"])):
         label = zarr.open_group(str(dataset / "shards" / f"{shard}.zarr"), mode="r")["label"][:]
         picks = [r for s, r in zip(rows["shard"], rows["row"], strict=True) if s == shard]
-        total += label[picks].size
-        positive += int(label[picks].sum())
-    return positive / total
+        labels.append(label[picks])
+    label = np.concatenate(labels)
+    step = np.broadcast_to(np.arange(label.shape[1], dtype=np.float64), label.shape)
+    tie_break = np.random.default_rng(0).random(label.shape) * 1e-6
+    return float(label.mean()), average_precision(label.ravel(), (step + tie_break).ravel())
 
 
 if __name__ == "__main__":
