@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -63,20 +64,23 @@ def train(
 ) -> None:
     """Train PAAD; after each epoch, score the test (or val) split; keep best.pt and last.pt."""
     from paad_data.model.device import place
+    from paad_data.model.distributed import ranks_from_env
     from paad_data.model.loss import DEFAULT_ALPHA
     from paad_data.model.network import ModelConfig
     from paad_data.model.train import default_run_dir, resume_config
     from paad_data.model.train import train as run_train
     from paad_data.model.train_config import DEFAULT_EPOCHS, TrainConfig
 
+    main = ranks_from_env(os.environ).is_main  # under torchrun, rank 0 alone prints
     if resume is not None:
         config = resume_config(resume, epochs)
         run_dir = resume
-        console.print(f"resuming {run_dir} at epoch {_done(run_dir) + 1} of {config.epochs}",
-                      highlight=False)
+        if main:
+            console.print(f"resuming {run_dir} at epoch {_done(run_dir) + 1} of "
+                          f"{config.epochs}", highlight=False)
     else:
         placement = place(device, backbone)
-        if placement.note:
+        if placement.note and main:
             err_console.print(f"paad-data: {placement.note}", highlight=False)
         if fusion not in ("attention", "mlp"):
             raise UsageError(f"--fusion {fusion}: use attention or mlp")
@@ -104,6 +108,9 @@ def train(
             raise UsageError(f"{run_dir}: already holds a run; use --resume {run_dir} or "
                              "another -o")
     started = time.perf_counter()
+    if not main:
+        run_train(config, run_dir, None, resume=resume is not None)
+        return
     with _EpochBars(config.epochs) as bars:
         result = run_train(config, run_dir, bars, resume=resume is not None)
     console.print(

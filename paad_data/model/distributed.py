@@ -29,6 +29,7 @@ log = logging.getLogger(__name__)
 ENV_RANK = "RANK"
 ENV_WORLD_SIZE = "WORLD_SIZE"
 ENV_LOCAL_RANK = "LOCAL_RANK"
+_RANK_SEED_STEP = 1_000_003
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,16 @@ def ranks_from_env(env: Mapping[str, str]) -> Ranks:
         raise TrainingError(f"{ENV_RANK}={ranks.rank}, {ENV_WORLD_SIZE}={ranks.world_size}, "
                             f"{ENV_LOCAL_RANK}={ranks.local_rank}: need 0 <= RANK < WORLD_SIZE")
     return ranks
+
+
+def rank_seed(seed: int, ranks: Ranks) -> int:
+    """``seed`` made distinct per rank, so that ranks draw their own dropout masks, noise
+    and jitter; rank 0 (and so a single process) keeps ``seed`` itself.
+
+    The step between ranks exceeds any number of epochs (the per-epoch seeds step by 1)
+    and stays in the low 32 bits, the only ones torch's CPU generator keeps.
+    """
+    return seed + ranks.rank * _RANK_SEED_STEP
 
 
 def unit_slice(ranks: Ranks, worker: int, n_workers: int) -> slice:

@@ -276,7 +276,8 @@ def _train_epoch(
 ) -> tuple[float, float, float, float, float, int]:
     """One pass over the loader: mean loss, BCE, reconstruction, KL, seconds, samples
     (over every rank under torchrun: ``model`` is then the DDP wrapper)."""
-    seed = config.seed * 100_003 + epoch  # dropout, sampling and jitter: fixed per epoch
+    # Dropout, sampling and jitter: fixed per epoch, and per rank under torchrun.
+    seed = distributed.rank_seed(config.seed * 100_003 + epoch, ranks or distributed.Ranks())
     torch.manual_seed(seed)
     gen = torch.Generator(device=device)
     gen.manual_seed(seed)

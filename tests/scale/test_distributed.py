@@ -16,6 +16,7 @@ from paad_data.model.distributed import (
     cores_per_rank,
     gather_rows,
     rank_positions,
+    rank_seed,
     ranks_from_env,
     unit_slice,
 )
@@ -38,6 +39,23 @@ def test_ranks_from_torchrun_environment() -> None:
 def test_bad_torchrun_environment_is_a_training_error(env) -> None:
     with pytest.raises(TrainingError, match="RANK"):
         ranks_from_env(env)
+
+
+@given(seed=st.integers(-(2**31), 2**31), world=st.integers(1, 64))
+def test_rank_seeds_differ_and_rank_0_keeps_the_seed(seed: int, world: int) -> None:
+    seeds = [rank_seed(seed, Ranks(rank, world)) for rank in range(world)]
+    assert seeds[0] == seed == rank_seed(seed, Ranks())
+    assert len({s % 2**32 for s in seeds}) == world  # torch's CPU generator keeps 32 bits
+
+
+def test_ranks_draw_different_dropout_masks() -> None:
+    import torch
+
+    masks = []
+    for rank in range(2):
+        torch.manual_seed(rank_seed(100_003 + 1, Ranks(rank, 2)))
+        masks.append(torch.nn.functional.dropout(torch.ones(256), 0.5) > 0)
+    assert not torch.equal(masks[0], masks[1])
 
 
 @given(n_units=st.integers(0, 200), world=st.integers(1, 8), workers=st.integers(1, 6))
