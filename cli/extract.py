@@ -95,8 +95,23 @@ def extract(
         raise incomplete
 
 
+MIN_RATE_S = 0.5  # a rate over less time than this is timer noise, not speed
+
+
+def rate_text(messages: int, elapsed_s: float) -> str:
+    """``messages`` per second over ``elapsed_s``, or "-" while too little time has passed."""
+    if messages <= 0 or elapsed_s < MIN_RATE_S:
+        return "-"
+    return f"{messages / elapsed_s:,.0f}"
+
+
 class _ProgressView:
-    """Rich progress bars: one per recording and one overall (messages, samples, msg/s)."""
+    """Rich progress bars: one per recording and one overall (messages, samples, msg/s).
+
+    A recording's first update comes after some messages were already read, at a time the
+    view does not know; its rate counts from that update on. The overall rate counts from
+    the start of the run.
+    """
 
     def __init__(self) -> None:
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -106,9 +121,10 @@ class _ProgressView:
             TextColumn("{task.fields[samples]} samples"), TextColumn("{task.fields[rate]} msg/s"),
             TimeElapsedColumn(), console=err_console, transient=False,
         )
-        self.tasks: dict[str, tuple[int, float, int]] = {}
+        self.tasks: dict[str, tuple[int, float, int]] = {}  # task, first update's time, count
         self.overall = self.progress.add_task("all", total=None, samples=0, rate="-")
         self.counts: dict[str, tuple[int, int]] = {}
+        self.started = time.perf_counter()
 
     def __enter__(self) -> _ProgressView:
         self.progress.start()
@@ -120,18 +136,19 @@ class _ProgressView:
     def update(self, status: object) -> None:
         name = status.recording  # type: ignore[attr-defined]
         now = time.perf_counter()
+        messages, samples = status.messages, status.samples  # type: ignore[attr-defined]
         if name not in self.tasks:
             task = self.progress.add_task(name, total=status.total_messages or None,  # type: ignore[attr-defined]
                                           samples=0, rate="-")
-            self.tasks[name] = (task, now, 0)
-        task, t0, _ = self.tasks[name]
-        messages, samples = status.messages, status.samples  # type: ignore[attr-defined]
-        rate = f"{messages / max(now - t0, 1e-6):,.0f}"
-        self.progress.update(task, completed=messages, samples=samples, rate=rate)
+            self.tasks[name] = (task, now, messages)
+        task, t0, m0 = self.tasks[name]
+        self.progress.update(task, completed=messages, samples=samples,
+                             rate=rate_text(messages - m0, now - t0))
         self.counts[name] = (messages, samples)
         all_msgs = sum(m for m, _ in self.counts.values())
         all_samples = sum(s for _, s in self.counts.values())
-        self.progress.update(self.overall, completed=all_msgs, samples=all_samples, rate="-")
+        self.progress.update(self.overall, completed=all_msgs, samples=all_samples,
+                             rate=rate_text(all_msgs, now - self.started))
 
 
 def register(app: typer.Typer) -> None:
