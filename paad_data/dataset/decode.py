@@ -8,6 +8,7 @@ raises only for problems of the whole topic (a field path the type does not have
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -15,11 +16,14 @@ import numpy.typing as npt
 
 from paad_data.config import CameraConfig
 from paad_data.errors import TopicError
+from paad_data.recording import header_stamp_ns
 from paad_data.recording.base import RawMessage, Recording
 from paad_data.recording.raw import (
-    raw_compressed_image_data,
-    raw_laser_scan,
-    raw_pose_array_xy,
+    RawScan,
+    raw_header_stamp_ns,
+    read_compressed_image,
+    read_pose_array_xy,
+    read_scan,
 )
 
 log = logging.getLogger(__name__)
@@ -163,36 +167,57 @@ class RawReader:
     is known, else decoded. The bytes path is trusted per topic only once it agreed with a
     full decode of the topic's first message; that decode also catches a wrong definition.
 
-    Views: camera, a CompressedImage's data (memoryview) or the decoded message; lidar,
-    anything with ``ranges`` and ``range_max``; plan, ``(pose count, first poses' xy)``;
-    mode, the decoded message. None: damaged bytes (skipped, counted by the recording).
+    ``read`` gives ``(stamp_ns, view)``, or None for damaged bytes (skipped, counted by
+    the recording). Views: camera, a CompressedImage's data (memoryview) or the decoded
+    message; lidar, a ``RawScan`` (checked, not read yet) or anything with ``ranges`` and
+    ``range_max``; plan, ``(pose count, first poses' xy)``; mode, the decoded message.
     """
 
     def __init__(self, rec: Recording, n_path_points: int) -> None:
         self._rec = rec
         self._n = n_path_points
-        self._trusted: dict[str, bool] = {}
-        self._last: tuple[RawMessage, Any] | None = None
+        self._fast: dict[str, Callable[[RawMessage], tuple[int, Any] | None] | None] = {}
 
-    def view(self, role: str, raw: RawMessage) -> Any:
-        trusted = self._trusted.get(raw.topic)
-        if trusted:
-            fast = self._from_bytes(role, raw)
-            if fast is not None:
-                return fast
+    def read(self, role: str, raw: RawMessage) -> tuple[int, Any] | None:
+        fast = self._fast.get(raw.topic)
+        if fast is not None:
+            got = fast(raw)
+            if got is not None:
+                return got
         msg = self._rec.decode(raw)
         if msg is None:
             return None
-        self._last = (raw, msg)
+        stamp_ns = raw_header_stamp_ns(raw)
+        if stamp_ns is None:
+            stamp_ns = header_stamp_ns(msg)
+        first = raw.topic not in self._fast
         try:
-            value = self._from_msg(role, _checked(role, msg) if trusted is None else msg)
+            value = self._from_msg(role, _checked(role, msg) if first else msg)
         except AttributeError as err:  # a definition that is not the standard one
             raise self._wrong_fields(role, raw, str(err)) from err
-        if trusted is None:
-            fast = self._from_bytes(role, raw)
-            self._trusted[raw.topic] = fast is not None and _same(role, fast, value)
-            log.debug("%s: reading from the bytes: %s", raw.topic, self._trusted[raw.topic])
-        return value
+        if first:
+            self._fast[raw.topic] = self._trust(role, raw, stamp_ns, value)
+        return stamp_ns, value
+
+    def _trust(self, role: str, raw: RawMessage, stamp_ns: int, value: Any
+               ) -> Callable[[RawMessage], tuple[int, Any] | None] | None:
+        """The topic's bytes reader, if it reads this message as the decode did."""
+        fast = self._reader_for(role, raw.msgtype)
+        got = None if fast is None else fast(raw)
+        trusted = got is not None and got[0] == stamp_ns and _same(role, got[1], value)
+        log.debug("%s: reading from the bytes: %s", raw.topic, trusted)
+        return fast if trusted else None
+
+    def _reader_for(self, role: str, msgtype: str
+                    ) -> Callable[[RawMessage], tuple[int, Any] | None] | None:
+        if role == "camera" and msgtype == _IMAGE_T:
+            return read_compressed_image
+        if role == "lidar" and msgtype == _SCAN_T:
+            return read_scan
+        if role == "plan" and msgtype == _POSES_T:
+            n = self._n
+            return lambda raw: read_pose_array_xy(raw, n)
+        return None
 
     def _wrong_fields(self, role: str, raw: RawMessage, what: str) -> TopicError:
         return TopicError(
@@ -201,28 +226,22 @@ class RawReader:
             f"or set topics.{role}.topic in the config"
         )
 
-    def decoded(self, raw: RawMessage) -> Any:
-        """``raw`` decoded (reusing the decode ``view`` made, if any)."""
-        if self._last is not None and self._last[0] is raw:
-            return self._last[1]
-        return self._rec.decode(raw)
-
-    def _from_bytes(self, role: str, raw: RawMessage) -> Any:
-        msgtype = raw.msgtype
-        if role == "camera" and msgtype == _IMAGE_T:
-            return raw_compressed_image_data(raw)
-        if role == "lidar" and msgtype == _SCAN_T:
-            return raw_laser_scan(raw)
-        if role == "plan" and msgtype == _POSES_T:
-            return raw_pose_array_xy(raw, self._n)
-        return None
-
     def _from_msg(self, role: str, msg: Any) -> Any:
         if role == "camera" and not hasattr(msg, "encoding"):
             return np.ascontiguousarray(msg.data, dtype=np.uint8).data
         if role == "plan":
             return pose_xy(msg, self._n)
         return msg
+
+
+def beam_count(view: Any) -> int:
+    """The number of ranges of a lidar view (see ``RawReader``)."""
+    return view.n_ranges if type(view) is RawScan else len(view.ranges)
+
+
+def scan_of(view: Any) -> Any:
+    """A lidar view with its ranges read (``ranges``, ``range_max``)."""
+    return view.view() if type(view) is RawScan else view
 
 
 _ROLE_FIELDS = {"camera": ("data",), "lidar": ("ranges", "range_max"), "plan": ("poses",)}
@@ -244,6 +263,7 @@ def _same(role: str, fast: Any, value: Any) -> bool:
     if role == "camera":
         return bytes(fast) == bytes(value)
     if role == "lidar":
+        fast = scan_of(fast)
         return bool(np.array_equal(np.asarray(fast.ranges, np.float32),
                                    np.asarray(value.ranges, np.float32), equal_nan=True)
                     and float(fast.range_max) == float(value.range_max))

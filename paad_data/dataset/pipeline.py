@@ -19,18 +19,19 @@ from paad_data.align.stamps import DEFAULT_JUMP_NS
 from paad_data.config import CameraConfig, ExtractConfig, TopicConfig
 from paad_data.dataset.decode import (
     RawReader,
+    beam_count,
     camera_from_info,
     decode_compressed,
     decode_image,
     field_value,
     lidar_ranges,
     points_from_xy,
+    scan_of,
 )
 from paad_data.dataset.topics import RoleTopic, resolve_camera_info, resolve_topics
 from paad_data.dataset.writer import ArraySpec, ShardWriter
-from paad_data.recording import header_stamp_ns, open_recording
+from paad_data.recording import open_recording
 from paad_data.recording.base import Recording, RecordingInfo
-from paad_data.recording.raw import raw_header_stamp_ns
 from paad_data.render import projection
 
 log = logging.getLogger(__name__)
@@ -162,13 +163,11 @@ class RecordingPass:
         for raw in rec.raw_messages(list(role_of)):
             count += 1
             role = role_of[raw.topic]
-            view = reader.view(role, raw)
-            if view is None:  # damaged bytes: skipped (the recording warns once per topic)
+            got = reader.read(role, raw)
+            if got is None:  # damaged bytes: skipped (the recording warns once per topic)
                 out.skips["undecodable_message"] += 1
                 continue
-            stamp_ns = raw_header_stamp_ns(raw)
-            if stamp_ns is None:
-                stamp_ns = header_stamp_ns(reader.decoded(raw))
+            stamp_ns, view = got
             tracker = trackers[role]
             had_fallback = tracker.fallback
             time_ns = tracker.time_ns(stamp_ns, raw.log_time_ns)
@@ -206,7 +205,7 @@ class RecordingPass:
         if role == "camera":
             return (time_ns, view)
         if role == "lidar":
-            if len(view.ranges) != t.lidar.n_beams:
+            if beam_count(view) != t.lidar.n_beams:
                 if t.lidar.on_wrong_beams != "resample":
                     out.skips["wrong_beam_count"] += 1
                     return None
@@ -282,7 +281,7 @@ class RecordingPass:
             return
         assert self.writer is not None
         ranges, _ = lidar_ranges(
-            sample.inputs["lidar"], self.config.topics.lidar.n_beams,
+            scan_of(sample.inputs["lidar"]), self.config.topics.lidar.n_beams,
             self.config.topics.lidar.on_wrong_beams == "resample",
         )
         path_xy = sample.inputs["plan"]

@@ -14,7 +14,7 @@ byte after that header; strings carry their NUL terminator in their length.
 from __future__ import annotations
 
 import struct
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -26,9 +26,15 @@ _LE = struct.Struct("<iI")
 _BE = struct.Struct(">iI")
 _U32 = (struct.Struct(">I"), struct.Struct("<I"))
 _F32 = (struct.Struct(">f"), struct.Struct("<f"))
+# seq (ROS1) or encapsulation (CDR), stamp sec and nsec, frame_id's length
+_HEAD = (struct.Struct(">4xiII"), struct.Struct("<4xiII"))
+_HEAD_BYTES = 16
 _CDR_BASE = 4  # CDR alignment counts from the byte after the encapsulation header
 _POSE_BYTES = 56  # geometry_msgs/Pose: position xyz + orientation xyzw, float64 each
 _SCAN_FLOATS = 7  # LaserScan: angle_min .. range_max, before the ranges
+_SCAN_COUNT = 4 * _SCAN_FLOATS  # offset of the ranges' count from the first float
+_RANGE_MAX = _SCAN_COUNT - 4
+_NS = 1_000_000_000
 
 
 class Layout(NamedTuple):
@@ -67,44 +73,45 @@ def raw_header_stamp_ns(raw: RawMessage) -> int | None:
     return int(sec) * 1_000_000_000 + int(nsec)
 
 
-def _align(pos: int, size: int, lay: Layout) -> int:
-    if not lay.cdr:
-        return pos
-    return _CDR_BASE + ((pos - _CDR_BASE + size - 1) & -size)
-
-
-def _u32(data: bytes | memoryview, pos: int, lay: Layout) -> int | None:
-    if pos + 4 > len(data):
-        return None
-    return int(_U32[lay.little].unpack_from(data, pos)[0])
-
 
 def _string_end(data: bytes | memoryview, pos: int, lay: Layout) -> int | None:
     """The offset after a length-prefixed string at ``pos`` (aligned), if it is valid."""
-    pos = _align(pos, 4, lay)
-    size = _u32(data, pos, lay)
-    if size is None:
-        return None
-    end = pos + 4 + size
-    if end > len(data):
-        return None
-    text_end = end
     if lay.cdr:
-        if size < 1 or data[end - 1] != 0:
-            return None
-        text_end = end - 1
+        pos = _CDR_BASE + ((pos - _CDR_BASE + 3) & -4)
+    if pos + 4 > len(data):
+        return None
+    end = pos + 4 + _U32[lay.little].unpack_from(data, pos)[0]
+    return end if _text_ok(data, pos + 4, end, lay) else None
+
+
+def _text_ok(data: bytes | memoryview, start: int, end: int, lay: Layout) -> bool:
+    """Whether ``data[start:end]`` is a string as rosbags reads it: in bounds, UTF-8, and
+    for CDR ending in its NUL terminator."""
+    if end > len(data):
+        return False
+    if lay.cdr:
+        if end <= start or data[end - 1] != 0:
+            return False
+        end -= 1
     try:
-        bytes(data[pos + 4 : text_end]).decode()
+        str(data[start:end], "utf-8")
     except UnicodeDecodeError:
-        return None
-    return end
+        return False
+    return True
 
 
-def _header_end(raw: RawMessage, lay: Layout) -> int | None:
-    """The offset after the standard header (stamp, frame_id; ROS1 also seq)."""
-    if not raw.header or len(raw.data) < 12:
+def _head(raw: RawMessage) -> tuple[Layout, int, int] | None:
+    """The layout, header stamp (int ns) and offset after the standard header (stamp,
+    frame_id; ROS1 also seq) of ``raw``, if its bytes hold a valid one."""
+    lay = layout(raw)
+    data = raw.data
+    if lay is None or not raw.header or len(data) < _HEAD_BYTES:
         return None
-    return _string_end(raw.data, 12, lay)
+    sec, nsec, size = _HEAD[lay.little].unpack_from(data, 0)
+    end = _HEAD_BYTES + size
+    if not _text_ok(data, _HEAD_BYTES, end, lay):
+        return None
+    return lay, sec * _NS + nsec, end
 
 
 def _fits(end: int, data: bytes | memoryview, lay: Layout) -> bool:
@@ -115,10 +122,10 @@ def _fits(end: int, data: bytes | memoryview, lay: Layout) -> bool:
     return end == len(data)
 
 
-def _array(data: bytes | memoryview, pos: int, count: int, kind: str, lay: Layout
-           ) -> npt.NDArray[Any]:
-    dtype = np.dtype(kind).newbyteorder("<" if lay.little else ">")
-    return np.frombuffer(data, dtype=dtype, count=count, offset=pos)
+def _aligned(pos: int, size: int, lay: Layout) -> int:
+    if not lay.cdr:
+        return pos
+    return _CDR_BASE + ((pos - _CDR_BASE + size - 1) & -size)
 
 
 class ScanView(NamedTuple):
@@ -128,68 +135,100 @@ class ScanView(NamedTuple):
     range_max: float
 
 
+class RawScan(NamedTuple):
+    """A LaserScan whose layout was checked but whose ranges are not read yet: its bytes,
+    the offset of its first float (angle_min), its beam count and byte order."""
+
+    data: bytes | memoryview
+    at: int
+    n_ranges: int
+    little: bool
+
+    def view(self) -> ScanView:
+        """The ranges (a view of the bytes) and range_max."""
+        dtype = np.dtype("<f4" if self.little else ">f4")
+        ranges = np.frombuffer(self.data, dtype=dtype, count=self.n_ranges,
+                               offset=self.at + _SCAN_COUNT + 4)
+        range_max = float(_F32[self.little].unpack_from(self.data, self.at + _RANGE_MAX)[0])
+        return ScanView(ranges, range_max)
+
+
+def read_scan(raw: RawMessage) -> tuple[int, RawScan] | None:
+    """A ``sensor_msgs/LaserScan``'s header stamp and its checked, unread body: lengths
+    and counts only, no arrays. None: decode instead."""
+    head = _head(raw)
+    if head is None:
+        return None
+    lay, stamp_ns, pos = head
+    data = raw.data
+    pos = _aligned(pos, 4, lay)
+    count_at = pos + _SCAN_COUNT
+    if count_at + 4 > len(data):
+        return None
+    u32 = _U32[lay.little]
+    n_ranges = u32.unpack_from(data, count_at)[0]
+    at = count_at + 4 + 4 * n_ranges
+    if at + 4 > len(data) or not _fits(at + 4 + 4 * u32.unpack_from(data, at)[0], data, lay):
+        return None
+    return stamp_ns, RawScan(data, pos, n_ranges, lay.little)
+
+
 def raw_laser_scan(raw: RawMessage) -> ScanView | None:
     """A ``sensor_msgs/LaserScan``'s ranges and range_max, or None (decode instead)."""
-    lay = layout(raw)
-    if lay is None:
+    got = read_scan(raw)
+    return None if got is None else got[1].view()
+
+
+def read_pose_array_xy(raw: RawMessage, n_first: int
+                       ) -> tuple[int, tuple[int, npt.NDArray[np.float64]]] | None:
+    """A ``geometry_msgs/PoseArray``'s header stamp, pose count and the (x, y) of its
+    first ``n_first`` poses as float64, or None (decode instead)."""
+    head = _head(raw)
+    if head is None:
         return None
+    lay, stamp_ns, pos = head
     data = raw.data
-    pos = _header_end(raw, lay)
-    if pos is None:
+    pos = _aligned(pos, 4, lay)
+    if pos + 4 > len(data):
         return None
-    pos = _align(pos, 4, lay)
-    if pos + 4 * _SCAN_FLOATS + 4 > len(data):
+    count = _U32[lay.little].unpack_from(data, pos)[0]
+    pos = _aligned(pos + 4, 8, lay) if count else pos + 4
+    if not _fits(pos + _POSE_BYTES * count, data, lay):
         return None
-    range_max = float(_F32[lay.little].unpack_from(data, pos + 4 * (_SCAN_FLOATS - 1))[0])
-    pos += 4 * _SCAN_FLOATS
-    n_ranges = _u32(data, pos, lay)
-    if n_ranges is None or pos + 4 + 4 * n_ranges + 4 > len(data):
-        return None
-    ranges_at = pos + 4
-    pos = ranges_at + 4 * n_ranges
-    n_intensities = _u32(data, pos, lay)
-    if n_intensities is None or not _fits(pos + 4 + 4 * n_intensities, data, lay):
-        return None
-    return ScanView(_array(data, ranges_at, n_ranges, "f4", lay), range_max)
+    n = min(count, n_first)
+    dtype = np.dtype("<f8" if lay.little else ">f8")
+    poses = np.frombuffer(data, dtype=dtype, count=n * 7, offset=pos).reshape(n, 7)
+    return stamp_ns, (count, poses[:, :2].astype(np.float64))
 
 
 def raw_pose_array_xy(raw: RawMessage, n_first: int) -> tuple[int, npt.NDArray[np.float64]] | None:
     """A ``geometry_msgs/PoseArray``'s pose count and the (x, y) of its first ``n_first``
     poses as float64, or None (decode instead)."""
-    lay = layout(raw)
-    if lay is None:
+    got = read_pose_array_xy(raw, n_first)
+    return None if got is None else got[1]
+
+
+def read_compressed_image(raw: RawMessage) -> tuple[int, memoryview] | None:
+    """A ``sensor_msgs/CompressedImage``'s header stamp and data bytes (a view), or None
+    (decode instead)."""
+    head = _head(raw)
+    if head is None:
         return None
+    lay, stamp_ns, pos = head
     data = raw.data
-    pos = _header_end(raw, lay)
-    if pos is None:
+    end = _string_end(data, pos, lay)  # format
+    if end is None:
         return None
-    pos = _align(pos, 4, lay)
-    count = _u32(data, pos, lay)
-    if count is None:
+    pos = _aligned(end, 4, lay)
+    if pos + 4 > len(data):
         return None
-    pos = _align(pos + 4, 8, lay) if count else pos + 4
-    end = pos + _POSE_BYTES * count
-    if not _fits(end, data, lay):
+    size = _U32[lay.little].unpack_from(data, pos)[0]
+    if not _fits(pos + 4 + size, data, lay):
         return None
-    n = min(count, n_first)
-    poses = _array(data, pos, n * 7, "f8", lay).reshape(n, 7)
-    return count, poses[:, :2].astype(np.float64)
+    return stamp_ns, memoryview(data)[pos + 4 : pos + 4 + size]
 
 
 def raw_compressed_image_data(raw: RawMessage) -> memoryview | None:
     """A ``sensor_msgs/CompressedImage``'s data bytes (a view), or None (decode instead)."""
-    lay = layout(raw)
-    if lay is None:
-        return None
-    data = raw.data
-    pos = _header_end(raw, lay)
-    if pos is None:
-        return None
-    pos = _string_end(data, pos, lay)  # format
-    if pos is None:
-        return None
-    pos = _align(pos, 4, lay)
-    size = _u32(data, pos, lay)
-    if size is None or not _fits(pos + 4 + size, data, lay):
-        return None
-    return memoryview(data)[pos + 4 : pos + 4 + size]
+    got = read_compressed_image(raw)
+    return None if got is None else got[1]
