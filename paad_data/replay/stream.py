@@ -336,9 +336,7 @@ def stream_recording(
 ) -> Trace:
     """Replay one recording through ``predictor``; every step's outcome, and the timing."""
     wall = time.perf_counter()
-    with open_recording(path, msg_dirs) as rec:
-        for warning in rec.info.warnings:
-            log.warning("%s: %s", path, warning)
+    with open_recording(path, msg_dirs) as rec:  # it logs its warnings itself
         if rec.info.message_count == 0:
             raise EmptyRecordingError(f"{path}: the recording holds no messages")
         stepper = _Stepper(path, rec, config, predictor=predictor, settings=settings,

@@ -76,7 +76,8 @@ def test_truncated_ros1_bag_keeps_what_is_readable(
     assert r.code == 0, r
     n = only_shard(tmp_path / "ds").attrs[names.ATTR_N_SAMPLES]
     assert 0 < n < full_samples["bag"]
-    (warning,) = {rec.getMessage() for rec in caplog.records if "truncated:" in rec.getMessage()}
+    # Logged once (by the recording), not again by the extraction.
+    (warning,) = [rec.getMessage() for rec in caplog.records if "truncated:" in rec.getMessage()]
     assert "cut.bag" in warning and "could not be read" in warning and "%" in warning
     assert "messages recovered" in warning
 
@@ -90,8 +91,9 @@ def test_truncated_mcap(tmp_path: Path, synthetic: Synthetic, full_samples: dict
     assert r.code == 0, r
     n = only_shard(tmp_path / "ds").attrs[names.ATTR_N_SAMPLES]
     assert 0 < n < full_samples["mcap"]
-    assert any("truncated: cut.mcap" in rec.getMessage() and "could not be read" in
-               rec.getMessage() for rec in caplog.records)
+    found = [rec.getMessage() for rec in caplog.records if "truncated:" in rec.getMessage()]
+    assert len(found) == 1 and "truncated: cut.mcap" in found[0], found
+    assert "could not be read" in found[0]
     # Cut inside the first chunk: nothing is readable, and the message says so.
     cut.write_bytes(data[: len(data) // 3])
     r = cli("extract", cut, "-o", tmp_path / "ds2", "--workers", "1")
