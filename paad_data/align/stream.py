@@ -110,20 +110,27 @@ class StreamingAligner:
 
     def push(self, role: str, time_ns: int, receive_ns: int, payload: Any) -> list[Sample]:
         """Add one message; returns the samples this message made final."""
-        self._bufs[role].add(time_ns, payload)
+        # Called for every message of a recording: kept to plain comparisons and appends.
+        buf = self._bufs[role]
+        times = buf.times
+        if times and time_ns >= times[-1]:
+            times.append(time_ns)
+            buf.payloads.append(payload)
+        else:
+            buf.add(time_ns, payload)
         self._end_ns = max(self._end_ns, time_ns)
         self._watermark_ns = max(self._watermark_ns, receive_ns)
-        mode_changed = False
-        if role == "mode":
+        mode_changed = role == "mode"
+        if mode_changed:
             i = bisect.bisect_right(self._mode_times, time_ns)
             self._mode_times.insert(i, time_ns)
             self._mode_auto.insert(i, bool(payload))
             self._mode_last_ns = max(self._mode_last_ns, time_ns)
-            mode_changed = True
         closed_ns = self._watermark_ns - self.s.lag_ns - 1
         if self._start_ns is None:
             self._try_start(closed_ns)
-        ticked = self._advance(closed_ns)
+        next_ns = self._next_tick_ns
+        ticked = next_ns <= closed_ns and next_ns <= self._end_ns and self._advance(closed_ns)
         if not (ticked or mode_changed) or not self._pending:
             return []
         return self._resolve(min(closed_ns, self._mode_last_ns))

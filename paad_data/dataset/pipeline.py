@@ -32,6 +32,7 @@ from paad_data.dataset.topics import RoleTopic, resolve_camera_info, resolve_top
 from paad_data.dataset.writer import ArraySpec, ShardWriter
 from paad_data.recording import open_recording
 from paad_data.recording.base import Recording, RecordingInfo
+from paad_data.recording.raw import RawScan
 from paad_data.render import projection
 
 log = logging.getLogger(__name__)
@@ -118,7 +119,9 @@ class RecordingPass:
 
     def run(self, writer_path: Path | None) -> Outcome:
         with open_recording(self.path, self.msg_dirs) as rec:
-            info = rec.info  # its warnings were logged by the recording as it found them
+            info = rec.info
+            for warning in info.warnings:
+                log.warning("%s: %s", self.path, warning)
             topics = resolve_topics(self.path, info, self.config)
             camera = self._camera(rec, info)
             out = Outcome(info, topics, camera)
@@ -158,35 +161,46 @@ class RecordingPass:
             out.info.topics[rt.topic].count for rt in out.topics.values()))
         self._last_mode = None
         count = 0
+        # The loop runs for every message: names bound locally, the common cases inline.
+        read, push, emit, progress = reader.read, aligner.push, self._emit, self.progress
+        skips = out.skips
+        n_beams = t.lidar.n_beams
         for raw in rec.raw_messages(list(role_of)):
             count += 1
             role = role_of[raw.topic]
-            got = reader.read(role, raw)
+            got = read(role, raw)
             if got is None:  # damaged bytes: skipped (the recording warns once per topic)
-                out.skips["undecodable_message"] += 1
+                skips["undecodable_message"] += 1
                 continue
             stamp_ns, view = got
             tracker = trackers[role]
             had_fallback = tracker.fallback
             time_ns = tracker.time_ns(stamp_ns, raw.log_time_ns)
-            if tracker.fallback is not None and had_fallback is None:
-                out.skips[f"{role}_{tracker.fallback}"] += 1
-                log.warning(
-                    "%s: topic %s: header stamps %s at %d ns; using receive times from here",
-                    self.path, raw.topic, _FALLBACK_TEXT[tracker.fallback],
-                    raw.log_time_ns,
-                )
+            if tracker.fallback is not had_fallback:
+                self._fell_back(role, raw.topic, raw.log_time_ns, tracker, out)
             if time_ns is None:
-                out.skips["duplicate_message"] += 1
+                skips["duplicate_message"] += 1
                 continue
-            payload = self._payload(role, time_ns, view, out)
-            if payload is None:
-                continue
-            for sample in aligner.push(role, time_ns, raw.log_time_ns, payload):
-                self._emit(sample, out)
-            if count % PROGRESS_EVERY == 0 and self.progress is not None:
+            if role == "camera":
+                payload: Any = (time_ns, view)
+            elif role == "lidar" and type(view) is RawScan and view.n_ranges == n_beams:
+                payload = view
+            else:
+                payload = self._payload(role, time_ns, view, out)
+                if payload is None:
+                    continue
+            done = push(role, time_ns, raw.log_time_ns, payload)
+            if done:
+                for sample in done:
+                    emit(sample, out)
+            if progress is not None and count % PROGRESS_EVERY == 0:
                 status.messages, status.samples = count, out.n_samples
-                self.progress(status)
+                progress(status)
+        self._finish(aligner, out, status, count)
+
+    def _finish(self, aligner: StreamingAligner, out: Outcome, status: Progress, count: int
+                ) -> None:
+        """End of the recording: the last samples, then the pass's counts."""
         for sample in aligner.finish():
             self._emit(sample, out)
         self._drain(out)
@@ -196,6 +210,13 @@ class RecordingPass:
         if self.progress is not None:
             status.messages, status.samples, status.done = count, out.n_samples, True
             self.progress(status)
+
+    def _fell_back(self, role: str, topic: str, receive_ns: int, tracker: StampTracker,
+                   out: Outcome) -> None:
+        assert tracker.fallback is not None
+        out.skips[f"{role}_{tracker.fallback}"] += 1
+        log.warning("%s: topic %s: header stamps %s at %d ns; using receive times from here",
+                    self.path, topic, _FALLBACK_TEXT[tracker.fallback], receive_ns)
 
     def _payload(self, role: str, time_ns: int, view: Any, out: Outcome) -> Any:
         """What the aligner keeps of a message (undecoded where possible); None: skipped."""
