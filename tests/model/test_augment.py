@@ -6,7 +6,16 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from paad_data.model.augment import Jitter, colour_jitter, jitter_transforms
+from paad_data import names
+from paad_data.model.augment import (
+    IMAGENET_MEAN,
+    IMAGENET_STD,
+    Jitter,
+    colour_jitter,
+    jitter_transforms,
+    prepare,
+    to_planes,
+)
 
 
 def test_no_jitter_at_p_zero() -> None:
@@ -41,3 +50,38 @@ def test_jitter_changes_colours_and_is_seeded() -> None:
     b = colour_jitter(image, Jitter(p=1.0), torch.Generator().manual_seed(5))
     assert torch.equal(a, b)
     assert float((a - image).abs().mean()) > 1.0
+
+
+def _torch_normalised(raw: torch.Tensor) -> torch.Tensor:
+    """The normalisation written plainly: NCHW float, (x / 255 - mean) / std as prepare had it."""
+    std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
+    mean = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
+    image = raw.permute(0, 3, 1, 2).contiguous().float()
+    return image.mul_(1.0 / (255.0 * std)).sub_(mean / std)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(1, 5), st.integers(1, 40), st.integers(1, 40), st.integers(0, 2**31))
+def test_planes_match_torch_within_float32_rounding(b: int, h: int, w: int, seed: int) -> None:
+    gen = torch.Generator().manual_seed(seed)
+    raw = torch.randint(0, 256, (b, h, w, 3), dtype=torch.uint8, generator=gen)
+    raw[0, 0, 0] = torch.tensor([0, 255, 128], dtype=torch.uint8)
+    batch = {names.ARR_IMAGE: raw, names.ARR_PATH_IMAGE: raw[..., 0].clone()}
+    got = prepare(batch, torch.device("cpu"))
+    want = _torch_normalised(raw)
+    assert got.image.shape == (b, 3, h, w) and got.image.dtype == torch.float32
+    assert torch.allclose(got.image, want, rtol=0, atol=4 * torch.finfo(torch.float32).eps)
+    assert torch.equal(to_planes(raw), raw.permute(0, 3, 1, 2).float())  # exact without scale
+    assert torch.equal(got.path, raw[..., 0].unsqueeze(1).float().mul_(1.0 / 255.0))
+
+
+def test_jittered_batches_are_normalised_after_the_jitter() -> None:
+    raw = torch.randint(0, 256, (6, 12, 16, 3), dtype=torch.uint8,
+                        generator=torch.Generator().manual_seed(0))
+    batch = {names.ARR_IMAGE: raw, names.ARR_PATH_IMAGE: raw[..., 0].clone()}
+    got = prepare(batch, torch.device("cpu"), Jitter(p=1.0), torch.Generator().manual_seed(5))
+    jittered = colour_jitter(raw.permute(0, 3, 1, 2).float(), Jitter(p=1.0),
+                             torch.Generator().manual_seed(5))
+    std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
+    mean = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
+    assert torch.allclose(got.image, (jittered / 255.0 - mean) / std, atol=1e-5)
