@@ -119,9 +119,7 @@ class RecordingPass:
 
     def run(self, writer_path: Path | None) -> Outcome:
         with open_recording(self.path, self.msg_dirs) as rec:
-            info = rec.info
-            for warning in info.warnings:
-                log.warning("%s: %s", self.path, warning)
+            info = rec.info  # its warnings were logged by the recording as it found them
             topics = resolve_topics(self.path, info, self.config)
             camera = self._camera(rec, info)
             out = Outcome(info, topics, camera)
