@@ -14,7 +14,8 @@ VPY=.venv/bin/python
 if ! "$VPY" -c "import torch" >/dev/null 2>&1; then
     echo "setup: installing torch==2.13.0 (CPU)" >&2
     "$VPY" -m pip install -q --disable-pip-version-check torch==2.13.0 2>&1 | grep -v "is ignored" >&2 || true
-    "$VPY" -c "import torch" || { echo "setup: torch failed to install" >&2; exit 1; }
+    # (stderr hidden: torch warns that numpy, installed next, is missing)
+    "$VPY" -c "import torch" 2>/dev/null || { echo "setup: torch failed to install" >&2; exit 1; }
 fi
 extra=""
 if [ "${1:-}" = "dev" ]; then extra="[dev]"; fi
