@@ -12,9 +12,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 from rosbags.rosbag1 import Writer
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from paad_data.resources import packaged_msg_definitions
+from paad_data.synth.messages import typestore
 
 S = 1_000_000_000
 MS = 1_000_000
@@ -51,15 +50,6 @@ class BagSpec:
     image_size: tuple[int, int] = (320, 240)
 
 
-def typestore():
-    store = get_typestore(Stores.ROS1_NOETIC)
-    types = {}
-    for name, text in packaged_msg_definitions().items():
-        types.update(get_types_from_msg(text, name))
-    store.register(types)
-    return store
-
-
 def _header(store, stamp_ns: int):
     Header = store.types["std_msgs/msg/Header"]
     Time = store.types["builtin_interfaces/msg/Time"]
@@ -75,7 +65,7 @@ def plan_xy(time_ns: int) -> np.ndarray:
 
 def write_bag(path: Path, spec: BagSpec | None = None) -> Path:
     spec = spec or BagSpec()
-    store = typestore()
+    store = typestore(1)
     t = store.types
     events = []  # (receive_ns, order, topic, msgtype, message)
     end = T0 + int(spec.duration_s * S)

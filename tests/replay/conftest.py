@@ -10,9 +10,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from replay_bags import FORWARD, Spec, write_bag
-
-PARTIAL_BEAMS = 289  # of the 361 forward beams: 80 %, under the baseline's 85 %
+from replay_bags import FORWARD, PARTIAL_BEAMS, Spec, write_bag
 
 
 @pytest.fixture(scope="session")

@@ -15,9 +15,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 from rosbags.rosbag1 import Writer
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from paad_data.resources import packaged_msg_definitions
+from paad_data.synth.messages import typestore
 
 S = 1_000_000_000
 MS = 1_000_000
@@ -33,6 +32,9 @@ FORWARD = slice(360, 721)  # the beams within +-45 deg: 361 of them
 OPEN_M = 2.0
 
 
+PARTIAL_BEAMS = 289  # of the 361 forward beams: 80 %, under the baseline's 85 %
+
+
 @dataclass
 class Spec:
     duration_s: float = 20.0
@@ -41,15 +43,6 @@ class Spec:
     # 0.2 m; the others see OPEN_M everywhere.
     blocked: list[tuple[float, float, int]] = field(default_factory=list)
     with_mode: bool = True
-
-
-def _store():
-    store = get_typestore(Stores.ROS1_NOETIC)
-    types = {}
-    for name, text in packaged_msg_definitions().items():
-        types.update(get_types_from_msg(text, name))
-    store.register(types)
-    return store
 
 
 def _header(store, stamp_ns: int):
@@ -72,7 +65,7 @@ def _scan(store, stamp_ns: int, spec: Spec):
 
 
 def write_bag(path: Path, spec: Spec) -> Path:
-    store = _store()
+    store = typestore(1)
     t = store.types
     end = T0 + round(spec.duration_s * S)
     events: list[tuple[int, str, str, object]] = []

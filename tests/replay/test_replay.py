@@ -7,8 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import PARTIAL_BEAMS
-from replay_bags import FORWARD, T0, Spec, write_bag
+from replay_bags import FORWARD, PARTIAL_BEAMS, T0, Spec, write_bag
 from replay_recount import read_scores, recount
 
 from paad_data import names

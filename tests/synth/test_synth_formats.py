@@ -9,8 +9,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from conftest import MINUTES, raw_messages, stamp_ns
 from rosbags.highlevel import AnyReader
+from synth_support import MINUTES, raw_messages, stamp_ns
 
 from paad_data.synth import FORMATS, MSGTYPES, RATES_HZ, TOPICS
 

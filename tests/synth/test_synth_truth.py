@@ -10,9 +10,9 @@ from zoneinfo import ZoneInfo
 
 import numpy as np
 import pytest
-from conftest import DAY, SEED, digest, raw_messages, stamp_ns
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from synth_support import DAY, SEED, digest, raw_messages, stamp_ns
 
 from paad_data.synth import (
     FORMATS,
