@@ -104,7 +104,7 @@ def lidar_ranges(msg: Any, n_beams: int, resample: bool) -> tuple[F32 | None, bo
 
 def plan_points(msg: Any, n_points: int) -> F32 | None:
     """The plan's first ``n_points`` (x, y) as float32, NaN rows past its end; None for a
-    damaged plan (fewer than 2 poses, or NaN in the poses used)."""
+    damaged plan (fewer than 2 poses, or a position used that is not a finite float32)."""
     return points_from_xy(*pose_xy(msg, n_points), n_points)
 
 
@@ -123,7 +123,8 @@ def points_from_xy(count: int, xy: npt.NDArray[np.float64], n_points: int) -> F3
     """Plan points from a pose count and the first poses' (x, y); see ``plan_points``."""
     if count < 2:
         return None
-    used = xy[:n_points]
+    with np.errstate(over="ignore"):  # past float32's range is not finite once stored
+        used = xy[:n_points].astype(np.float32)
     if not np.isfinite(used).all():
         return None
     out = np.full((n_points, 2), np.nan, dtype=np.float32)
