@@ -111,9 +111,13 @@ def to_planes(raw: torch.Tensor, scale: Sequence[float] = (1.0, 1.0, 1.0),
     On a CPU, cv2 splits the interleaved channels (the whole batch in one call) and
     converts, scales and shifts each plane in one pass: 4x cheaper than torch's strided
     transpose followed by two float passes. Elsewhere, torch does it on the device.
+    Inside DataLoader workers torch does it too: a worker is forked, and cv2's thread pool,
+    if the parent had started it (extraction does), can deadlock in a forked child.
     """
     b, h, w, c = raw.shape
-    if raw.device.type != "cpu" or raw.dtype != torch.uint8 or c != 3 or b * h * w == 0:
+    in_worker = torch.utils.data.get_worker_info() is not None
+    if (raw.device.type != "cpu" or raw.dtype != torch.uint8 or c != 3 or b * h * w == 0
+            or in_worker):
         image = raw.permute(0, 3, 1, 2).contiguous().float()  # transpose the uint8 bytes
         factor = torch.tensor(scale, device=raw.device).view(1, 3, 1, 1)
         offset = torch.tensor(shift, device=raw.device).view(1, 3, 1, 1)
