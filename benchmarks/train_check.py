@@ -1,12 +1,13 @@
 """Issue 6's learning check: does PAAD learn the synthetic field, and only from real labels?
 
 Synthesises 7 days (5 train / 2 test by day), extracts, splits with paad balance, trains the
-tiny backbone on the CPU, then two controls with the training labels shuffled across rows:
-- "shuffled": the same balanced split. Its rows were chosen with the true labels (every
-  anomaly and its mirror, every k-th normal), so the selection itself carries label
-  information, and this control can climb above the base rate;
-- "shuffled-unbalanced": every training-day row (--balance none), so that neither the
-  labels nor the choice of rows says anything: the clean null.
+tiny backbone on the CPU; then the control, the same run with the training labels shuffled:
+a copy of the dataset (hard links, except the labels) whose label rows are permuted across
+every sample of the training days, split again with paad balance (so the balancing picks
+its rows by the shuffled labels, as it would from a dataset without signal) and trained the
+same way. The test days keep their true labels. Shuffling after the balancing would not be
+a null: the balanced rows were chosen with the true labels (every anomaly and its mirror,
+every k-th normal), so the choice of rows carries label information by itself.
 Prints the base rates (per step, and of a scorer that knows only the step index: labels
 are monotone in the horizon, so later steps are more often failures), PR-AUC, F1, times.
 
@@ -17,6 +18,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import shutil
 import time
 from pathlib import Path
 
@@ -28,7 +31,6 @@ from paad_data.model.metrics import average_precision
 from paad_data.model.network import ModelConfig
 from paad_data.model.train import train
 from paad_data.model.train_config import TrainConfig
-from paad_data.split.balance import Balance
 from paad_data.split.run import SplitRequest, split_dataset
 from paad_data.synth import synthesize
 
@@ -39,8 +41,6 @@ def main() -> None:
     parser.add_argument("--days", type=int, default=7)
     parser.add_argument("--minutes", type=float, default=3.0)
     parser.add_argument("--epochs", type=int, default=12)
-    parser.add_argument("--control-epochs", type=int, default=4,
-                        help="epochs of the unbalanced control (4x the rows of the split)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
@@ -62,16 +62,19 @@ def main() -> None:
     print(f"datapoints: {len(labels)}, anomalous {labels.mean():.3f}; "
           f"test {len(test_anom)}, anomalous {test_anom.mean():.3f}")
 
-    unbalanced = split_dataset(dataset, SplitRequest(test_count=2, balance=Balance.NONE,
-                                                     name="unbalanced"))
+    test_days = sorted(set(test.column("day").to_pylist()))
+    shuffled = shuffled_dataset(dataset, args.work / "dataset-shuffled", test_days, args.seed)
+    control = split_dataset(shuffled, SplitRequest(test_days=tuple(test_days)))
+    control_test = pq.read_table(control.folder / "test.parquet")
+    assert control_test.column("anomalous").to_pylist() == test_anom.tolist(), \
+        "the control's test split must keep the true labels"
     results = {}
-    runs = (("real", split.folder, False, args.epochs),
-            ("shuffled", split.folder, True, args.epochs),
-            ("shuffled-unbalanced", unbalanced.folder, True, args.control_epochs))
-    for name, folder, shuffle, epochs in runs:
-        config = TrainConfig(dataset=dataset, split=folder,
+    runs = (("real", dataset, split.folder), ("shuffled", shuffled, control.folder))
+    for name, data, folder in runs:
+        epochs = args.epochs
+        config = TrainConfig(dataset=data, split=folder,
                              model=ModelConfig(backbone="tiny"), epochs=epochs,
-                             device="cpu", seed=args.seed, shuffle_labels=shuffle)
+                             device="cpu", seed=args.seed)
         t0 = time.perf_counter()
         result = train(config, args.work / f"run-{name}")
         seconds = time.perf_counter() - t0
@@ -85,6 +88,39 @@ def main() -> None:
     step_rate, prior_ap = _base_rates(dataset, split.folder / "test.parquet")
     print(json.dumps({"test_step_base_rate": step_rate, "step_index_prior_pr_auc": prior_ap,
                       **results}, indent=1))
+
+
+def shuffled_dataset(dataset: Path, out: Path, test_days: list[str], seed: int) -> Path:
+    """A copy of ``dataset`` whose label rows are permuted across the samples of every day
+    not in ``test_days``; the other arrays are hard links to the original's files."""
+    import zarr
+
+    from paad_data.dataset.index import write_index
+
+    if out.exists():
+        shutil.rmtree(out)
+    shutil.copytree(dataset, out, copy_function=os.link,
+                    ignore=shutil.ignore_patterns("splits"))
+    index = pq.read_table(dataset / "index.parquet")
+    train_shards = sorted({s for s, d in zip(index.column("shard").to_pylist(),
+                                             index.column("day").to_pylist(), strict=True)
+                           if d not in test_days})
+    groups = {s: zarr.open_group(str(dataset / "shards" / f"{s}.zarr"), mode="r")
+              for s in train_shards}
+    labels = [np.asarray(g["label"][:]) for g in groups.values()]
+    pooled = np.concatenate(labels)
+    pooled = pooled[np.random.default_rng([seed, 11]).permutation(len(pooled))]
+    start = 0
+    for shard, original in zip(train_shards, labels, strict=True):
+        target = out / "shards" / f"{shard}.zarr"
+        shutil.rmtree(target / "label" / "c")  # the hard links: never write through them
+        group = zarr.open_group(str(target), mode="a")
+        group["label"][:] = pooled[start : start + len(original)]
+        start += len(original)
+    (out / "index.parquet").unlink()
+    (out / "dataset.json").unlink()
+    write_index(out)
+    return out
 
 
 def _base_rates(dataset: Path, split_file: Path) -> tuple[float, float]:
