@@ -149,9 +149,10 @@ def one(method: str, bag: Path, n_samples: int) -> None:
     seconds = time.perf_counter() - started
     shutil.rmtree(out, ignore_errors=True)
     usage = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)  # the sample process
     print(json.dumps({"method": method, "seconds": seconds, "samples": n,
                       "rss_mb": usage.ru_maxrss / 1024,
-                      "cpu_s": usage.ru_utime + usage.ru_stime}))
+                      "cpu_s": usage.ru_utime + usage.ru_stime + children.ru_utime + children.ru_stime}))
 
 
 def measure(method: str, bag: Path, n_samples: int) -> dict[str, float]:

@@ -107,7 +107,7 @@ def _extract_task(
             worker.log_event(topic, dataclasses.asdict(status))
 
     return extract_recording(path, dataset, config, msg_dirs, progress=progress,
-                             replaces=replaces)
+                             replaces=replaces, helper_process=False)  # a core per worker
 
 
 def _error_text(err: BaseException, *, retries: int) -> str:

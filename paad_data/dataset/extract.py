@@ -7,6 +7,7 @@ with the same content and config is left alone unless ``force``.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime as dt
 import hashlib
@@ -65,6 +66,23 @@ def recording_sha256(path: Path, stop: threading.Event | None = None) -> str:
     return digest.hexdigest()
 
 
+def _background_sha256(path: Path, stop: threading.Event, out: list[str]) -> None:
+    """The recording's sha256 into ``out``, at the lowest priority (Linux threads have
+    their own): the hash waits for a core the extraction leaves idle, instead of taking
+    turns with the reading loop."""
+    with contextlib.suppress(AttributeError, OSError):  # not on every OS
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 19)
+    out.append(recording_sha256(path, stop))
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the OS tells it)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on every OS
+        return os.cpu_count() or 1
+
+
 def _size_mtime(path: Path) -> tuple[int, int]:
     files = [path] if path.is_file() else [p for p in path.rglob("*") if p.is_file()]
     stats = [f.stat() for f in files]
@@ -116,9 +134,16 @@ def extract_recording(
     *,
     progress: ProgressFn | None = None,
     replaces: str | None = None,
+    helper_process: bool | None = None,
 ) -> ExtractResult:
-    """Extract one recording into ``dataset/shards``; ``replaces`` is its old shard, if any."""
+    """Extract one recording into ``dataset/shards``; ``replaces`` is its old shard, if any.
+
+    ``helper_process``: run the per-sample work in a second process (see
+    ``paad_data.dataset.sampler``); None: when this process may use two cores or more.
+    Callers that already run one recording per core pass False."""
     path = Path(path)
+    if helper_process is None:
+        helper_process = usable_cores() >= 2
     shards = layout.shards_dir(dataset)
     shards.mkdir(parents=True, exist_ok=True)
     safe = re.sub(r"[^A-Za-z0-9_.-]", "_", path.name)
@@ -127,11 +152,10 @@ def extract_recording(
         shutil.rmtree(tmp)
     sha: list[str] = []
     stop = threading.Event()
-    hasher = threading.Thread(target=lambda: sha.append(recording_sha256(path, stop)),
-                              daemon=True)
+    hasher = threading.Thread(target=_background_sha256, args=(path, stop, sha), daemon=True)
     hasher.start()
     try:
-        runner = RecordingPass(path, config, msg_dirs, progress)
+        runner = RecordingPass(path, config, msg_dirs, progress, helper_process=helper_process)
         out = runner.run(tmp)
         hasher.join()
         _require_samples(path, out)
@@ -258,8 +282,9 @@ def recover_installs(dataset: Path) -> bool:
 def _worker(args: tuple[Path, Path, ExtractConfig, tuple[Path, ...], str | None, Any]) -> Any:
     path, dataset, config, msg_dirs, replaces, queue = args
     progress = queue.put if queue is not None else None
-    return extract_recording(
-        path, dataset, config, msg_dirs, progress=progress, replaces=replaces
+    return extract_recording(  # one recording per core already: no helper process
+        path, dataset, config, msg_dirs, progress=progress, replaces=replaces,
+        helper_process=False,
     )
 
 

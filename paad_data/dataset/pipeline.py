@@ -11,8 +11,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from paad_data import names
 from paad_data.align import AlignSettings, Sample, StampTracker, StreamingAligner
 from paad_data.align.stamps import DEFAULT_JUMP_NS
@@ -21,19 +19,17 @@ from paad_data.dataset.decode import (
     RawReader,
     beam_count,
     camera_from_info,
-    decode_compressed,
-    decode_image,
     field_value,
     lidar_ranges,
     points_from_xy,
     scan_of,
 )
+from paad_data.dataset.sampler import Job, SampleMaker, SampleProcess, Summary, portable_frame
 from paad_data.dataset.topics import RoleTopic, resolve_camera_info, resolve_topics
 from paad_data.dataset.writer import ArraySpec, ShardWriter
 from paad_data.recording import open_recording
 from paad_data.recording.base import Recording, RecordingInfo
 from paad_data.recording.raw import RawScan
-from paad_data.render import projection
 
 log = logging.getLogger(__name__)
 _NS = 1_000_000_000
@@ -75,7 +71,8 @@ class Outcome:
 def array_specs(config: ExtractConfig) -> list[ArraySpec]:
     cam = config.camera
     return [
-        ArraySpec(names.ARR_IMAGE, (cam.height_px, cam.width_px, 3), "uint8"),
+        ArraySpec(names.ARR_IMAGE, (cam.height_px, cam.width_px, 3), "uint8",
+                  config.output.image_compressor),
         ArraySpec(names.ARR_PATH_IMAGE, (cam.height_px - cam.crop_top, cam.width_px), "uint8"),
         ArraySpec(names.ARR_PATH_XY, (cam.n_path_points, 2), "float32"),
         ArraySpec(names.ARR_LIDAR, (config.topics.lidar.n_beams,), "float32"),
@@ -98,7 +95,11 @@ def align_settings(config: ExtractConfig) -> AlignSettings:
 
 
 class RecordingPass:
-    """One streaming pass; with a writer it extracts, without one it only counts (inspect)."""
+    """One streaming pass; with a writer it extracts, without one it only counts (inspect).
+
+    With ``helper_process`` the per-sample work (frame decoding, path drawing, chunk
+    writing) runs in a ``SampleProcess`` beside this one, else in threads here; the
+    shard's bytes are the same either way."""
 
     def __init__(
         self,
@@ -106,36 +107,47 @@ class RecordingPass:
         config: ExtractConfig,
         msg_dirs: Sequence[Path] = (),
         progress: ProgressFn | None = None,
+        *,
+        helper_process: bool = False,
     ) -> None:
         self.path = path
         self.config = config
         self.msg_dirs = tuple(msg_dirs)
         self.progress = progress
-        self.writer: ShardWriter | None = None
-        self._bad_frames: set[int] = set()
+        self.helper_process = helper_process
+        self.writer: ShardWriter | SampleProcess | None = None
+        self._maker: SampleMaker | None = None
         self._last_mode: tuple[int, bool] | None = None
         self._decoder: ThreadPoolExecutor | None = None
-        self._queued: deque[tuple[Sample, Future[tuple[Any, list[int], Any]]]] = deque()
+        self._queued: deque[tuple[Job, Future[tuple[dict[str, Any] | None, list[int]]]]] = (
+            deque()
+        )
 
     def run(self, writer_path: Path | None) -> Outcome:
-        with open_recording(self.path, self.msg_dirs) as rec:
-            info = rec.info  # its warnings were logged by the recording as it found them
-            topics = resolve_topics(self.path, info, self.config)
-            camera = self._camera(rec, info)
-            out = Outcome(info, topics, camera)
-            if writer_path is not None:
-                self.writer = ShardWriter(
-                    writer_path, array_specs(self.config), self.config.output.chunk_samples,
-                    self.config.output.compressor,
-                )
-            try:
+        try:
+            if writer_path is not None and self.helper_process:
+                # Started first: its imports overlap with opening the recording.
+                self.writer = SampleProcess(writer_path)
+            with open_recording(self.path, self.msg_dirs) as rec:
+                info = rec.info  # its warnings were logged by the recording as it found them
+                topics = resolve_topics(self.path, info, self.config)
+                camera = self._camera(rec, info)
+                out = Outcome(info, topics, camera)
+                self._maker = SampleMaker(camera)
+                output = self.config.output
+                if isinstance(self.writer, SampleProcess):
+                    self.writer.start(array_specs(self.config), output.chunk_samples,
+                                      output.compressor, camera)
+                elif writer_path is not None:
+                    self.writer = ShardWriter(writer_path, array_specs(self.config),
+                                              output.chunk_samples, output.compressor)
                 self._stream(rec, out)
-            except BaseException:
-                if self._decoder is not None:
-                    self._decoder.shutdown(cancel_futures=True)
-                if self.writer is not None:
-                    self.writer.abort()
-                raise
+        except BaseException:
+            if self._decoder is not None:
+                self._decoder.shutdown(cancel_futures=True)
+            if self.writer is not None:
+                self.writer.abort()
+            raise
         return out
 
     def _camera(self, rec: Recording, info: RecordingInfo) -> CameraConfig:
@@ -245,69 +257,58 @@ class RecordingPass:
         return auto
 
     def _emit(self, sample: Sample, out: Outcome) -> None:
-        """Queue a sample: its frame decodes on a helper thread (cv2 frees the GIL) while
-        the main thread reads on; samples reach the writer in tick order."""
+        """Hand a sample on: to the helper process, or to a frame-decoding thread here
+        (cv2 frees the GIL) while this one reads on; rows reach the writer in tick order."""
         if self.writer is None:  # inspect: no decoding
             out.n_samples += 1
             return
+        job = self._job(sample)
+        if isinstance(self.writer, SampleProcess):
+            self.writer.submit(job)
+            out.n_samples += 1  # corrected by the helper's Summary at the end
+            return
         if self._decoder is None:
             self._decoder = ThreadPoolExecutor(1, thread_name_prefix="frame-decode")
-        self._queued.append((sample, self._decoder.submit(self._decode, sample, out.camera)))
+        assert self._maker is not None
+        self._queued.append((job, self._decoder.submit(self._maker.make, job)))
         while self._queued and (len(self._queued) > 8 or self._queued[0][1].done()):
             self._write_next(out)
 
+    def _job(self, sample: Sample) -> Job:
+        lidar = self.config.topics.lidar
+        ranges, _ = lidar_ranges(scan_of(sample.inputs["lidar"]), lidar.n_beams,
+                                 lidar.on_wrong_beams == "resample")
+        frames = (sample.inputs["camera"], *sample.camera_fallbacks)
+        if isinstance(self.writer, SampleProcess):
+            frames = tuple((t, portable_frame(frame)) for t, frame in frames)
+        return Job(sample.tick_ns, sample.label, frames, sample.inputs["plan"], ranges)
+
     def _drain(self, out: Outcome) -> None:
+        if isinstance(self.writer, SampleProcess):
+            summary = self.writer.finish()
+            out.n_samples -= summary.n_damaged
+            self._found(out, Summary(0, summary.bad_frames, summary.n_damaged))
+            return
         while self._queued:
             self._write_next(out)
         if self._decoder is not None:
             self._decoder.shutdown()
             self._decoder = None
 
-    def _decode(self, sample: Sample, cam: CameraConfig) -> tuple[Any, list[int], Any]:
-        """The first decodable frame of the chosen one and its fresh fallbacks, the frames
-        that failed, and the path image (drawn here too: cv2 frees the GIL)."""
-        image, bad = self._frame(sample, cam)
-        path_image = None
-        if image is not None:
-            path_image = projection.render_path_image(sample.inputs["plan"], cam)
-        return image, bad, path_image
-
-    def _frame(self, sample: Sample, cam: CameraConfig) -> tuple[Any, list[int]]:
-        bad: list[int] = []
-        for time_ns, msg in (sample.inputs["camera"], *sample.camera_fallbacks):
-            if time_ns in self._bad_frames:
-                continue
-            if isinstance(msg, memoryview):  # a CompressedImage's data, read raw
-                image = decode_compressed(msg, cam.width_px, cam.height_px)
-            else:
-                image = decode_image(msg, cam.width_px, cam.height_px)
-            if image is not None:
-                return image, bad
-            self._bad_frames.add(time_ns)
-            bad.append(time_ns)
-        return None, bad
-
-    def _write_next(self, out: Outcome) -> None:
-        sample, future = self._queued.popleft()
-        image, bad, path_image = future.result()
-        for time_ns in bad:
+    def _found(self, out: Outcome, summary: Summary) -> None:
+        """Count and report frames that did not decode and samples left with none."""
+        for time_ns in summary.bad_frames:
             out.skips["undecodable_image"] += 1
             log.warning("%s: camera frame at %d ns does not decode; skipped", self.path, time_ns)
-        if image is None:
-            out.drops["damaged_input"] += 1
+        if summary.n_damaged:
+            out.drops["damaged_input"] += summary.n_damaged
+
+    def _write_next(self, out: Outcome) -> None:
+        _, future = self._queued.popleft()
+        row, bad = future.result()
+        self._found(out, Summary(0, tuple(bad), int(row is None)))
+        if row is None:
             return
-        assert self.writer is not None
-        ranges, _ = lidar_ranges(
-            scan_of(sample.inputs["lidar"]), self.config.topics.lidar.n_beams,
-            self.config.topics.lidar.on_wrong_beams == "resample",
-        )
-        path_xy = sample.inputs["plan"]
-        self.writer.append({
-            names.ARR_IMAGE: image,
-            names.ARR_PATH_IMAGE: path_image,
-            names.ARR_PATH_XY: path_xy,
-            names.ARR_LIDAR: ranges if ranges is not None else np.nan,
-            names.ARR_LABEL: sample.label,
-            names.ARR_STAMP: np.int64(sample.tick_ns),
-        })
+        assert isinstance(self.writer, ShardWriter)
+        self.writer.append(row)
         out.n_samples += 1

@@ -25,11 +25,13 @@ from paad_data.errors import DatasetError
 
 @dataclass(frozen=True)
 class ArraySpec:
-    """One shard array: its name, the shape of one sample, and its dtype."""
+    """One shard array: its name, the shape of one sample, its dtype, and its compressor
+    (None: the writer's)."""
 
     name: str
     sample_shape: tuple[int, ...]
     dtype: str
+    compressor: str | None = None
 
 
 def _numcodec(compressor: str, itemsize: int) -> Any:
@@ -67,7 +69,8 @@ class ShardWriter:
         self._fill = 0
         self._bufs = self._new_buffers()
         self._codecs = {
-            s.name: _numcodec(compressor, np.dtype(s.dtype).itemsize) for s in specs
+            s.name: _numcodec(s.compressor or compressor, np.dtype(s.dtype).itemsize)
+            for s in specs
         }
         self._queue: queue.Queue[tuple[int, dict[str, npt.NDArray[Any]]] | None] = (
             queue.Queue(maxsize=3)
@@ -122,10 +125,9 @@ class ShardWriter:
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_bytes(payload)
 
-    def close(self, attrs: Mapping[str, Any]) -> int:
-        """Flush, write the array metadata and ``attrs``; returns the sample count."""
-        import zarr
-
+    def flush(self) -> int:
+        """Write the last (padded) chunk and wait for every chunk file; returns the sample
+        count. The shard is complete once ``write_metadata`` has run too."""
         if self._fill:
             for buf in self._bufs.values():
                 buf[self._fill :] = 0  # edge chunks are stored whole, padded with the fill
@@ -134,20 +136,14 @@ class ShardWriter:
         self._thread.join()
         if self._error is not None:
             raise DatasetError(f"{self.path}: writing failed: {self._error}") from self._error
-        group = zarr.open_group(str(self.path), mode="a", zarr_format=3)
-        for spec in self.specs.values():
-            itemsize = np.dtype(spec.dtype).itemsize
-            group.create_array(
-                spec.name,
-                shape=(self.n, *spec.sample_shape),
-                chunks=(self.chunk, *spec.sample_shape),
-                dtype=spec.dtype,
-                fill_value=0,
-                compressors=_zarr_compressors(self.compressor, itemsize),
-                chunk_key_encoding={"name": "default", "separator": "/"},
-            )
-        group.attrs.update(dict(attrs))
         return self.n
+
+    def close(self, attrs: Mapping[str, Any]) -> int:
+        """Flush, write the array metadata and ``attrs``; returns the sample count."""
+        n = self.flush()
+        write_metadata(self.path, list(self.specs.values()), n, chunk_samples=self.chunk,
+                       compressor=self.compressor, attrs=attrs)
+        return n
 
     def abort(self) -> None:
         """Stop the writer thread; the caller removes the half-written folder."""
@@ -155,3 +151,26 @@ class ShardWriter:
             self._error = self._error or RuntimeError("aborted")
             self._queue.put(None)
             self._thread.join()
+
+
+def write_metadata(
+    path: Path, specs: list[ArraySpec], n: int, *, chunk_samples: int, compressor: str,
+    attrs: Mapping[str, Any],
+) -> None:
+    """The array metadata of a shard whose ``n`` samples' chunk files are written, and
+    its group attributes: written last, they make the shard readable."""
+    import zarr
+
+    group = zarr.open_group(str(path), mode="a", zarr_format=3)
+    for spec in specs:
+        itemsize = np.dtype(spec.dtype).itemsize
+        group.create_array(
+            spec.name,
+            shape=(n, *spec.sample_shape),
+            chunks=(chunk_samples, *spec.sample_shape),
+            dtype=spec.dtype,
+            fill_value=0,
+            compressors=_zarr_compressors(spec.compressor or compressor, itemsize),
+            chunk_key_encoding={"name": "default", "separator": "/"},
+        )
+    group.attrs.update(dict(attrs))

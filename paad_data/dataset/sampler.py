@@ -1,0 +1,307 @@
+"""Per-sample work: decode the chosen camera frame, draw the path image, write the row;
+in a thread of the reading process, or in a helper process beside it.
+
+Extraction's reading loop is pure Python and holds the GIL, so threads that decode,
+draw and compress in the same process take turns with it. With two or more cores and one
+recording per process, ``extract`` runs the per-sample work in a helper process
+(``SampleProcess``: ``python -c`` importing this module's ``main``) that writes the
+shard's chunk files; the reading process then only reads, aligns and sends each sample's
+undecoded inputs. Both ways make the same bytes (``SampleMaker`` does the work in both;
+tests compare them).
+
+The helper's protocol: length-prefixed pickles on its stdin (a ``Setup``, then lists of
+``Job``, then ``FINISH``), one answer on a pipe of its own when done (a ``Summary``, or
+``("error", text)``). End of input before ``FINISH`` means the reading process is gone
+or gave up: the helper stops without writing more, and the temporary shard folder it
+leaves behind is never complete (no array metadata).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import pickle
+import struct
+import subprocess
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any, NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from paad_data import names
+from paad_data.config import CameraConfig
+from paad_data.dataset.decode import decode_compressed, decode_image
+from paad_data.dataset.writer import ArraySpec, ShardWriter, write_metadata
+from paad_data.errors import DatasetError
+from paad_data.render import projection
+
+log = logging.getLogger(__name__)
+_LEN = struct.Struct("<Q")
+FINISH = "finish"
+_BATCH = 32  # jobs per message to the helper
+
+
+class RawFrame(NamedTuple):
+    """A raw ``sensor_msgs/Image``, as ``decode_image`` reads it (picklable)."""
+
+    encoding: str
+    height: int
+    width: int
+    step: int
+    data: bytes
+
+
+@dataclass(frozen=True)
+class Job:
+    """One sample's inputs: its tick, labels, camera frames (the chosen one first, then
+    its fresh fallbacks: ``(time_ns, frame)``, a frame being JPEG/PNG bytes or a raw
+    Image), plan points and LiDAR ranges (None: not finite, stored as NaN)."""
+
+    tick_ns: int
+    label: npt.NDArray[np.uint8]
+    frames: tuple[tuple[int, Any], ...]
+    plan: npt.NDArray[np.float32]
+    ranges: npt.NDArray[np.float32] | None
+
+
+@dataclass(frozen=True)
+class Summary:
+    """What the per-sample work found: rows written, frames that did not decode (in the
+    order found), samples dropped because no frame decoded."""
+
+    n_written: int
+    bad_frames: tuple[int, ...]
+    n_damaged: int
+
+
+class SampleMaker:
+    """Job to row. Remembers the frames that failed, so a later sample that falls back on
+    one does not try it again (and it is reported once)."""
+
+    def __init__(self, camera: CameraConfig) -> None:
+        self.camera = camera
+        self._bad: set[int] = set()
+
+    def make(self, job: Job) -> tuple[dict[str, Any] | None, list[int]]:
+        """The row for the writer (None when no frame decodes) and the newly bad frames."""
+        cam = self.camera
+        bad: list[int] = []
+        for time_ns, frame in job.frames:
+            if time_ns in self._bad:
+                continue
+            if isinstance(frame, bytes | memoryview):
+                image = decode_compressed(frame, cam.width_px, cam.height_px)
+            else:
+                image = decode_image(frame, cam.width_px, cam.height_px)
+            if image is not None:
+                return {
+                    names.ARR_IMAGE: image,
+                    names.ARR_PATH_IMAGE: projection.render_path_image(job.plan, cam),
+                    names.ARR_PATH_XY: job.plan,
+                    names.ARR_LIDAR: job.ranges if job.ranges is not None else np.nan,
+                    names.ARR_LABEL: job.label,
+                    names.ARR_STAMP: np.int64(job.tick_ns),
+                }, bad
+            self._bad.add(time_ns)
+            bad.append(time_ns)
+        return None, bad
+
+
+def portable_frame(frame: Any) -> Any:
+    """A frame as the helper process can receive it: bytes, or a ``RawFrame``."""
+    if isinstance(frame, bytes):
+        return frame
+    if isinstance(frame, memoryview):
+        return frame.tobytes()
+    encoding = getattr(frame, "encoding", None)
+    if encoding is None:  # a decoded CompressedImage
+        return np.ascontiguousarray(frame.data, dtype=np.uint8).tobytes()
+    return RawFrame(str(encoding), int(frame.height), int(frame.width), int(frame.step),
+                    np.ascontiguousarray(frame.data, dtype=np.uint8).tobytes())
+
+
+@dataclass(frozen=True)
+class Setup:
+    """The helper's first message: where and how to write, and the projection camera."""
+
+    path: str
+    specs: tuple[ArraySpec, ...]
+    chunk_samples: int
+    compressor: str
+    camera: CameraConfig
+
+
+def _send(out: IO[bytes], obj: Any) -> None:
+    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    out.write(_LEN.pack(len(data)))
+    out.write(data)
+    out.flush()
+
+
+def _receive(src: IO[bytes]) -> Any:
+    """The next message, or None at the end of the stream (also a cut one)."""
+    head = src.read(_LEN.size)
+    if len(head) < _LEN.size:
+        return None
+    (size,) = _LEN.unpack(head)
+    data = src.read(size)
+    if len(data) < size:
+        return None
+    return pickle.loads(data)  # noqa: S301 - from our own parent process, over a pipe
+
+
+class SampleProcess:
+    """The reading process's side of the helper; used as the pass's writer.
+
+    ``submit`` jobs, then ``finish()`` (the Summary) and ``close(attrs)`` (the metadata,
+    written here); ``abort()`` on failure. Errors of the helper surface as DatasetError
+    naming the shard folder."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.n = 0
+        self._setup: Setup | None = None
+        self._batch: list[Job] = []
+        read_fd, write_fd = os.pipe()
+        package_root = str(Path(__file__).resolve().parents[2])
+        code = ("import sys; sys.path.insert(0, sys.argv[1]); "
+                "from paad_data.dataset.sampler import main; "
+                "main(int(sys.argv[2]), int(sys.argv[3]))")
+        try:
+            self._proc = subprocess.Popen(  # noqa: S603 - this Python, our own module
+                [sys.executable, "-c", code, package_root, str(write_fd), str(os.getpid())],
+                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                stderr=None if log.isEnabledFor(logging.DEBUG) else subprocess.DEVNULL,
+                pass_fds=(write_fd,),
+            )
+        finally:
+            os.close(write_fd)
+        self._answers = os.fdopen(read_fd, "rb")
+
+    def start(self, specs: list[ArraySpec], chunk_samples: int, compressor: str,
+              camera: CameraConfig) -> None:
+        self._setup = Setup(str(self.path), tuple(specs), chunk_samples, compressor, camera)
+        self._write(self._setup)
+
+    def submit(self, job: Job) -> None:
+        self._batch.append(job)
+        if len(self._batch) >= _BATCH:
+            self._write(self._batch)
+            self._batch = []
+
+    def finish(self) -> Summary:
+        """Send what is left, wait for the helper's chunk files, return its Summary."""
+        if self._batch:
+            self._write(self._batch)
+            self._batch = []
+        self._write(FINISH)
+        assert self._proc.stdin is not None
+        self._proc.stdin.close()
+        answer = self._answer()
+        self._answers.close()
+        if not isinstance(answer, Summary):
+            raise self._failed(answer)
+        self._proc.wait()
+        self.n = answer.n_written
+        return answer
+
+    def close(self, attrs: Mapping[str, Any]) -> int:
+        """The array metadata and attributes, once ``finish`` returned: the shard is whole."""
+        assert self._setup is not None
+        write_metadata(self.path, list(self._setup.specs), self.n,
+                       chunk_samples=self._setup.chunk_samples,
+                       compressor=self._setup.compressor, attrs=attrs)
+        return self.n
+
+    def abort(self) -> None:
+        """Stop the helper at once; the caller removes the half-written folder."""
+        if self._proc.poll() is None:
+            self._proc.kill()
+        self._proc.wait()
+        self._answers.close()
+        if self._proc.stdin is not None and not self._proc.stdin.closed:
+            with contextlib.suppress(OSError):  # a broken pipe: nothing left to flush
+                self._proc.stdin.close()
+
+    def _write(self, obj: Any) -> None:
+        assert self._proc.stdin is not None
+        try:
+            _send(self._proc.stdin, obj)
+        except OSError as err:  # the helper is gone: its answer says why, if it sent one
+            raise self._failed(self._answer()) from err
+
+    def _answer(self) -> Any:
+        try:
+            return _receive(self._answers)
+        except Exception as err:  # a cut or garbled answer: the helper died while writing it
+            return ("error", f"unreadable answer ({err})")
+
+    def _failed(self, answer: Any) -> DatasetError:
+        if isinstance(answer, tuple) and len(answer) == 2 and answer[0] == "error":
+            return DatasetError(f"{self.path}: writing failed: {answer[1]}")
+        code = self._proc.wait()
+        return DatasetError(f"{self.path}: writing failed: the sample process ended with exit "
+                            f"code {code} before finishing")
+
+
+def _die_with(parent_pid: int) -> None:
+    """Be killed when the reading process dies (Linux), so that a killed extraction leaves
+    no helper writing on into the temporary folder that the next run clears."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        pr_set_pdeathsig = 1
+        ctypes.CDLL(None).prctl(pr_set_pdeathsig, int(signal.SIGKILL))
+    if os.getppid() != parent_pid:  # it died before that took effect
+        raise SystemExit(0)
+
+
+def main(answer_fd: int, parent_pid: int) -> None:
+    """The helper process: jobs from stdin to chunk files; the Summary to ``answer_fd``."""
+    _die_with(parent_pid)
+    src = sys.stdin.buffer
+    with os.fdopen(answer_fd, "wb") as answers:
+        try:
+            summary = _serve(src)
+        except BaseException as err:  # reported to the reading process, which raises it
+            _send(answers, ("error", f"{type(err).__name__}: {err}"))
+            raise SystemExit(1) from None
+        if summary is not None:
+            _send(answers, summary)
+
+
+def _serve(src: IO[bytes]) -> Summary | None:
+    setup = _receive(src)
+    if not isinstance(setup, Setup):
+        return None
+    writer = ShardWriter(Path(setup.path), list(setup.specs), setup.chunk_samples,
+                         setup.compressor)
+    maker = SampleMaker(setup.camera)
+    bad: list[int] = []
+    damaged = 0
+    try:
+        while True:
+            message = _receive(src)
+            if message is None:  # the reading process is gone, or gave up: stop here
+                writer.abort()
+                return None
+            if message == FINISH:
+                break
+            for job in message:
+                row, newly_bad = maker.make(job)
+                bad.extend(newly_bad)
+                if row is None:
+                    damaged += 1
+                else:
+                    writer.append(row)
+        n = writer.flush()
+    except BaseException:
+        writer.abort()
+        raise
+    return Summary(n, tuple(bad), damaged)
