@@ -85,6 +85,8 @@ class CameraConfig:
 class OutputConfig:
     chunk_samples: int = 32
     compressor: Literal["none", "blosc-lz4", "zstd"] = "blosc-lz4"
+    # Camera frames decoded from JPEG do not compress with lz4 (docs/performance.md).
+    image_compressor: Literal["none", "blosc-lz4", "zstd"] = "none"
 
 
 @dataclass(frozen=True)
