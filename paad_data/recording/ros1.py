@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Collection, Iterator, Sequence
+from operator import itemgetter
 from pathlib import Path
 from typing import Any
 
@@ -158,11 +159,7 @@ class Ros1Bag(RecordingReader):
     # -- reading ------------------------------------------------------------------------
     def _raw(self, topics: Collection[str]) -> Iterator[RawMessage]:
         if self._reader is not None:
-            conns = [c for c in self._reader.connections if c.topic in topics]
-            if not conns:
-                return
-            for conn, time_ns, data in self._reader.messages(connections=conns):
-                yield RawMessage(conn.topic, time_ns, data)
+            yield from self._raw_indexed(topics)
             return
         ids = {c.conn_id for c in self._conns.values() if _topic_name(c.topic) in topics}
         chunks = [(c.start_ns, c) for c in self._chunks if ids & c.counts.keys()]
@@ -178,6 +175,29 @@ class Ros1Bag(RecordingReader):
 
             for _, item in merge_chunks(chunks, load):
                 yield item
+
+    def _raw_indexed(self, topics: Collection[str]) -> Iterator[RawMessage]:
+        """The messages of ``topics`` through rosbags' parsed index, in the order of its
+        ``messages()`` (receive time; ties in connection order, then index order), read
+        straight from each decompressed chunk: the data are views of the chunk's bytes."""
+        reader = self._reader
+        entries = [(e.time, e.chunk_pos, e.offset, c.id, c.topic)
+                   for c in reader.connections if c.topic in topics
+                   for e in reader.indexes[c.id]]
+        entries.sort(key=itemgetter(0))  # stable, as rosbags' heapq.merge of sorted lists
+        bio = reader.bio
+        current = -1
+        chunk = memoryview(b"")
+        for time_ns, chunk_pos, offset, conn_id, topic in entries:
+            if chunk_pos != current:
+                info = reader.chunks[chunk_pos]
+                bio.seek(info.datapos)
+                stored = bio.read(info.datasize)
+                if len(stored) != info.datasize:
+                    raise ValueError(f"the chunk at byte {chunk_pos} is cut off")
+                chunk = memoryview(info.decompressor(stored))
+                current = chunk_pos
+            yield RawMessage(topic, time_ns, scan.message_at(chunk, offset, conn_id))
 
     def _close(self) -> None:
         self._close_reader()

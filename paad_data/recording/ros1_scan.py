@@ -149,3 +149,56 @@ def chunk_messages(buf: bytes, conns: dict[int, Connection]) -> Iterator[tuple[i
             conns.setdefault(conn.conn_id, conn)
         elif op == bytes([OP_MSGDATA]):
             yield field_time(fields, "time"), field_u32(fields, "conn"), data
+
+
+def message_at(chunk: memoryview, offset: int, conn_id: int) -> memoryview:
+    """The data of the message record at ``offset`` of a decompressed chunk (connection
+    records before it skipped, as an index entry may point at them), checked to belong
+    to connection ``conn_id``: a view of the chunk's bytes."""
+    pos = offset
+    end = len(chunk)
+    while True:
+        if pos + 4 > end:
+            raise ScanError(f"chunk offset {pos}: record cut off")
+        (hlen,) = _U32.unpack_from(chunk, pos)
+        hend = pos + 4 + hlen
+        if hend + 4 > end:
+            raise ScanError(f"chunk offset {pos}: record header cut off")
+        (dlen,) = _U32.unpack_from(chunk, hend)
+        dend = hend + 4 + dlen
+        if dend > end:
+            raise ScanError(f"chunk offset {pos}: record data cut off")
+        op, conn = _op_and_conn(bytes(chunk[pos + 4 : hend]), pos)
+        if op == _OP_MSGDATA:
+            if conn != conn_id:
+                raise ScanError(f"chunk offset {pos}: the index names another connection")
+            return chunk[hend + 4 : dend]
+        if op != _OP_CONNECTION:
+            raise ScanError(f"chunk offset {pos}: expected message data, found op {op!r}")
+        pos = dend
+
+
+_OP_MSGDATA = bytes([OP_MSGDATA])
+_OP_CONNECTION = bytes([OP_CONNECTION])
+
+
+def _op_and_conn(header: bytes, at: int) -> tuple[bytes, int]:
+    """A record header's ``op`` and ``conn`` fields (conn -1 if absent): ``parse_header``
+    for the two fields that reading a message needs, without building a dict."""
+    op, conn = b"", -1
+    pos, n = 0, len(header)
+    while pos < n:
+        if pos + 4 > n:
+            raise ScanError(f"chunk offset {at}: header field length cut off")
+        (size,) = _U32.unpack_from(header, pos)
+        start = pos + 4
+        pos = start + size
+        if pos > n:
+            raise ScanError(f"chunk offset {at}: header field longer than its header")
+        if header.startswith(b"op=", start):
+            op = header[start + 3 : pos]
+        elif header.startswith(b"conn=", start):
+            if size != 9:
+                raise ScanError(f"chunk offset {at}: header field 'conn' malformed")
+            (conn,) = _U32.unpack_from(header, start + 5)
+    return op, conn
