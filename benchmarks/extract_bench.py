@@ -150,9 +150,9 @@ def one(method: str, bag: Path, n_samples: int) -> None:
     shutil.rmtree(out, ignore_errors=True)
     usage = resource.getrusage(resource.RUSAGE_SELF)
     children = resource.getrusage(resource.RUSAGE_CHILDREN)  # the sample process
+    cpu_s = usage.ru_utime + usage.ru_stime + children.ru_utime + children.ru_stime
     print(json.dumps({"method": method, "seconds": seconds, "samples": n,
-                      "rss_mb": usage.ru_maxrss / 1024,
-                      "cpu_s": usage.ru_utime + usage.ru_stime + children.ru_utime + children.ru_stime}))
+                      "rss_mb": usage.ru_maxrss / 1024, "cpu_s": cpu_s}))
 
 
 def measure(method: str, bag: Path, n_samples: int) -> dict[str, float]:

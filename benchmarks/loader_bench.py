@@ -1,12 +1,14 @@
 """Training reads: the chunked shard loader against a loader in the reference's style.
 
-Writes a synthetic dataset (zarr shards as the extractor writes them, blosc-lz4, chunks of
-32; images are smooth colour fields with sensor noise, which compress about as little as
-camera frames do) plus, for the reference-style loader, a CSV of text lists and one PNG per
-sample. Then it times delivering normalised batches of 16 to the main process:
+Writes a synthetic dataset (zarr shards as the extractor writes them: chunks of 32, images
+uncompressed, the other arrays blosc-lz4; images are smooth colour fields with sensor
+noise) plus, for the reference-style loader, a CSV of text lists and one PNG per sample.
+Then it times delivering normalised batches of 16 to the main process:
 
 - chunked: ``ChunkStream`` over a paad-balanced train split (shuffled chunk order, shuffle
-  buffer, flip rows mirrored), N DataLoader workers, ``prepare`` in the main process;
+  buffer, flip rows mirrored), N workers that normalise (and jitter), ``prepare`` in the
+  main process; the workers as threads (``ThreadLoader``, what ``paad-data train`` uses on
+  a CPU) and as DataLoader processes (its choice on a GPU, where they do not normalise);
 - reference: a map-style Dataset that parses the CSV row's text lists, reads the PNG, draws
   the path and normalises per item, with a shuffling DataLoader.
 
@@ -34,6 +36,7 @@ from torch.utils.data import DataLoader, Dataset
 from zarr.codecs import BloscCodec
 
 from paad_data import names
+from paad_data.config import OutputConfig
 from paad_data.dataset.layout import index_path, shard_path
 from paad_data.model.augment import Jitter, prepare
 from paad_data.model.data import ChunkStream, fields_for, make_loader, read_split
@@ -61,6 +64,9 @@ def synth_samples(rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
     }
 
 
+IMAGE_CODEC = OutputConfig().image_compressor  # "none" by default
+
+
 def blosc_lz4(itemsize: int) -> BloscCodec:
     """The extractor's default codec: blosc-lz4, byte shuffle for multi-byte types only."""
     shuffle = "shuffle" if itemsize > 1 else "noshuffle"
@@ -76,9 +82,10 @@ def write_dataset(root: Path, n: int, shards: int, rng: np.random.Generator) -> 
         group = zarr.open_group(str(shard_path(root, f"s{s}")), mode="w", zarr_format=3)
         for key in names.SHARD_ARRAYS:
             value = data[key]
+            codec = None if key == names.ARR_IMAGE and IMAGE_CODEC == "none" else blosc_lz4(
+                value.dtype.itemsize)
             group.create_array(key, shape=value.shape, dtype=value.dtype,
-                               chunks=(32, *value.shape[1:]),
-                               compressors=blosc_lz4(value.dtype.itemsize))[:] = value
+                               chunks=(32, *value.shape[1:]), compressors=codec)[:] = value
         rows += [(f"s{s}", i, bool(data["anomalous"][i])) for i in range(per)]
     index = {
         names.COL_SHARD: [r[0] for r in rows], names.COL_ROW: [r[1] for r in rows],
@@ -162,15 +169,15 @@ def _cpu_s() -> float:
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
-def time_chunked(dataset: Path, split: Path, workers: int, epochs: int, jitter: bool
-                 ) -> tuple[list[float], float]:
+def time_chunked(dataset: Path, split: Path, workers: int, epochs: int, jitter: bool,
+                 kind: str) -> tuple[list[float], float]:
     """Samples/s of each epoch, and CPU seconds per sample over all of them."""
     rows = read_split(dataset, split)
     stream = ChunkStream(dataset, rows, fields_for(("camera", "lidar"), "camera"),
                          batch_size=16, shuffle=True, seed=0, normalise=workers > 0,
                          jitter=Jitter() if jitter else None)
     cpu0 = _cpu_s()
-    loader = make_loader(stream, workers=workers)
+    loader = make_loader(stream, workers=workers, kind=kind)
     gen = torch.Generator().manual_seed(0)
     rates, total = [], 0
     for _ in range(epochs):
@@ -232,11 +239,12 @@ def main() -> None:
         print(f"load average before timing: {os.getloadavg()[0]:.1f} on {cores} cores")
         print(f"reference-style loader, {args.workers} workers: {ref:,.0f} samples/s; "
               f"{ref_cpu * 1e3:.2f} CPU-ms per sample")
-        for jitter in (False, True):
-            rates, cpu = time_chunked(dataset, split, args.workers, args.epochs, jitter)
+        for kind, jitter in (("threads", False), ("threads", True), ("processes", False),
+                             ("processes", True)):
+            rates, cpu = time_chunked(dataset, split, args.workers, args.epochs, jitter, kind)
             text = ", ".join(f"{r:,.0f}" for r in rates)
             what = "normalised + colour jitter" if jitter else "normalised"
-            print(f"chunked loader, {args.workers} workers, {what}: {text} samples/s per "
+            print(f"chunked loader, {args.workers} worker {kind}, {what}: {text} samples/s per "
                   f"epoch ({rates[-1] / ref:.1f}x the reference style); "
                   f"{cpu * 1e3:.2f} CPU-ms per sample ({ref_cpu / cpu:.1f}x less), "
                   f"{cores / cpu:,.0f} samples/s if all {cores} cores were free")

@@ -52,7 +52,11 @@ def train(
         False, "--no-jitter", help="No colour jitter on training images."
     ),
     workers: int | None = typer.Option(
-        None, "--workers", min=0, help="Loader processes (default: 1 on CPU, several on GPU)."
+        None, "--workers", min=0, help="Loader workers (default: 1 on CPU, several on GPU)."
+    ),
+    loader: str = typer.Option(
+        "auto", "--loader",
+        help="Loader workers as threads or processes (auto: threads on CPU, processes on GPU).",
     ),
     resume: Path | None = typer.Option(
         None, "--resume", help="Continue the run in this folder (to --epochs, if given)."
@@ -86,6 +90,8 @@ def train(
             raise UsageError(f"--fusion {fusion}: use attention or mlp")
         if path_view not in ("camera", "bev"):
             raise UsageError(f"--path-view {path_view}: use camera or bev")
+        if loader not in ("auto", "threads", "processes"):
+            raise UsageError(f"--loader {loader}: use auto, threads or processes")
         model = ModelConfig(
             backbone=placement.backbone,
             modalities=tuple(m.strip() for m in modalities.split(",") if m.strip()),
@@ -101,7 +107,7 @@ def train(
             model=model, epochs=epochs or DEFAULT_EPOCHS, device=device, seed=seed,
             backbone_weights=backbone_weights, batch_size=batch_size, lr=lr,
             alpha=DEFAULT_ALPHA if alpha is None else alpha, workers=workers,
-            jitter=not no_jitter, shuffle_labels=shuffle_labels,
+            jitter=not no_jitter, shuffle_labels=shuffle_labels, loader=loader,
         )
         run_dir = output if output is not None else default_run_dir()
         if (run_dir / "last.pt").exists():

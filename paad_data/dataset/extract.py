@@ -37,6 +37,9 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 _NS = 1_000_000_000
+# The helper process costs about 0.3 s to start (Python, numpy, cv2) and saves about a
+# third of the per-sample work: worth it from about a minute of 30 Hz camera recording.
+HELPER_MIN_BYTES = 64 * 1024 * 1024
 
 
 @dataclass(frozen=True)
@@ -139,11 +142,12 @@ def extract_recording(
     """Extract one recording into ``dataset/shards``; ``replaces`` is its old shard, if any.
 
     ``helper_process``: run the per-sample work in a second process (see
-    ``paad_data.dataset.sampler``); None: when this process may use two cores or more.
+    ``paad_data.dataset.sampler``); None: when this process may use two cores or more and
+    the recording is large enough to repay the helper's start (``HELPER_MIN_BYTES``).
     Callers that already run one recording per core pass False."""
     path = Path(path)
     if helper_process is None:
-        helper_process = usable_cores() >= 2
+        helper_process = usable_cores() >= 2 and _size_mtime(path)[0] >= HELPER_MIN_BYTES
     shards = layout.shards_dir(dataset)
     shards.mkdir(parents=True, exist_ok=True)
     safe = re.sub(r"[^A-Za-z0-9_.-]", "_", path.name)

@@ -243,6 +243,10 @@ class ChunkStream(IterableDataset[Batch]):
         self.epoch += 1
         info = get_worker_info()
         worker, n_workers = (info.id, info.num_workers) if info is not None else (0, 1)
+        return self.batches(epoch, worker, n_workers)
+
+    def batches(self, epoch: int, worker: int, n_workers: int) -> Iterator[Batch]:
+        """One loader worker's batches of ``epoch``: its stride of the epoch's chunk order."""
         part = unit_slice(self.ranks, worker, n_workers)
         rng = np.random.default_rng([self.seed, epoch, part.start])
         gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
@@ -407,14 +411,95 @@ def mirror_rows(field: str, data: np.ndarray, flip: npt.NDArray[np.bool_]) -> np
     return out
 
 
+class ThreadLoader:
+    """The DataLoader's iterable-style delivery, from threads of this process: each of
+    ``workers`` threads reads and prepares its stride of the chunks (``ChunkStream.batches``)
+    and the batches come out round-robin, skipping finished threads, as DataLoader workers'
+    do. Nothing crosses a process boundary: on a CPU that saves the copy of every batch
+    into shared memory, which costs more than reading it (docs/performance.md). The
+    heavy parts (file reads, blosc, cv2, numpy copies) release the GIL.
+
+    Each iteration is one epoch. A thread's error is raised here; leaving the loop early
+    stops the threads.
+    """
+
+    def __init__(self, stream: ChunkStream, *, workers: int, prefetch: int = 4) -> None:
+        self.stream = stream
+        self.workers = max(1, workers)
+        self.prefetch = prefetch
+
+    def __iter__(self) -> Iterator[Batch]:
+        import queue
+        import threading
+
+        stream = self.stream
+        epoch = stream.epoch
+        stream.epoch += 1
+        stop = threading.Event()
+        queues: list[queue.Queue[Any]] = [queue.Queue(self.prefetch) for _ in range(self.workers)]
+
+        def put(q: queue.Queue[Any], item: Any) -> bool:
+            while not stop.is_set():
+                try:
+                    q.put(item, timeout=0.1)
+                except queue.Full:
+                    continue
+                else:
+                    return True
+            return False
+
+        def work(k: int) -> None:
+            try:
+                for batch in stream.batches(epoch, k, self.workers):
+                    if not put(queues[k], batch):
+                        return
+                put(queues[k], _DONE)
+            except BaseException as err:  # raised in the consuming thread
+                put(queues[k], _Failed(err))
+
+        threads = [threading.Thread(target=work, args=(k,), daemon=True,
+                                    name=f"loader-{k}") for k in range(self.workers)]
+        for thread in threads:
+            thread.start()
+        try:
+            live = list(range(self.workers))
+            while live:
+                for k in list(live):
+                    item = queues[k].get()
+                    if item is _DONE:
+                        live.remove(k)
+                    elif isinstance(item, _Failed):
+                        raise item.error
+                    else:
+                        yield item
+        finally:
+            stop.set()
+            for thread in threads:
+                thread.join()
+
+
+_DONE = object()
+
+
+@dataclass(frozen=True)
+class _Failed:
+    error: BaseException
+
+
 def _one_thread(_worker: int) -> None:
     torch.set_num_threads(1)  # workers share the cores with the training process
 
 
+LOADER_KINDS = ("processes", "threads")
+
+
 def make_loader(
-    stream: ChunkStream, *, workers: int, pin_memory: bool = False
-) -> DataLoader[Batch]:
-    """A DataLoader over ready-made batches; workers persist across epochs."""
+    stream: ChunkStream, *, workers: int, pin_memory: bool = False, kind: str = "processes"
+) -> DataLoader[Batch] | ThreadLoader:
+    """Ready-made batches from ``workers`` DataLoader processes (persistent across epochs;
+    0: in this process), or with ``kind="threads"`` from a ``ThreadLoader``."""
+    if kind == "threads" and workers > 0:
+        return ThreadLoader(stream, workers=workers)
     return DataLoader(
         stream,
         batch_size=None,

@@ -146,6 +146,8 @@ def _train(config: TrainConfig, run_dir: Path, progress: Progress | None, *, res
     # On a CPU the workers normalise (and jitter), beside the training process; on a GPU
     # uint8 batches travel (4x fewer bytes) and the GPU normalises them.
     in_workers = device.type == "cpu" and workers > 0
+    kind = config.loader if config.loader != "auto" else (
+        "threads" if device.type == "cpu" else "processes")
     stream = ChunkStream(config.dataset, train_rows, fields, batch_size=config.batch_size,
                          shuffle=True, seed=config.seed, start_epoch=len(run.history),
                          buffer_samples=config.buffer_samples, normalise=in_workers,
@@ -158,10 +160,10 @@ def _train(config: TrainConfig, run_dir: Path, progress: Progress | None, *, res
         # The workers have cores of their own: more threads here than cores left makes
         # torch's thread pool spin against them (10x slower steps were measured).
         torch.set_num_threads(max(1, distributed.cores_per_rank() - workers))
-    log.info("training on %s (%s backbone, %d workers, %d threads): %d train rows, %d %s rows",
-             device, config.model.backbone, workers, torch.get_num_threads(), len(train_rows),
-             len(eval_rows), eval_name)
-    loader = make_loader(stream, workers=workers, pin_memory=device.type == "cuda")
+    log.info("training on %s (%s backbone, %d loader %s, %d torch threads): %d train rows, "
+             "%d %s rows", device, config.model.backbone, workers, kind,
+             torch.get_num_threads(), len(train_rows), len(eval_rows), eval_name)
+    loader = make_loader(stream, workers=workers, pin_memory=device.type == "cuda", kind=kind)
     try:
         for epoch in range(len(run.history) + 1, config.epochs + 1):
             run.epoch(epoch, loader, len(train_rows))

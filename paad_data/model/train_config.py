@@ -35,6 +35,7 @@ class TrainConfig:
     workers: int | None = None  # None: default_workers(device)
     jitter: bool = True
     shuffle_labels: bool = False
+    loader: str = "auto"  # loader workers: threads, processes, auto (threads on CPU)
     buffer_samples: int = 512
 
     def to_dict(self) -> dict[str, Any]:

@@ -100,6 +100,12 @@ def _started(path: Path) -> SampleProcess:
     return helper
 
 
+def _submit_and_finish(helper: SampleProcess, jobs: list[Job]) -> None:
+    for job in jobs:
+        helper.submit(job)
+    helper.finish()
+
+
 def test_a_helper_that_dies_is_a_one_line_dataset_error(tmp_path: Path) -> None:
     helper = _started(tmp_path / "shard.zarr")
     for job in _jobs(40):
@@ -108,9 +114,7 @@ def test_a_helper_that_dies_is_a_one_line_dataset_error(tmp_path: Path) -> None:
     helper._proc.wait()
     with pytest.raises(DatasetError, match=r"shard\.zarr: writing failed: the sample process "
                                            r"ended with exit code -9") as err:
-        for job in _jobs(200):  # the broken pipe shows on a write, or at the finish
-            helper.submit(job)
-        helper.finish()
+        _submit_and_finish(helper, _jobs(200))  # the broken pipe shows on a write or at the end
     assert "\n" not in str(err.value)
     helper.abort()
 
@@ -121,9 +125,7 @@ def test_a_helper_that_cannot_write_says_why(tmp_path: Path) -> None:
     helper = _started(blocker / "shard.zarr")
     with pytest.raises(DatasetError, match=r"writing failed: (NotADirectoryError|"
                                            r"FileExistsError|FileNotFoundError)"):
-        for job in _jobs(100):
-            helper.submit(job)
-        helper.finish()
+        _submit_and_finish(helper, _jobs(100))
     helper.abort()
 
 
@@ -155,3 +157,24 @@ def test_raw_frames_cross_to_the_helper_unchanged() -> None:
     compressed = SimpleNamespace(data=np.frombuffer(b"\xff\xd8abc", np.uint8))
     assert portable_frame(compressed) == b"\xff\xd8abc"
     assert portable_frame(memoryview(b"xyz")) == b"xyz"
+
+
+@pytest.mark.parametrize(("cores", "min_bytes", "expected"),
+                         [(2, 0, True), (1, 0, False), (2, 1 << 40, False)])
+def test_the_helper_is_used_with_two_cores_and_a_large_recording(
+        damaged_bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, cores: int,
+        min_bytes: int, expected: bool) -> None:
+    from paad_data.dataset import extract as extract_module
+
+    chosen: list[bool] = []
+    original = RecordingPass.__init__
+
+    def spy(self: RecordingPass, *args: object, **kwargs: object) -> None:
+        original(self, *args, **kwargs)  # type: ignore[arg-type]
+        chosen.append(self.helper_process)
+
+    monkeypatch.setattr(RecordingPass, "__init__", spy)
+    monkeypatch.setattr(extract_module, "usable_cores", lambda: cores)
+    monkeypatch.setattr(extract_module, "HELPER_MIN_BYTES", min_bytes)
+    extract_recording(damaged_bag, tmp_path / "ds", ExtractConfig())
+    assert chosen == [expected]
