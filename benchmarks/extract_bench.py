@@ -11,9 +11,10 @@ worker:
      sample the 3 Hz ticks, write the arrays with zarr at the end;
   b  floor: a plain scan of the file's messages (no deserialising), decoding as many
      JPEGs as c keeps samples, and writing the output arrays' bytes with np.save;
-  c  paad-data extract.
+  c  paad-data extract (with its helper process, whose CPU time counts in c's).
 
-Prints the medians, the ratios a/c and c/b, and each method's peak RSS.
+Prints the medians, the ratios a/c and c/b, and each method's peak RSS (for c, also its
+helper process's).
 """
 
 from __future__ import annotations
@@ -152,7 +153,8 @@ def one(method: str, bag: Path, n_samples: int) -> None:
     children = resource.getrusage(resource.RUSAGE_CHILDREN)  # the sample process
     cpu_s = usage.ru_utime + usage.ru_stime + children.ru_utime + children.ru_stime
     print(json.dumps({"method": method, "seconds": seconds, "samples": n,
-                      "rss_mb": usage.ru_maxrss / 1024, "cpu_s": cpu_s}))
+                      "rss_mb": usage.ru_maxrss / 1024, "cpu_s": cpu_s,
+                      "child_rss_mb": children.ru_maxrss / 1024}))
 
 
 def measure(method: str, bag: Path, n_samples: int) -> dict[str, float]:
@@ -187,10 +189,12 @@ def main() -> None:
     names = {"a": "naive", "b": "floor", "c": "paad-data extract"}
     for k in ("a", "b", "c"):
         rss = max(r["rss_mb"] for r in results[k])
+        child = max(r.get("child_rss_mb", 0.0) for r in results[k])
         runs = ", ".join(f"{r['seconds']:.2f}" for r in results[k])
         cpu = statistics.median(r["cpu_s"] for r in results[k])
         print(f"{k} {names[k]:18s} median {med[k]:6.2f} s  (runs {runs}; CPU {cpu:.2f} s; "
-              f"{int(results[k][0]['samples'])} samples; peak RSS {rss:.0f} MB)")
+              f"{int(results[k][0]['samples'])} samples; peak RSS {rss:.0f} MB"
+              + (f", its helper process {child:.0f} MB)" if k == "c" and child else ")"))
     print(f"a / c = {med['a'] / med['c']:.2f} (target >= 5)")
     print(f"c / b = {med['c'] / med['b']:.2f} (target <= 2)")
 

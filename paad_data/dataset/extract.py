@@ -147,7 +147,8 @@ def extract_recording(
     Callers that already run one recording per core pass False."""
     path = Path(path)
     if helper_process is None:
-        helper_process = usable_cores() >= 2 and _size_mtime(path)[0] >= HELPER_MIN_BYTES
+        helper_process = (os.name == "posix" and usable_cores() >= 2
+                          and _size_mtime(path)[0] >= HELPER_MIN_BYTES)
     shards = layout.shards_dir(dataset)
     shards.mkdir(parents=True, exist_ok=True)
     safe = re.sub(r"[^A-Za-z0-9_.-]", "_", path.name)

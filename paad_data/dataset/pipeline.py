@@ -127,7 +127,10 @@ class RecordingPass:
         try:
             if writer_path is not None and self.helper_process:
                 # Started first: its imports overlap with opening the recording.
-                self.writer = SampleProcess(writer_path)
+                try:
+                    self.writer = SampleProcess(writer_path)
+                except OSError as err:  # no process to be had: the threads do the work
+                    log.info("%s: no sample process (%s); decoding on threads", self.path, err)
             with open_recording(self.path, self.msg_dirs) as rec:
                 info = rec.info  # its warnings were logged by the recording as it found them
                 topics = resolve_topics(self.path, info, self.config)

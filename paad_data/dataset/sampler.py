@@ -179,6 +179,9 @@ class SampleProcess:
                 stderr=None if log.isEnabledFor(logging.DEBUG) else subprocess.DEVNULL,
                 pass_fds=(write_fd,),
             )
+        except BaseException:
+            os.close(read_fd)
+            raise
         finally:
             os.close(write_fd)
         self._answers = os.fdopen(read_fd, "rb")

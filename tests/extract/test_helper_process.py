@@ -178,3 +178,20 @@ def test_the_helper_is_used_with_two_cores_and_a_large_recording(
     monkeypatch.setattr(extract_module, "HELPER_MIN_BYTES", min_bytes)
     extract_recording(damaged_bag, tmp_path / "ds", ExtractConfig())
     assert chosen == [expected]
+
+
+def test_without_a_process_to_start_the_threads_do_the_work(
+        damaged_bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from paad_data.dataset import sampler
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise OSError(24, "Too many open files")
+
+    reference = extract_recording(damaged_bag, tmp_path / "threads", ExtractConfig(),
+                                  helper_process=False)
+    monkeypatch.setattr(sampler.subprocess, "Popen", refuse)
+    result = extract_recording(damaged_bag, tmp_path / "fallback", ExtractConfig(),
+                               helper_process=True)
+    assert result == reference
+    assert tree_bytes(layout.shard_path(tmp_path / "fallback", result.shard)) == tree_bytes(
+        layout.shard_path(tmp_path / "threads", reference.shard))

@@ -76,3 +76,5 @@ def test_defaults_and_errors_are_one_line(cli, tiny_dataset, tmp_path) -> None:
     (tmp_path / "dataset").symlink_to(tiny_dataset.root)
     fusion = cli("train", "--fusion", "sum", cwd=tmp_path)
     assert fusion.returncode == 2 and "--fusion sum" in fusion.stderr
+    loader = cli("train", "--loader", "fibres", cwd=tmp_path)
+    assert loader.returncode == 2 and "--loader fibres" in loader.stderr
