@@ -159,8 +159,8 @@ def extract_recording(
     stop = threading.Event()
     hasher = threading.Thread(target=_background_sha256, args=(path, stop, sha), daemon=True)
     hasher.start()
+    runner = RecordingPass(path, config, msg_dirs, progress, helper_process=helper_process)
     try:
-        runner = RecordingPass(path, config, msg_dirs, progress, helper_process=helper_process)
         out = runner.run(tmp)
         hasher.join()
         _require_samples(path, out)
@@ -168,6 +168,8 @@ def extract_recording(
         runner.writer.close(_attrs(path, sha[0], out, config))
     except BaseException:
         stop.set()  # a failed recording is not read on in the background
+        if runner.writer is not None:  # e.g. no samples: its writer thread or process ends
+            runner.writer.abort()
         hasher.join()
         shutil.rmtree(tmp, ignore_errors=True)
         raise

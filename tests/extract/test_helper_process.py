@@ -195,3 +195,17 @@ def test_without_a_process_to_start_the_threads_do_the_work(
     assert result == reference
     assert tree_bytes(layout.shard_path(tmp_path / "fallback", result.shard)) == tree_bytes(
         layout.shard_path(tmp_path / "threads", reference.shard))
+
+
+@pytest.mark.parametrize("helper", [False, True])
+def test_a_recording_without_samples_leaves_no_writer_running(tmp_path: Path,
+                                                               helper: bool) -> None:
+    import threading
+
+    from paad_data.errors import EmptyRecordingError
+
+    bag = write_bag(tmp_path / "manual.bag", BagSpec(duration_s=6, manual=[(0.0, 6.0)]))
+    with pytest.raises(EmptyRecordingError, match="no samples"):
+        extract_recording(bag, tmp_path / "ds", ExtractConfig(), helper_process=helper)
+    assert [t.name for t in threading.enumerate() if t.name == "shard-writer"] == []
+    assert list(layout.shards_dir(tmp_path / "ds").iterdir()) == []
