@@ -132,14 +132,16 @@ def points_from_xy(count: int, xy: npt.NDArray[np.float64], n_points: int) -> F3
     return out
 
 
-def field_value(msg: Any, field_path: str, topic: str) -> Any:
-    """The value at a dotted field path, e.g. ``drive_mode`` or ``status.mode``."""
+def field_value(msg: Any, field_path: str, topic: str, source: object = None) -> Any:
+    """The value at a dotted field path, e.g. ``drive_mode`` or ``status.mode``; the error
+    for a missing field names the recording ``source`` where one is given."""
     value = msg
     for part in field_path.split("."):
         if not hasattr(value, part):
             fields = [f for f in getattr(value, "__dataclass_fields__", {}) if f != "__msgtype__"]
+            where = f"{source}: " if source is not None else ""
             raise TopicError(
-                f"topic {topic}: its messages have no field {field_path!r} "
+                f"{where}topic {topic}: its messages have no field {field_path!r} "
                 f"(fields: {', '.join(fields) or 'none'}); set topics.mode.field in the config"
             )
         value = getattr(value, part)

@@ -248,7 +248,7 @@ class RecordingPass:
             if points is None:
                 out.skips["damaged_plan"] += 1
             return points
-        auto = int(field_value(view, t.mode.field, out.topics["mode"].topic)) == (
+        auto = int(field_value(view, t.mode.field, out.topics["mode"].topic, self.path)) == (
             t.mode.autonomous_value
         )
         last = self._last_mode

@@ -199,7 +199,7 @@ class _Stepper:
         self.latest[role] = _Latest(stamp, message.msg)
         if role == "mode":
             mode = self.config.topics.mode
-            auto = int(field_value(message.msg, mode.field, message.topic)) == \
+            auto = int(field_value(message.msg, mode.field, message.topic, self.path)) == \
                 mode.autonomous_value
             if self.auto and not auto:
                 self.disengagements.append(stamp)

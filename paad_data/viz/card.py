@@ -108,7 +108,7 @@ def recording_timeline(facts: ShardFacts) -> timeline.TimelineRow | None:
                 if t is None:
                     continue
                 times.append(t)
-                auto.append(int(field_value(message.msg, mode.field, topic))
+                auto.append(int(field_value(message.msg, mode.field, topic, path))
                             == mode.autonomous_value)
     except (PaadError, KeyError, TypeError) as err:
         log.warning("%s: drive mode not re-read from %s (%s)", facts.shard, path, err)

@@ -218,3 +218,13 @@ def test_resized_camera_frames(tmp_path) -> None:
     bag = write_bag(tmp_path / "big.bag", BagSpec(duration_s=6, image_size=(640, 480)))
     (result,) = extract([bag], tmp_path / "ds")
     assert one_shard(tmp_path / "ds")[names.ARR_IMAGE].shape == (result.n_samples, 240, 320, 3)
+
+
+def test_a_mode_field_the_type_lacks_names_the_file_and_the_fields(tmp_path) -> None:
+    bag = write_bag(tmp_path / "f.bag", BagSpec(duration_s=4))
+    base = ExtractConfig()
+    mode = dataclasses.replace(base.topics.mode, field="drive_modd")
+    cfg = dataclasses.replace(base, topics=dataclasses.replace(base.topics, mode=mode))
+    with pytest.raises(TopicError, match=r"f\.bag: topic .*no field 'drive_modd'") as err:
+        extract([bag], tmp_path / "ds", cfg)
+    assert "drive_mode" in str(err.value) and "\n" not in str(err.value)
