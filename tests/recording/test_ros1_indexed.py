@@ -1,0 +1,54 @@
+"""ROS1 bags read straight from their chunks through rosbags' index: the same messages,
+bytes and order as rosbags' own ``messages()``, ties in time included."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from rosbags.rosbag1 import Reader
+
+from paad_data.errors import RecordingError
+from paad_data.recording import open_recording
+from tests.recording.writers import TOPICS, samples, typestore, write_ros1
+
+
+def _ours(path: Path, topics: list[str]) -> list[tuple[str, int, bytes]]:
+    with open_recording(path) as rec:
+        return [(m.topic, m.log_time_ns, bytes(m.data)) for m in rec.raw_messages(topics)]
+
+
+def _rosbags(path: Path, topics: list[str]) -> list[tuple[str, int, bytes]]:
+    with Reader(path) as reader:
+        conns = [c for c in reader.connections if c.topic in topics]
+        return [(c.topic, t, bytes(d)) for c, t, d in reader.messages(connections=conns)]
+
+
+@pytest.mark.parametrize("chunk_bytes", [256, 4096, 1 << 20])
+def test_same_messages_and_order_as_rosbags(tmp_path: Path, chunk_bytes: int) -> None:
+    store = typestore(ros1=True)
+    items = samples(store, ros1=True, n=12)
+    # Ties across topics, at the time of the message written before: a camera frame and
+    # the mode message after it, and a mode message and the next scan (written later but
+    # of an earlier connection: rosbags puts it first).
+    items = [s._replace(log_time_ns=items[i - 1].log_time_ns)
+             if i % 4 == 3 or (i % 8 == 4) else s for i, s in enumerate(items)]
+    bag = write_ros1(tmp_path / "ties.bag", items, store, chunk_bytes=chunk_bytes)
+    topics = list(TOPICS)
+    ours = _ours(bag, topics)
+    assert len(ours) == len(items)
+    assert ours == _rosbags(bag, topics)
+    assert _ours(bag, topics[:2]) == _rosbags(bag, topics[:2])
+
+
+def test_a_damaged_chunk_is_a_recording_error_naming_the_file(tmp_path: Path) -> None:
+    store = typestore(ros1=True)
+    bag = write_ros1(tmp_path / "d.bag", samples(store, ros1=True), store, chunk_bytes=1 << 20)
+    data = bytearray(bag.read_bytes())
+    at = data.find(b"op=\x02")  # the first message record's header, inside the chunk
+    assert at > 0
+    data[at : at + 4] = b"op=\x09"
+    bag.write_bytes(bytes(data))
+    with pytest.raises(RecordingError, match=r"d\.bag: cannot read further") as err:
+        _ours(bag, list(TOPICS))
+    assert "\n" not in str(err.value)
