@@ -7,10 +7,8 @@ with the same content and config is left alone unless ``force``.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import datetime as dt
-import hashlib
 import logging
 import os
 import re
@@ -27,6 +25,7 @@ from paad_data import names
 from paad_data.config import ExtractConfig
 from paad_data.dataset import layout
 from paad_data.dataset.executors import Failure
+from paad_data.dataset.hashing import RecordingHash, recording_sha256
 from paad_data.dataset.index import complete_shards, write_index
 from paad_data.dataset.pipeline import Outcome, Progress, ProgressFn, RecordingPass
 from paad_data.errors import EmptyRecordingError, IncompleteRunError
@@ -52,30 +51,6 @@ class ExtractResult:
     drops: dict[str, int] = field(default_factory=dict)
     skips: dict[str, int] = field(default_factory=dict)
     up_to_date: bool = False
-
-
-def recording_sha256(path: Path, stop: threading.Event | None = None) -> str:
-    """sha256 of a recording file, or of a folder's files (relative names and contents).
-
-    Setting ``stop`` ends the hashing early (the result is then meaningless)."""
-    digest = hashlib.sha256()
-    files = [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file())
-    for file in files:
-        if path.is_dir():
-            digest.update(file.relative_to(path).as_posix().encode() + b"\0")
-        with file.open("rb") as src:
-            while (stop is None or not stop.is_set()) and (block := src.read(1 << 22)):
-                digest.update(block)
-    return digest.hexdigest()
-
-
-def _background_sha256(path: Path, stop: threading.Event, out: list[str]) -> None:
-    """The recording's sha256 into ``out``, at the lowest priority (Linux threads have
-    their own): the hash waits for a core the extraction leaves idle, instead of taking
-    turns with the reading loop."""
-    with contextlib.suppress(AttributeError, OSError):  # not on every OS
-        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 19)
-    out.append(recording_sha256(path, stop))
 
 
 def usable_cores() -> int:
@@ -155,29 +130,27 @@ def extract_recording(
     tmp = shards / f"{names.TMP_PREFIX}{safe}{names.SHARD_SUFFIX}"
     if tmp.exists():
         shutil.rmtree(tmp)
-    sha: list[str] = []
-    stop = threading.Event()
-    hasher = threading.Thread(target=_background_sha256, args=(path, stop, sha), daemon=True)
-    hasher.start()
+    hasher = RecordingHash(path)
+    # Beside the helper process both cores are busy: the hash takes what they leave idle.
+    hasher.start_background(low_priority=helper_process)
     runner = RecordingPass(path, config, msg_dirs, progress, helper_process=helper_process)
     try:
         out = runner.run(tmp)
-        hasher.join()
+        sha = hasher.hexdigest()
         _require_samples(path, out)
         assert runner.writer is not None
-        runner.writer.close(_attrs(path, sha[0], out, config))
+        runner.writer.close(_attrs(path, sha, out, config))
     except BaseException:
-        stop.set()  # a failed recording is not read on in the background
+        hasher.cancel()  # a failed recording is not read on in the background
         if runner.writer is not None:  # e.g. no samples: its writer thread or process ends
             runner.writer.abort()
-        hasher.join()
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     if out.skips:
         log.warning("%s: skipped damaged messages: %s (the shard's %s attribute)", path,
                     ", ".join(f"{k} {v}" for k, v in sorted(out.skips.items())),
                     names.ATTR_SKIPS)
-    name = shard_name(path, sha[0])
+    name = shard_name(path, sha)
     install_shard(dataset, tmp, name, replaces)
     log.info("%s: %d samples into shard %s", path, out.n_samples, name)
     return ExtractResult(path, name, out.n_samples, dict(sorted(out.drops.items())),

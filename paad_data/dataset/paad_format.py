@@ -30,10 +30,10 @@ from paad_data.config import CameraConfig, ExtractConfig
 from paad_data.dataset import layout
 from paad_data.dataset.extract import (
     install_shard,
-    recording_sha256,
     recover_installs,
     shard_name,
 )
+from paad_data.dataset.hashing import recording_sha256
 from paad_data.dataset.index import complete_shards, write_index
 from paad_data.dataset.pipeline import array_specs
 from paad_data.dataset.writer import ShardWriter

@@ -19,12 +19,14 @@ leaves behind is never complete (no array metadata).
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 import os
 import pickle
 import struct
 import subprocess
 import sys
+import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,7 +39,7 @@ from paad_data import names
 from paad_data.config import CameraConfig
 from paad_data.dataset.decode import decode_compressed, decode_image
 from paad_data.dataset.writer import ArraySpec, ShardWriter, write_metadata
-from paad_data.errors import DatasetError
+from paad_data.errors import DatasetError, PaadError
 from paad_data.render import projection
 
 log = logging.getLogger(__name__)
@@ -167,20 +169,22 @@ class SampleProcess:
         self.n = 0
         self._setup: Setup | None = None
         self._batch: list[Job] = []
-        read_fd, write_fd = os.pipe()
-        package_root = str(Path(__file__).resolve().parents[2])
-        code = ("import sys; sys.path.insert(0, sys.argv[1]); "
+        # The helper imports from this process's sys.path, not from its working folder.
+        code = ("import json, sys; sys.path[:] = json.loads(sys.argv[1]); "
                 "from paad_data.dataset.sampler import main; "
                 "main(int(sys.argv[2]), int(sys.argv[3]))")
+        self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 - closed by finish/abort
+        read_fd, write_fd = os.pipe()
         try:
             self._proc = subprocess.Popen(  # noqa: S603 - this Python, our own module
-                [sys.executable, "-c", code, package_root, str(write_fd), str(os.getpid())],
-                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
-                stderr=None if log.isEnabledFor(logging.DEBUG) else subprocess.DEVNULL,
+                [sys.executable, "-c", code, json.dumps(sys.path), str(write_fd),
+                 str(os.getpid())],
+                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._stderr,
                 pass_fds=(write_fd,),
             )
         except BaseException:
             os.close(read_fd)
+            self._stderr.close()
             raise
         finally:
             os.close(write_fd)
@@ -210,6 +214,7 @@ class SampleProcess:
         if not isinstance(answer, Summary):
             raise self._failed(answer)
         self._proc.wait()
+        self._stderr.close()
         self.n = answer.n_written
         return answer
 
@@ -227,6 +232,7 @@ class SampleProcess:
             self._proc.kill()
         self._proc.wait()
         self._answers.close()
+        self._stderr.close()
         if self._proc.stdin is not None and not self._proc.stdin.closed:
             with contextlib.suppress(OSError):  # a broken pipe: nothing left to flush
                 self._proc.stdin.close()
@@ -245,11 +251,23 @@ class SampleProcess:
             return ("error", f"unreadable answer ({err})")
 
     def _failed(self, answer: Any) -> DatasetError:
-        if isinstance(answer, tuple) and len(answer) == 2 and answer[0] == "error":
-            return DatasetError(f"{self.path}: writing failed: {answer[1]}")
+        if isinstance(answer, tuple) and len(answer) == 3 and answer[0] == "error":
+            _, text, whole = answer  # whole: a PaadError's message, which names its file
+            return DatasetError(text if whole else f"{self.path}: writing failed: {text}")
         code = self._proc.wait()
+        said = ""
+        with contextlib.suppress(OSError, ValueError):
+            self._stderr.seek(0, os.SEEK_END)
+            self._stderr.seek(max(0, self._stderr.tell() - 600))
+            said = one_line(self._stderr.read().decode("utf-8", "replace"), 600)
         return DatasetError(f"{self.path}: writing failed: the sample process ended with exit "
-                            f"code {code} before finishing")
+                            f"code {code} before finishing" + (f" ({said})" if said else ""))
+
+
+def one_line(text: str, limit: int = 1000) -> str:
+    """``text`` with its whitespace runs (newlines too) collapsed, cut to ``limit``."""
+    flat = " ".join(text.split())
+    return flat if len(flat) <= limit else flat[: limit - 3] + "..."
 
 
 def _die_with(parent_pid: int) -> None:
@@ -267,13 +285,18 @@ def _die_with(parent_pid: int) -> None:
 
 def main(answer_fd: int, parent_pid: int) -> None:
     """The helper process: jobs from stdin to chunk files; the Summary to ``answer_fd``."""
+    import signal
+
     _die_with(parent_pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the reading process's to report
     src = sys.stdin.buffer
     with os.fdopen(answer_fd, "wb") as answers:
         try:
             summary = _serve(src)
         except BaseException as err:  # reported to the reading process, which raises it
-            _send(answers, ("error", f"{type(err).__name__}: {err}"))
+            whole = isinstance(err, PaadError)
+            text = str(err) if whole else f"{type(err).__name__}: {err}"
+            _send(answers, ("error", one_line(text), whole))  # short: the pipe never fills
             raise SystemExit(1) from None
         if summary is not None:
             _send(answers, summary)

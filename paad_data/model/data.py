@@ -25,7 +25,7 @@ from torch.utils.data import DataLoader, IterableDataset, get_worker_info
 
 from paad_data import names
 from paad_data.dataset.layout import open_shard, require_dataset, shard_path
-from paad_data.errors import DatasetError, SplitError
+from paad_data.errors import DatasetError, SplitError, UsageError
 from paad_data.model.augment import Jitter, normalise_batch
 from paad_data.model.distributed import Ranks, unit_slice
 from paad_data.render.bev import render_bev_path_image
@@ -423,10 +423,12 @@ class ThreadLoader:
     stops the threads.
     """
 
-    def __init__(self, stream: ChunkStream, *, workers: int, prefetch: int = 4) -> None:
+    def __init__(self, stream: ChunkStream, *, workers: int, prefetch: int = 4,
+                 pin_memory: bool = False) -> None:
         self.stream = stream
         self.workers = max(1, workers)
         self.prefetch = prefetch
+        self.pin_memory = pin_memory  # page-locked batches, for copies to a GPU
 
     def __iter__(self) -> Iterator[Batch]:
         import queue
@@ -450,7 +452,9 @@ class ThreadLoader:
 
         def work(k: int) -> None:
             try:
-                for batch in stream.batches(epoch, k, self.workers):
+                for made in stream.batches(epoch, k, self.workers):
+                    batch = {key: v.pin_memory() for key, v in made.items()} \
+                        if self.pin_memory else made
                     if not put(queues[k], batch):
                         return
                 put(queues[k], _DONE)
@@ -498,8 +502,10 @@ def make_loader(
 ) -> DataLoader[Batch] | ThreadLoader:
     """Ready-made batches from ``workers`` DataLoader processes (persistent across epochs;
     0: in this process), or with ``kind="threads"`` from a ``ThreadLoader``."""
+    if kind not in LOADER_KINDS:
+        raise UsageError(f"loader {kind!r}: use {' or '.join(LOADER_KINDS)}")
     if kind == "threads" and workers > 0:
-        return ThreadLoader(stream, workers=workers)
+        return ThreadLoader(stream, workers=workers, pin_memory=pin_memory)
     return DataLoader(
         stream,
         batch_size=None,

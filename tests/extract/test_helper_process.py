@@ -209,3 +209,20 @@ def test_a_recording_without_samples_leaves_no_writer_running(tmp_path: Path,
         extract_recording(bag, tmp_path / "ds", ExtractConfig(), helper_process=helper)
     assert [t.name for t in threading.enumerate() if t.name == "shard-writer"] == []
     assert list(layout.shards_dir(tmp_path / "ds").iterdir()) == []
+
+
+def test_a_helper_that_cannot_start_says_why(tmp_path: Path,
+                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    # The helper imports from this process's sys.path: without the project's, it fails.
+    stdlib = [p for p in sys.path if p and "site-packages" not in p
+              and not (Path(p) / "paad_data").exists()]
+    monkeypatch.setattr(sys, "path", stdlib)
+    helper = _started(tmp_path / "shard.zarr")
+    monkeypatch.undo()
+    with pytest.raises(DatasetError, match=r"exit code 1 before finishing \(.*No module "
+                                           r"named") as err:
+        _submit_and_finish(helper, _jobs(100))
+    assert "\n" not in str(err.value)
+    helper.abort()

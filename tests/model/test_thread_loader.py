@@ -99,3 +99,10 @@ def test_batches_are_torch_tensors(tiny_dataset) -> None:
     batch = next(iter(ThreadLoader(_stream(tiny_dataset, normalise=True), workers=2)))
     assert isinstance(batch[names.ARR_IMAGE], torch.Tensor)
     assert batch[names.ARR_IMAGE].shape[1] == 3
+
+
+def test_an_unknown_loader_kind_is_a_usage_error(tiny_dataset) -> None:
+    from paad_data.errors import UsageError
+
+    with pytest.raises(UsageError, match="loader 'thread': use processes or threads"):
+        make_loader(_stream(tiny_dataset, normalise=False), workers=2, kind="thread")

@@ -45,7 +45,7 @@ def _red_columns(img: np.ndarray, rows: slice) -> np.ndarray:
 
 def test_card_lists_sources_and_draws_the_disengagement(bag_dataset):
     path, dataset = bag_dataset
-    from paad_data.dataset.extract import recording_sha256
+    from paad_data.dataset.hashing import recording_sha256
 
     result = write_card(dataset)
     assert result.timeline_sources and set(result.timeline_sources.values()) == {SOURCE_RECORDING}
