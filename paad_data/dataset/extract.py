@@ -82,13 +82,10 @@ def recording_day(start_ns: int, name: str, config: ExtractConfig) -> str:
 
 def _existing(dataset: Path) -> dict[str, tuple[str, dict[str, Any]]]:
     """Complete shards by recording path: ``{path: (shard, attrs)}``."""
-    import zarr
-
     found: dict[str, tuple[str, dict[str, Any]]] = {}
     for shard in complete_shards(dataset):
         try:
-            group = zarr.open_group(str(layout.shard_path(dataset, shard)), mode="r")
-            attrs: dict[str, Any] = group.attrs.asdict()
+            attrs = layout.shard_attrs(dataset, shard)
             found[str(attrs[names.ATTR_RECORDING]["path"])] = (shard, attrs)
         except Exception as err:  # a damaged shard is re-extracted, not trusted
             log.warning("%s: unreadable shard (%s); ignored", shard, err)

@@ -34,10 +34,9 @@ def complete_shards(dataset: Path) -> list[str]:
 
 def shard_rows(dataset: Path, shard: str) -> dict[str, Any]:
     """The index columns of one shard, as numpy arrays and lists."""
-    group = layout.open_shard(dataset, shard)
-    attrs = group.attrs.asdict()
-    stamps = np.asarray(group[names.ARR_STAMP][:], dtype=np.int64)
-    labels = np.asarray(group[names.ARR_LABEL][:], dtype=np.uint8)
+    attrs = layout.shard_attrs(dataset, shard)
+    stamps = np.asarray(layout.read_shard_array(dataset, shard, names.ARR_STAMP), dtype=np.int64)
+    labels = np.asarray(layout.read_shard_array(dataset, shard, names.ARR_LABEL), dtype=np.uint8)
     n = len(stamps)
     if n != attrs.get(names.ATTR_N_SAMPLES) or len(labels) != n:
         raise DatasetError(

@@ -73,3 +73,36 @@ def read_dataset_meta(dataset: Path) -> dict[str, Any]:
         return {}
     data: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
     return data
+
+
+def shard_attrs(dataset: Path, shard: str) -> dict[str, Any]:
+    """The shard group's attributes, read from its ``zarr.json`` (no zarr import)."""
+    path = shard_path(dataset, shard) / "zarr.json"
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:
+        meta = {"error": str(err)}
+    if not isinstance(meta, dict):
+        meta = {"error": "not a JSON object"}
+    attrs = meta.get("attributes")
+    if meta.get("node_type") != "group" or not isinstance(attrs, dict):
+        why = meta.get("error", "not a group's metadata")
+        raise DatasetError(f"{path}: unreadable shard metadata ({why}); extract the "
+                           "recording again with --force")
+    return attrs
+
+
+def read_shard_array(dataset: Path, shard: str, name: str) -> Any:
+    """One whole shard array as numpy: from its chunk files where the layout is the shard
+    writer's (no zarr import), else through zarr."""
+    import numpy as np
+
+    from paad_data.dataset.chunks import ChunkFiles
+
+    files = ChunkFiles.open(shard_path(dataset, shard) / name)
+    if files is None:
+        return np.asarray(open_shard(dataset, shard)[name][:])
+    count = -(-files.shape[0] // files.chunk_len)
+    if count == 0:
+        return np.zeros(files.shape, dtype=files.dtype)
+    return np.concatenate([files.read(i) for i in range(count)])

@@ -3,19 +3,21 @@
 Zarr's own write path costs about 1 ms and a copy per chunk call (190 MB/s here against
 1.4 GB/s for plain files), so whole chunks are encoded with numcodecs' Blosc and written
 as the chunk files of the Zarr v3 layout (``<array>/c/<i>/0/...``, the spec's default key
-encoding) by a background thread, overlapping decoding. The array metadata and group
-attributes are written through zarr itself once the sample count is known; zarr reads
-the result like any array it wrote (tests check it).
+encoding) by a background thread, overlapping decoding. The array metadata and the
+group's attributes are written last, as the ``zarr.json`` files zarr itself writes for
+this layout (tests compare them), once the sample count is known; zarr reads the result
+like any array it wrote (tests check it). Writing a shard does not import zarr.
 """
 
 from __future__ import annotations
 
+import json
 import queue
 import threading
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -42,17 +44,6 @@ def _numcodec(compressor: str, itemsize: int) -> Any:
     cname, level = ("lz4", 5) if compressor == "blosc-lz4" else ("zstd", 3)
     shuffle = Blosc.SHUFFLE if itemsize > 1 else Blosc.NOSHUFFLE
     return Blosc(cname=cname, clevel=level, shuffle=shuffle)
-
-
-def _zarr_compressors(compressor: str, itemsize: int) -> Any:
-    from zarr.codecs import BloscCodec
-
-    if compressor == "none":
-        return None
-    shuffle: Literal["shuffle", "noshuffle"] = "shuffle" if itemsize > 1 else "noshuffle"
-    if compressor == "blosc-lz4":
-        return [BloscCodec(cname="lz4", clevel=5, shuffle=shuffle, typesize=itemsize)]
-    return [BloscCodec(cname="zstd", clevel=3, shuffle=shuffle, typesize=itemsize)]
 
 
 class ShardWriter:
@@ -153,24 +144,51 @@ class ShardWriter:
             self._thread.join()
 
 
+def array_metadata(spec: ArraySpec, n: int, chunk_samples: int, compressor: str
+                   ) -> dict[str, Any]:
+    """The Zarr v3 ``zarr.json`` of one shard array, as zarr itself writes it for the
+    writer's layout (tests compare the two): regular chunks along the first axis, default
+    ``/`` keys, fill 0, the bytes codec (little-endian), then blosc or nothing."""
+    dtype = np.dtype(spec.dtype)
+    bytes_codec: dict[str, Any] = {"name": "bytes"}
+    if dtype.itemsize > 1:
+        bytes_codec["configuration"] = {"endian": "little"}
+    codecs = [bytes_codec]
+    name = spec.compressor or compressor
+    if name != "none":
+        cname, level = ("lz4", 5) if name == "blosc-lz4" else ("zstd", 3)
+        codecs.append({"name": "blosc", "configuration": {
+            "typesize": dtype.itemsize, "cname": cname, "clevel": level,
+            "shuffle": "shuffle" if dtype.itemsize > 1 else "noshuffle", "blocksize": 0}})
+    return {
+        "shape": [n, *spec.sample_shape],
+        "data_type": dtype.name,
+        "chunk_grid": {"name": "regular",
+                       "configuration": {"chunk_shape": [chunk_samples, *spec.sample_shape]}},
+        "chunk_key_encoding": {"name": "default", "configuration": {"separator": "/"}},
+        "fill_value": 0.0 if dtype.kind == "f" else 0,
+        "codecs": codecs,
+        "attributes": {},
+        "zarr_format": 3,
+        "node_type": "array",
+        "storage_transformers": [],
+    }
+
+
 def write_metadata(
     path: Path, specs: list[ArraySpec], n: int, *, chunk_samples: int, compressor: str,
     attrs: Mapping[str, Any],
 ) -> None:
     """The array metadata of a shard whose ``n`` samples' chunk files are written, and
-    its group attributes: written last, they make the shard readable."""
-    import zarr
-
-    group = zarr.open_group(str(path), mode="a", zarr_format=3)
+    its group attributes: written last (the group's ``zarr.json`` the very last), they
+    make the shard readable. Written as JSON here: zarr is not needed to write a shard."""
     for spec in specs:
-        itemsize = np.dtype(spec.dtype).itemsize
-        group.create_array(
-            spec.name,
-            shape=(n, *spec.sample_shape),
-            chunks=(chunk_samples, *spec.sample_shape),
-            dtype=spec.dtype,
-            fill_value=0,
-            compressors=_zarr_compressors(spec.compressor or compressor, itemsize),
-            chunk_key_encoding={"name": "default", "separator": "/"},
-        )
-    group.attrs.update(dict(attrs))
+        _write_json(path / spec.name / "zarr.json", array_metadata(spec, n, chunk_samples,
+                                                                   compressor))
+    _write_json(path / "zarr.json",
+                {"attributes": dict(attrs), "zarr_format": 3, "node_type": "group"})
+
+
+def _write_json(target: Path, data: dict[str, Any]) -> None:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(json.dumps(data, indent=2), encoding="utf-8")
