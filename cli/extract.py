@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 import typer
 from paad_data.cli._common import console, err_console
@@ -121,7 +122,8 @@ class _ProgressView:
             TextColumn("{task.fields[samples]} samples"), TextColumn("{task.fields[rate]} msg/s"),
             TimeElapsedColumn(), console=err_console, transient=False,
         )
-        self.tasks: dict[str, tuple[int, float, int]] = {}  # task, first update's time, count
+        # Per recording: its task id (rich's TaskID, an int), first update's time, count.
+        self.tasks: dict[str, tuple[Any, float, int]] = {}
         self.overall = self.progress.add_task("all", total=None, samples=0, rate="-")
         self.counts: dict[str, tuple[int, int]] = {}
         self.started = time.perf_counter()

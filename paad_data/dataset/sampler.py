@@ -169,8 +169,10 @@ class SampleProcess:
         self.n = 0
         self._setup: Setup | None = None
         self._batch: list[Job] = []
-        # The helper imports from this process's sys.path, not from its working folder.
-        code = ("import json, sys; sys.path[:] = json.loads(sys.argv[1]); "
+        # Ctrl-C is the reading process's to report (it kills the helper): ignored first
+        # thing. The helper imports from this process's sys.path, not its working folder.
+        code = ("import signal; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+                "import json, sys; sys.path[:] = json.loads(sys.argv[1]); "
                 "from paad_data.dataset.sampler import main; "
                 "main(int(sys.argv[2]), int(sys.argv[3]))")
         self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 - closed by finish/abort
@@ -285,10 +287,7 @@ def _die_with(parent_pid: int) -> None:
 
 def main(answer_fd: int, parent_pid: int) -> None:
     """The helper process: jobs from stdin to chunk files; the Summary to ``answer_fd``."""
-    import signal
-
     _die_with(parent_pid)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the reading process's to report
     src = sys.stdin.buffer
     with os.fdopen(answer_fd, "wb") as answers:
         try:

@@ -226,3 +226,16 @@ def test_a_helper_that_cannot_start_says_why(tmp_path: Path,
         _submit_and_finish(helper, _jobs(100))
     assert "\n" not in str(err.value)
     helper.abort()
+
+
+def test_ctrl_c_is_left_to_the_reading_process(tmp_path: Path) -> None:
+    import signal
+    import time
+
+    helper = _started(tmp_path / "shard.zarr")
+    time.sleep(0.5)  # it ignores SIGINT from its first statement on
+    helper._proc.send_signal(signal.SIGINT)  # as a Ctrl-C reaches the whole process group
+    for job in _jobs(40):
+        helper.submit(job)
+    assert helper.finish().n_written == 40
+    helper.abort()
