@@ -6,8 +6,9 @@ bash scripts/setup.sh dev
 . .venv/bin/activate
 echo "== ruff"
 ruff check paad_data cli tests benchmarks scripts
-echo "== mypy (strict, paad_data)"
+echo "== mypy (strict, paad_data and cli)"
 mypy
+mypy cli
 echo "== pytest"
 set +e
 python -m pytest -q -p no:cacheprovider "$@"
