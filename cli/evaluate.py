@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any
 
 import typer
 from paad_data.cli._common import console
@@ -28,10 +27,11 @@ def evaluate(
 ) -> None:
     """Score SPLIT over every (datapoint, step); write predictions, PR curve, score density."""
     from paad_data.model.evaluate import evaluate as run_evaluate
+    from paad_data.model.evaluate import json_safe
 
     result = run_evaluate(checkpoint, split, dataset=dataset, out_dir=output, device=device)
     if as_json:
-        typer.echo(json.dumps(_finite(result.to_dict()), indent=2))
+        typer.echo(json.dumps(json_safe(result.to_dict()), indent=2))
         return
     table = Table(title=f"{checkpoint} on {split}")
     for column in ("day", "datapoints", "anomalous", "failure steps", "F1 at 0.5", "PR-AUC"):
@@ -50,17 +50,6 @@ def evaluate(
 
 def _num(value: float) -> str:
     return f"{value:.4f}" if math.isfinite(value) else "n/a"
-
-
-def _finite(data: Any) -> Any:
-    """NaN (a day without failures has no PR-AUC) becomes null, so the JSON is valid."""
-    if isinstance(data, dict):
-        return {k: _finite(v) for k, v in data.items()}
-    if isinstance(data, list):
-        return [_finite(v) for v in data]
-    if isinstance(data, float) and not math.isfinite(data):
-        return None
-    return data
 
 
 def register(app: typer.Typer) -> None:

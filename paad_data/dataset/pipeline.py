@@ -24,7 +24,7 @@ from paad_data.dataset.decode import (
     points_from_xy,
     scan_of,
 )
-from paad_data.dataset.sampler import Job, SampleMaker, SampleProcess, Summary, portable_frame
+from paad_data.dataset.sampler import Job, SampleMaker, SampleProcess, portable_frame
 from paad_data.dataset.topics import RoleTopic, resolve_camera_info, resolve_topics
 from paad_data.dataset.writer import ArraySpec, ShardWriter
 from paad_data.recording import open_recording
@@ -290,7 +290,7 @@ class RecordingPass:
         if isinstance(self.writer, SampleProcess):
             summary = self.writer.finish()
             out.n_samples -= summary.n_damaged
-            self._found(out, Summary(0, summary.bad_frames, summary.n_damaged))
+            self._found(out, summary.bad_frames, summary.n_damaged)
             return
         while self._queued:
             self._write_next(out)
@@ -298,18 +298,18 @@ class RecordingPass:
             self._decoder.shutdown()
             self._decoder = None
 
-    def _found(self, out: Outcome, summary: Summary) -> None:
+    def _found(self, out: Outcome, bad_frames: Sequence[int], n_damaged: int) -> None:
         """Count and report frames that did not decode and samples left with none."""
-        for time_ns in summary.bad_frames:
+        for time_ns in bad_frames:
             out.skips["undecodable_image"] += 1
             log.warning("%s: camera frame at %d ns does not decode; skipped", self.path, time_ns)
-        if summary.n_damaged:
-            out.drops["damaged_input"] += summary.n_damaged
+        if n_damaged:
+            out.drops["damaged_input"] += n_damaged
 
     def _write_next(self, out: Outcome) -> None:
         _, future = self._queued.popleft()
         row, bad = future.result()
-        self._found(out, Summary(0, tuple(bad), int(row is None)))
+        self._found(out, bad, int(row is None))
         if row is None:
             return
         assert isinstance(self.writer, ShardWriter)

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import logging
 import os
 import pickle
 import struct
@@ -42,7 +41,6 @@ from paad_data.dataset.writer import ArraySpec, ShardWriter, write_metadata
 from paad_data.errors import DatasetError, PaadError
 from paad_data.render import projection
 
-log = logging.getLogger(__name__)
 _LEN = struct.Struct("<Q")
 FINISH = "finish"
 _BATCH = 32  # jobs per message to the helper

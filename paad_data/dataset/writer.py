@@ -36,12 +36,16 @@ class ArraySpec:
     compressor: str | None = None
 
 
+# The config's compressor names as Blosc (cname, clevel); "none" writes raw bytes.
+BLOSC = {"blosc-lz4": ("lz4", 5), "zstd": ("zstd", 3)}
+
+
 def _numcodec(compressor: str, itemsize: int) -> Any:
     from numcodecs import Blosc
 
     if compressor == "none":
         return None
-    cname, level = ("lz4", 5) if compressor == "blosc-lz4" else ("zstd", 3)
+    cname, level = BLOSC[compressor]
     shuffle = Blosc.SHUFFLE if itemsize > 1 else Blosc.NOSHUFFLE
     return Blosc(cname=cname, clevel=level, shuffle=shuffle)
 
@@ -156,7 +160,7 @@ def array_metadata(spec: ArraySpec, n: int, chunk_samples: int, compressor: str
     codecs = [bytes_codec]
     name = spec.compressor or compressor
     if name != "none":
-        cname, level = ("lz4", 5) if name == "blosc-lz4" else ("zstd", 3)
+        cname, level = BLOSC[name]
         codecs.append({"name": "blosc", "configuration": {
             "typesize": dtype.itemsize, "cname": cname, "clevel": level,
             "shuffle": "shuffle" if dtype.itemsize > 1 else "noshuffle", "blocksize": 0}})

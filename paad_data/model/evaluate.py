@@ -133,12 +133,12 @@ def read_predictions(path: Path) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.
     return labels.astype(np.uint8), scores.astype(np.float32)
 
 
-def _finite(data: Any) -> Any:
+def json_safe(data: Any) -> Any:
     """NaN (a day without failures has no PR-AUC) becomes null, so the JSON is valid."""
     if isinstance(data, dict):
-        return {k: _finite(v) for k, v in data.items()}
+        return {k: json_safe(v) for k, v in data.items()}
     if isinstance(data, list):
-        return [_finite(v) for v in data]
+        return [json_safe(v) for v in data]
     if isinstance(data, float) and not np.isfinite(data):
         return None
     return data
@@ -174,7 +174,7 @@ def evaluate(
     result = EvalResult(table, out, predictions, out / REPORT_FILE, curve, density)
     report = {"checkpoint": str(checkpoint), "split": str(split_file),
               "dataset": str(data_dir), **result.to_dict()}
-    result.report.write_text(json.dumps(_finite(report), indent=2), encoding="utf-8")
+    result.report.write_text(json.dumps(json_safe(report), indent=2), encoding="utf-8")
     log.info("evaluated %s on %s: F1 %.4f, PR-AUC %.4f", checkpoint, split_file,
              result.overall.f1, result.overall.pr_auc)
     return result
