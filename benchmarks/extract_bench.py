@@ -50,9 +50,9 @@ def run_naive(bag: Path, out: Path) -> int:
     import zarr
 
     from paad_data.config import ExtractConfig
-    from paad_data.dataset.decode import field_value, lidar_ranges, plan_points
     from paad_data.recording import open_recording
     from paad_data.render.projection import render_path_image
+    from paad_data.sample.decode import field_value, lidar_ranges, plan_points
 
     cfg = ExtractConfig()
     t = cfg.topics
@@ -131,7 +131,7 @@ def run_floor(bag: Path, out: Path, n_samples: int) -> int:
 
 
 def run_extract(bag: Path, out: Path) -> int:
-    from paad_data.dataset.extract import extract
+    from paad_data.extract.run import extract
 
     (result,) = extract([bag], out, workers=1)
     return result.n_samples

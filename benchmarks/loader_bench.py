@@ -37,10 +37,13 @@ from zarr.codecs import BloscCodec
 
 from paad_data import names
 from paad_data.config import OutputConfig
-from paad_data.dataset.layout import index_path, shard_path
 from paad_data.model.augment import Jitter, prepare
-from paad_data.model.data import ChunkStream, fields_for, make_loader, read_split
+from paad_data.model.chunks import fields_for
+from paad_data.model.loader import make_loader
+from paad_data.model.stream import ChunkStream
 from paad_data.render import render_path_image
+from paad_data.store.layout import index_path, shard_path
+from paad_data.store.splits import read_split
 
 
 def synth_samples(rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:

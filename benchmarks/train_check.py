@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from paad_data.dataset.extract import extract
+from paad_data.extract.run import extract
 from paad_data.model.metrics import average_precision
 from paad_data.model.network import ModelConfig
 from paad_data.model.train import train
@@ -95,7 +95,7 @@ def shuffled_dataset(dataset: Path, out: Path, test_days: list[str], seed: int) 
     not in ``test_days``; the other arrays are hard links to the original's files."""
     import zarr
 
-    from paad_data.dataset.index import write_index
+    from paad_data.store.index import write_index
 
     if out.exists():
         shutil.rmtree(out)

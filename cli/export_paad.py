@@ -23,7 +23,7 @@ def export_paad(
     """Write OUTPUT/labeled_data_<split>.csv and OUTPUT/images_<split>/ (all: whole dataset)."""
     from rich.progress import Progress, TextColumn, TimeElapsedColumn
 
-    from paad_data.dataset.paad_format import export_paad as run_export
+    from paad_data.interop.paad_csv import export_paad as run_export
 
     with Progress(TextColumn("{task.description}"), TextColumn("{task.completed} rows"),
                   TimeElapsedColumn(), console=err_console, transient=True) as bar:

@@ -49,9 +49,9 @@ def extract(
 
     from paad_data.cli._cluster import make_executor
 
-    from paad_data.dataset.extract import extract as run_extract
-    from paad_data.dataset.project import default_dataset_dir
     from paad_data.errors import IncompleteRunError, UsageError
+    from paad_data.extract.run import extract as run_extract
+    from paad_data.project import default_dataset_dir
 
     config = load_config(config_file)
     if print_config:

@@ -32,8 +32,8 @@ def import_paad(
     from rich.progress import Progress, TextColumn, TimeElapsedColumn
 
     from paad_data.config import load_config
-    from paad_data.dataset.paad_format import import_paad as run_import
-    from paad_data.dataset.project import default_dataset_dir
+    from paad_data.interop.paad_csv import import_paad as run_import
+    from paad_data.project import default_dataset_dir
 
     dataset = output if output is not None else default_dataset_dir()
     with Progress(TextColumn("{task.description}"), TextColumn("{task.completed} rows"),

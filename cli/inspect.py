@@ -20,8 +20,8 @@ def inspect(
     msg_dir: list[Path] = typer.Option([], "--msg-dir", help="Folder of .msg definitions."),
 ) -> None:
     """Summarise each recording without writing anything; a broken one gives one error line."""
-    from paad_data.dataset.inspect import inspect_recording
     from paad_data.errors import UsageError
+    from paad_data.extract.inspect import inspect_recording
     from paad_data.recording import find_recordings
 
     config = load_config(config_file)

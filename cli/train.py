@@ -129,7 +129,7 @@ def train(
 
 
 def _default_dataset() -> Path:
-    from paad_data.dataset.project import default_dataset_dir
+    from paad_data.project import default_dataset_dir
 
     return default_dataset_dir()
 

@@ -9,7 +9,7 @@ import typer
 from paad_data.cli._common import console, err_console
 
 from paad_data import names
-from paad_data.dataset.validate import array_checksums, require_valid, validate_dataset
+from paad_data.store.validate import array_checksums, require_valid, validate_dataset
 
 
 def validate(

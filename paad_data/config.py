@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
+from paad_data import names
 from paad_data.errors import ConfigError
 from paad_data.resources import load_json_schema
 
@@ -105,6 +106,7 @@ class ExtractConfig:
         """Hash of the settings that change what extraction writes (day overrides excluded)."""
         data = self.to_dict()
         data.pop("days")
+        data["path_drawing"] = names.PATH_DRAWING
         text = json.dumps(data, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()
 

@@ -53,7 +53,7 @@ StageFn = Callable[[str, str], None]
 def run_demo(workdir: Path, settings: DemoSettings | None = None,
              on_stage: StageFn | None = None) -> DemoResult:
     """Run every stage in ``workdir`` (recordings/, dataset/, dataset/splits/default/, run/)."""
-    from paad_data.dataset.extract import extract
+    from paad_data.extract.run import extract
     from paad_data.split.run import SplitRequest, split_dataset
     from paad_data.synth import synthesize
 

@@ -13,7 +13,12 @@ from __future__ import annotations
 
 from typing import Final
 
-DATASET_FORMAT_VERSION: Final = 1
+# 2: path images drawn as the PAAD reference draws them (Pillow's 6 px line, curved
+# joints); datasets of version 1 drew "pixel centre within 3 px of the polyline".
+DATASET_FORMAT_VERSION: Final = 2
+# How path images are drawn; part of every shard's config hash, so a shard drawn another
+# way is extracted again.
+PATH_DRAWING: Final = "pillow-line-curve"
 DEFAULT_DATASET_DIR: Final = "dataset"
 PROJECT_CONFIG_FILE: Final = "paad.toml"
 
@@ -47,6 +52,7 @@ ATTR_START_NS: Final = "start_ns"
 ATTR_TOPICS: Final = "topics"  # {role: {"topic", "type"}}
 ATTR_CONFIG: Final = "config"  # the full extraction config
 ATTR_VERSION: Final = "paad_data_version"
+ATTR_PATH_DRAWING: Final = "path_drawing"
 ATTR_DROPS: Final = "drops"  # {reason: count} of dropped ticks
 ATTR_SKIPS: Final = "skips"  # {reason: count} of skipped (damaged) messages
 ATTR_N_SAMPLES: Final = "n_samples"

@@ -17,16 +17,12 @@ from paad_data import names
 from paad_data.errors import TrainingError
 from paad_data.model.augment import prepare
 from paad_data.model.checkpoint import load_checkpoint
-from paad_data.model.data import (
-    KEY_INDEX,
-    ChunkStream,
-    SplitRows,
-    fields_for,
-    make_loader,
-    read_split,
-)
+from paad_data.model.chunks import fields_for
+from paad_data.model.loader import make_loader
 from paad_data.model.metrics import average_precision, f1_at, precision_recall_curve, score_density
 from paad_data.model.network import PAAD
+from paad_data.model.stream import KEY_INDEX, ChunkStream
+from paad_data.store.splits import SplitRows, read_split
 from paad_data.viz.figures import pr_curve, score_densities
 
 log = logging.getLogger(__name__)

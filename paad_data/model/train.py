@@ -24,21 +24,17 @@ from paad_data.errors import TrainingError
 from paad_data.model import distributed
 from paad_data.model.augment import Jitter, prepare
 from paad_data.model.checkpoint import read_checkpoint, save_checkpoint
-from paad_data.model.data import (
-    KEY_WEIGHT,
-    ChunkStream,
-    SplitRows,
-    fields_for,
-    make_loader,
-    read_split,
-)
+from paad_data.model.chunks import fields_for
 from paad_data.model.device import default_workers, place
 from paad_data.model.evaluate import predict_rows
+from paad_data.model.loader import make_loader
 from paad_data.model.loss import paad_loss
 from paad_data.model.metrics import average_precision, f1_at
 from paad_data.model.network import PAAD
 from paad_data.model.resnet import ResNet18, load_backbone_weights
+from paad_data.model.stream import KEY_WEIGHT, ChunkStream
 from paad_data.model.train_config import TrainConfig
+from paad_data.store.splits import SplitRows, read_split
 from paad_data.viz.figures import learning_curve
 
 log = logging.getLogger(__name__)

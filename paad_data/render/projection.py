@@ -1,18 +1,22 @@
-"""Perspective projection of the MPC plan onto the front camera (REFERENCE.md).
+"""Perspective projection of the MPC plan onto the front camera, drawn as the PAAD
+reference draws it (REFERENCE.md).
 
 For a path point x metres ahead and y metres to the left, with focal length f, camera
 height h and image centre (cx, cy)::
 
     u = cx - f * y / x        v = cy + f * h / x
 
-Points at or behind ``min_x_m`` have no image and are dropped (never mirrored with |x|).
-The points are joined by a white line ``line_px`` wide on black, and the image is cropped
-to the rows ``crop_top .. height_px - 1``.
+Points at or behind ``min_x_m`` have no image and are dropped (never mirrored with |x|,
+as the reference's ``abs`` would). The remaining points are joined as the reference joins
+them: Pillow's ``ImageDraw.line(points, fill=255, width=line_px, joint="curve")`` on a
+black ``width_px x height_px`` ``L`` image, cropped to the rows ``crop_top ..
+height_px - 1``. A single point draws nothing, as in Pillow. A mirrored datapoint's path
+image is drawn anew from the negated plan (Pillow's wide line is not mirror-symmetric).
 """
 
 from __future__ import annotations
 
-import math
+import itertools
 
 import numpy as np
 import numpy.typing as npt
@@ -21,8 +25,7 @@ from paad_data.config import CameraConfig
 
 _U8 = npt.NDArray[np.uint8]
 _F32 = npt.NDArray[np.float32]
-_LIMIT_PX = 1 << 14  # far off-image vertices are clamped: the maths stays finite
-_COORDS = np.arange(4096, dtype=np.float64)  # pixel-centre coordinates
+_LIMIT_PX = 1.0e5  # beyond this Pillow's rasteriser is not exact (see _drawable_runs)
 
 
 def project_path(
@@ -45,41 +48,64 @@ def project_path(
 def render_path_image(
     path_xy: npt.NDArray[np.floating], camera: CameraConfig = CameraConfig()
 ) -> npt.NDArray[np.uint8]:
-    """The cropped path image ``(height_px - crop_top, width_px)`` uint8, 255 on the path.
+    """The cropped path image ``(height_px - crop_top, width_px)`` uint8, 255 on the path,
+    pixel for pixel Pillow's drawing of the projected points (see the module docstring)."""
+    from PIL import Image, ImageDraw
 
-    A pixel is on the path when its centre lies within ``line_px / 2`` of the polyline
-    (round caps and joints). Unlike cv2's thick lines this rule is exactly symmetric, so
-    a path with y negated renders as the mirror image (about column ``cx_px``).
-    """
-    height = camera.height_px - camera.crop_top
-    out = np.zeros((height, camera.width_px), dtype=np.uint8)
+    full = Image.new("L", (camera.width_px, camera.height_px), 0)
     uv = project_path(path_xy, camera)
-    if not len(uv):
-        return out
-    uv = np.clip(uv, -_LIMIT_PX, _LIMIT_PX)
-    uv[:, 1] -= camera.crop_top
-    radius = camera.line_px / 2.0
-    segments = np.concatenate([uv[:-1], uv[1:]], axis=1) if len(uv) > 1 else np.tile(uv, 2)
-    r2 = radius * radius
-    width = camera.width_px
-    for u0, v0, u1, v1 in segments.tolist():
-        c0 = max(math.floor(min(u0, u1) - radius), 0)
-        c1 = min(math.ceil(max(u0, u1) + radius), width - 1)
-        r0 = max(math.floor(min(v0, v1) - radius), 0)
-        r1 = min(math.ceil(max(v0, v1) + radius), height - 1)
-        if c0 > c1 or r0 > r1:
+    if len(uv) >= 2:
+        draw = ImageDraw.Draw(full)
+        for run in _drawable_runs(uv, camera):
+            draw.line(run, fill=255, width=camera.line_px, joint="curve")
+    cropped = full.crop((0, camera.crop_top, camera.width_px, camera.height_px))
+    return np.array(cropped, dtype=np.uint8)
+
+
+def _drawable_runs(uv: npt.NDArray[np.float64], camera: CameraConfig
+                   ) -> list[list[tuple[float, float]]]:
+    """The polyline as Pillow takes it: one run of ``(u, v)`` floats, exactly the projected
+    points, while every coordinate is within ``_LIMIT_PX``. Pillow's integer rasteriser
+    overflows far beyond that (a point just ahead of ``min_x_m``): such segments are cut
+    to a box a line width around the image, which leaves every visible pixel as it was."""
+    points = [(float(u), float(v)) for u, v in uv]
+    if np.abs(uv).max() <= _LIMIT_PX:
+        return [points]
+    margin = 4.0 * camera.line_px
+    box = (-margin, -margin, camera.width_px + margin, camera.height_px + margin)
+    runs: list[list[tuple[float, float]]] = []
+    for p0, p1 in itertools.pairwise(points):
+        inside = all(abs(c) <= _LIMIT_PX for c in (*p0, *p1))
+        segment = (p0, p1) if inside else _clip_segment(p0, p1, box)
+        if segment is None:
             continue
-        du, dv = u1 - u0, v1 - v0
-        length2 = du * du + dv * dv
-        cols = _COORDS[c0 : c1 + 1] - u0
-        rows = _COORDS[r0 : r1 + 1, None] - v0
-        if length2 > 0:
-            t = (cols * (du / length2) + rows * (dv / length2)).clip(0.0, 1.0)
-            dist2 = (cols - t * du) ** 2 + (rows - t * dv) ** 2
+        if inside and runs and runs[-1][-1] == segment[0]:
+            runs[-1].append(segment[1])
         else:
-            dist2 = cols * cols + rows * rows
-        out[r0 : r1 + 1, c0 : c1 + 1][dist2 <= r2] = 255
-    return out
+            runs.append([segment[0], segment[1]])
+    return runs
+
+
+def _clip_segment(p0: tuple[float, float], p1: tuple[float, float],
+                  box: tuple[float, float, float, float]
+                  ) -> tuple[tuple[float, float], tuple[float, float]] | None:
+    """The part of the segment inside ``box`` (Liang-Barsky), or None."""
+    (x0, y0), (x1, y1) = p0, p1
+    dx, dy = x1 - x0, y1 - y0
+    lo, hi = 0.0, 1.0
+    for p, q in ((-dx, x0 - box[0]), (dx, box[2] - x0), (-dy, y0 - box[1]), (dy, box[3] - y0)):
+        if p == 0:
+            if q < 0:
+                return None
+            continue
+        t = q / p
+        if p < 0:
+            lo = max(lo, t)
+        else:
+            hi = min(hi, t)
+        if lo > hi:
+            return None
+    return (x0 + lo * dx, y0 + lo * dy), (x0 + hi * dx, y0 + hi * dy)
 
 
 def mirror_sample_arrays(

@@ -63,7 +63,7 @@ def model_predictor(checkpoint: Path, device: str = "cpu") -> tuple[Predictor, i
 def dataset_config(dataset: Path) -> ExtractConfig | None:
     """The extraction config stored in the dataset's shards (None if there is none):
     replay must render inputs as they were rendered for training."""
-    from paad_data.dataset.layout import open_shard, shards_dir
+    from paad_data.store.layout import open_shard, shards_dir
 
     shards = sorted(shards_dir(dataset).glob(f"*{names.SHARD_SUFFIX}"))
     for shard in shards:

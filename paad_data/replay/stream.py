@@ -24,19 +24,19 @@ import numpy.typing as npt
 from paad_data import names
 from paad_data.align.stamps import StampTracker
 from paad_data.config import CameraConfig, ExtractConfig
-from paad_data.dataset.decode import (
+from paad_data.errors import EmptyRecordingError, TrainingError
+from paad_data.recording import Message, header_stamp_ns, open_recording
+from paad_data.recording.base import Recording
+from paad_data.render.projection import render_path_image
+from paad_data.replay.baseline import LidarBaseline, blocked_fraction
+from paad_data.sample.decode import (
     camera_from_info,
     decode_image,
     field_value,
     lidar_ranges,
     plan_points,
 )
-from paad_data.dataset.topics import resolve_camera_info, resolve_topics
-from paad_data.errors import EmptyRecordingError, TrainingError
-from paad_data.recording import Message, header_stamp_ns, open_recording
-from paad_data.recording.base import Recording
-from paad_data.render.projection import render_path_image
-from paad_data.replay.baseline import LidarBaseline, blocked_fraction
+from paad_data.sample.topics import resolve_camera_info, resolve_topics
 
 log = logging.getLogger(__name__)
 

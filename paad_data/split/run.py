@@ -18,12 +18,12 @@ import numpy as np
 import numpy.typing as npt
 
 from paad_data import names
-from paad_data.dataset.layout import open_shard, read_dataset_meta, read_index, require_dataset
 from paad_data.errors import DatasetError, UsageError
 from paad_data.split.assign import counts, make_splits
 from paad_data.split.balance import Balance
 from paad_data.split.days import parse_tz, recording_days
 from paad_data.split.plan import DayPlan, choose_days, fold_plans
+from paad_data.store.layout import open_shard, read_dataset_meta, read_index, require_dataset
 
 log = logging.getLogger(__name__)
 

@@ -23,10 +23,10 @@ from paad_data import names
 from paad_data.align.labels import disengagements
 from paad_data.align.stamps import StampTracker
 from paad_data.config import ExtractConfig, config_to_toml
-from paad_data.dataset import layout
-from paad_data.dataset.decode import field_value
 from paad_data.errors import PaadError
 from paad_data.recording import header_stamp_ns, open_recording
+from paad_data.sample.decode import field_value
+from paad_data.store import layout
 from paad_data.viz import preview, timeline
 
 log = logging.getLogger(__name__)

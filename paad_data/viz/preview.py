@@ -22,9 +22,10 @@ import numpy.typing as npt
 
 from paad_data import names
 from paad_data.config import CameraConfig
-from paad_data.dataset import layout
 from paad_data.errors import DatasetError, UsageError
 from paad_data.render.projection import mirror_sample_arrays, project_path
+from paad_data.store import layout
+from paad_data.store.layout import shard_camera
 
 U8 = npt.NDArray[np.uint8]
 RGB = tuple[int, int, int]
@@ -299,12 +300,6 @@ def load_datapoint(dataset: Path, group: Any, shard: str, row: int, *, flip: boo
     if flip:
         image, _, xy, lidar = mirror_sample_arrays(image, xy, lidar, shard_camera(group))
     return Datapoint(image, xy, lidar, label, caption)
-
-
-def shard_camera(group: Any) -> CameraConfig:
-    """The projection camera a shard was extracted with (its stored config)."""
-    stored = (group.attrs.asdict().get(names.ATTR_CONFIG) or {}).get("camera")
-    return CameraConfig(**stored) if stored else CameraConfig()
 
 
 def caption_of(shard: str, row: int, *, stamp_ns: int, start_ns: int, first_failure: int,

@@ -10,9 +10,9 @@ import pytest
 from bags import BagSpec, write_bag
 
 from paad_data import names
-from paad_data.dataset import layout
-from paad_data.dataset.extract import extract
 from paad_data.errors import EmptyRecordingError, IncompleteRunError
+from paad_data.extract.run import extract
+from paad_data.store import layout
 
 
 @pytest.fixture(scope="module")

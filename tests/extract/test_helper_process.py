@@ -12,12 +12,14 @@ import pytest
 from bags import BagSpec, write_bag
 
 from paad_data.config import CameraConfig, ExtractConfig
-from paad_data.dataset import layout, pipeline
-from paad_data.dataset.decode import decode_image
-from paad_data.dataset.extract import extract_recording
-from paad_data.dataset.pipeline import RecordingPass, array_specs
-from paad_data.dataset.sampler import Job, SampleProcess, portable_frame
 from paad_data.errors import DatasetError
+from paad_data.extract import helper as helper_module
+from paad_data.extract import pipeline
+from paad_data.extract.helper import Job, SampleProcess, portable_frame
+from paad_data.extract.pipeline import RecordingPass, array_specs
+from paad_data.extract.run import extract_recording
+from paad_data.sample.decode import decode_image
+from paad_data.store import layout
 
 # Frame 30 and 59/60 fall back on an earlier frame; 85..94 leave the tick at 3 s with no
 # fresh frame that decodes (a damaged_input drop).
@@ -164,7 +166,7 @@ def test_raw_frames_cross_to_the_helper_unchanged() -> None:
 def test_the_helper_is_used_with_two_cores_and_a_large_recording(
         damaged_bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, cores: int,
         min_bytes: int, expected: bool) -> None:
-    from paad_data.dataset import extract as extract_module
+    from paad_data.extract import run as extract_module
 
     chosen: list[bool] = []
     original = RecordingPass.__init__
@@ -182,14 +184,13 @@ def test_the_helper_is_used_with_two_cores_and_a_large_recording(
 
 def test_without_a_process_to_start_the_threads_do_the_work(
         damaged_bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from paad_data.dataset import sampler
 
     def refuse(*args: object, **kwargs: object) -> None:
         raise OSError(24, "Too many open files")
 
     reference = extract_recording(damaged_bag, tmp_path / "threads", ExtractConfig(),
                                   helper_process=False)
-    monkeypatch.setattr(sampler.subprocess, "Popen", refuse)
+    monkeypatch.setattr(helper_module.subprocess, "Popen", refuse)
     result = extract_recording(damaged_bag, tmp_path / "fallback", ExtractConfig(),
                                helper_process=True)
     assert result == reference

@@ -15,9 +15,9 @@ from typer.testing import CliRunner
 
 from paad_data import names
 from paad_data.config import ExtractConfig, config_to_toml
-from paad_data.dataset import layout
-from paad_data.dataset.extract import extract
-from paad_data.dataset.index import complete_shards
+from paad_data.extract.run import extract
+from paad_data.store import layout
+from paad_data.store.index import complete_shards
 
 
 def tree_digest(folder: Path) -> dict[str, str]:
@@ -90,8 +90,8 @@ def test_cli_extract_into_paad_toml_folder_and_inspect(two_bags, tmp_path, monke
 
 
 def test_inspect_every_corpus_file_gives_a_summary_or_one_line(shared_dir) -> None:
-    from paad_data.dataset.inspect import inspect_recording
     from paad_data.errors import PaadError
+    from paad_data.extract.inspect import inspect_recording
     from paad_data.recording import find_recordings
 
     paths = find_recordings([shared_dir / "corpus"])

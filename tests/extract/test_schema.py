@@ -10,9 +10,9 @@ import zarr
 from bags import BagSpec, write_bag
 
 from paad_data import names
-from paad_data.dataset import layout
-from paad_data.dataset.extract import extract
+from paad_data.extract.run import extract
 from paad_data.resources import load_json_schema
+from paad_data.store import layout
 
 
 def test_extracted_dataset_follows_the_schema(tmp_path) -> None:

@@ -12,9 +12,9 @@ import pytest
 import zarr
 
 from paad_data import errors, names
-from paad_data.dataset import layout
-from paad_data.dataset.index import complete_shards
 from paad_data.resources import packaged_msg_definitions
+from paad_data.store import layout
+from paad_data.store.index import complete_shards
 from paad_data.synth.messages import MSGTYPES, typestore
 from tests.faults import corpus as c
 from tests.faults.conftest import Cli, Synthetic
@@ -29,7 +29,7 @@ def only_shard(dataset: Path) -> zarr.Group:
 def full_samples(synthetic: Synthetic, tmp_path_factory: pytest.TempPathFactory
                  ) -> dict[str, int]:
     """Samples of each intact synthetic recording."""
-    from paad_data.dataset.extract import extract
+    from paad_data.extract.run import extract
 
     root = tmp_path_factory.mktemp("full")
     out = {}

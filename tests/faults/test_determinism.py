@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
-from paad_data.dataset import layout
+from paad_data.store import layout
 from tests.faults.conftest import Cli, Reference
 
 

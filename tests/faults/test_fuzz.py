@@ -17,9 +17,9 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from paad_data.config import ExtractConfig
-from paad_data.dataset.extract import extract
-from paad_data.dataset.inspect import inspect_recording
 from paad_data.errors import PaadError
+from paad_data.extract.inspect import inspect_recording
+from paad_data.extract.run import extract
 from tests.faults.corpus import tiny_bag, tiny_mcap
 
 EXAMPLES = int(os.environ.get("PAAD_FAULT_FUZZ_EXAMPLES", "500"))

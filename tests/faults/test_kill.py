@@ -18,10 +18,10 @@ import pyarrow.parquet as pq
 import pytest
 
 from paad_data import names
-from paad_data.dataset import layout
-from paad_data.dataset.extract import extract
-from paad_data.dataset.index import build_index, complete_shards
-from paad_data.dataset.validate import array_checksums, validate_dataset
+from paad_data.extract.run import extract
+from paad_data.store import layout
+from paad_data.store.index import build_index, complete_shards
+from paad_data.store.validate import array_checksums, validate_dataset
 from tests.faults.conftest import Reference, extract_command
 
 Trigger = Callable[[Path, float], bool]  # (dataset, seconds since start) -> kill now

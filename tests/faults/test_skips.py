@@ -11,9 +11,9 @@ import pytest
 import zarr
 
 from paad_data import names
-from paad_data.dataset import layout
-from paad_data.dataset.extract import extract
-from paad_data.dataset.index import complete_shards
+from paad_data.extract.run import extract
+from paad_data.store import layout
+from paad_data.store.index import complete_shards
 from paad_data.synth.messages import typestore
 from tests.faults import corpus as c
 from tests.faults.conftest import Cli, Synthetic

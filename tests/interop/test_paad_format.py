@@ -16,8 +16,8 @@ from paad_set import make_rows, numbers, read_csv, write_set
 from typer.testing import CliRunner
 
 from paad_data import names
-from paad_data.dataset import layout
-from paad_data.dataset.paad_format import (
+from paad_data.errors import DatasetError, UsageError
+from paad_data.interop.paad_csv import (
     RowError,
     export_paad,
     format_floats,
@@ -26,9 +26,9 @@ from paad_data.dataset.paad_format import (
     parse_row,
     reference_path_xy,
 )
-from paad_data.dataset.validate import validate_dataset
-from paad_data.errors import DatasetError, UsageError
 from paad_data.render.projection import render_path_image
+from paad_data.store import layout
+from paad_data.store.validate import validate_dataset
 
 
 @pytest.fixture

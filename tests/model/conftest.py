@@ -20,8 +20,8 @@ import zarr
 from zarr.codecs import BloscCodec
 
 from paad_data import names
-from paad_data.dataset.layout import index_path, shard_path, split_dir
 from paad_data.render import render_path_image
+from paad_data.store.layout import index_path, shard_path, split_dir
 
 TICK_NS = 333_333_333
 DAYS = ("2020-09-01", "2020-09-02", "2020-09-03", "2020-09-04")

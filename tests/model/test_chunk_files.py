@@ -12,9 +12,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from zarr.codecs import BloscCodec, GzipCodec
 
-from paad_data.dataset.writer import ArraySpec, ShardWriter
 from paad_data.errors import DatasetError
-from paad_data.model.data import ChunkFiles
+from paad_data.store.chunks import ChunkFiles
+from paad_data.store.writer import ArraySpec, ShardWriter
 
 SPECS = [ArraySpec("image", (6, 5, 3), "uint8"), ArraySpec("lidar", (11,), "float32"),
          ArraySpec("stamp", (), "int64"), ArraySpec("label", (4,), "uint8")]

@@ -8,19 +8,15 @@ import torch
 import zarr
 
 from paad_data import names
-from paad_data.dataset.layout import shard_path
 from paad_data.errors import SplitError
 from paad_data.model.augment import IMAGENET_MEAN, IMAGENET_STD, prepare
-from paad_data.model.data import (
-    KEY_INDEX,
-    ChunkFiles,
-    ChunkStream,
-    fields_for,
-    make_loader,
-    plan_chunks,
-    read_split,
-)
+from paad_data.model.chunks import fields_for, plan_chunks
+from paad_data.model.loader import make_loader
+from paad_data.model.stream import KEY_INDEX, ChunkStream
 from paad_data.render.bev import render_bev_path_image
+from paad_data.store.chunks import ChunkFiles
+from paad_data.store.layout import shard_path
+from paad_data.store.splits import read_split
 
 ALL = (names.ARR_IMAGE, names.ARR_PATH_IMAGE, names.ARR_LIDAR)
 

@@ -12,13 +12,9 @@ import torch
 from paad_data import names
 from paad_data.errors import DatasetError
 from paad_data.model.augment import Jitter
-from paad_data.model.data import (
-    KEY_INDEX,
-    ChunkStream,
-    ThreadLoader,
-    make_loader,
-    read_split,
-)
+from paad_data.model.loader import ThreadLoader, make_loader
+from paad_data.model.stream import KEY_INDEX, ChunkStream
+from paad_data.store.splits import read_split
 
 ALL = (names.ARR_IMAGE, names.ARR_PATH_IMAGE, names.ARR_LIDAR)
 

@@ -12,12 +12,12 @@ import pytest
 
 from paad_data.errors import TrainingError
 from paad_data.model.checkpoint import load_checkpoint, predict
-from paad_data.model.data import read_split
 from paad_data.model.evaluate import evaluate, read_predictions
 from paad_data.model.metrics import average_precision, f1_at
 from paad_data.model.network import ModelConfig
 from paad_data.model.train import resume_config, train
 from paad_data.model.train_config import TrainConfig
+from paad_data.store.splits import read_split
 
 
 def _config(ds, **kw) -> TrainConfig:

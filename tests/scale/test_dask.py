@@ -16,12 +16,12 @@ from distributed import Client, LocalCluster
 from killer import KillOnce, temporary_shard
 
 from paad_data import names
-from paad_data.dataset import layout
-from paad_data.dataset.executors import TASK_PREFIX, ClusterStatus, DaskExecutor
-from paad_data.dataset.extract import extract
-from paad_data.dataset.pipeline import Progress
-from paad_data.dataset.validate import array_checksums
 from paad_data.errors import IncompleteRunError, MissingExtraError
+from paad_data.extract.executors import TASK_PREFIX, ClusterStatus, DaskExecutor
+from paad_data.extract.pipeline import Progress
+from paad_data.extract.run import extract
+from paad_data.store import layout
+from paad_data.store.validate import array_checksums
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "extract"))
 import bags

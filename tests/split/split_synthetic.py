@@ -20,8 +20,8 @@ import zarr
 import paad_data
 from paad_data import names
 from paad_data.config import ExtractConfig
-from paad_data.dataset.layout import index_path, shard_path
 from paad_data.render import render_path_image
+from paad_data.store.layout import index_path, shard_path
 
 TICK_NS = 333_333_333  # 3 Hz
 DAY_NS = 86_400 * 1_000_000_000

@@ -8,8 +8,8 @@ from render.test_projection import within_one_column  # tests/ is on sys.path (t
 from split_synthetic import SynthDataset
 
 from paad_data import names
-from paad_data.dataset.layout import open_shard
 from paad_data.render import mirror_sample_arrays
+from paad_data.store.layout import open_shard
 
 
 def test_mirrored_path_image_matches_flipped_image_on_every_sample(

@@ -15,8 +15,8 @@ from paad_data.cli.main import run
 from split_synthetic import SEVEN_DAYS, SynthDataset, build_dataset
 
 from paad_data import names
-from paad_data.dataset.layout import split_dir
 from paad_data.errors import DatasetError, SplitError, UsageError
+from paad_data.store.layout import split_dir
 
 SPLIT_COLUMNS = [*names.INDEX_COLUMNS, names.COL_FLIP, names.COL_WEIGHT]
 

@@ -12,7 +12,7 @@ from paad_data.cli.main import app
 from typer.testing import CliRunner
 
 from paad_data import names
-from paad_data.dataset.extract import extract
+from paad_data.extract.run import extract
 from paad_data.viz import timeline
 from paad_data.viz.card import (
     SOURCE_RECORDING,
@@ -45,7 +45,7 @@ def _red_columns(img: np.ndarray, rows: slice) -> np.ndarray:
 
 def test_card_lists_sources_and_draws_the_disengagement(bag_dataset):
     path, dataset = bag_dataset
-    from paad_data.dataset.hashing import recording_sha256
+    from paad_data.store.hashing import recording_sha256
 
     result = write_card(dataset)
     assert result.timeline_sources and set(result.timeline_sources.values()) == {SOURCE_RECORDING}
@@ -98,7 +98,7 @@ def test_estimated_disengagements_from_labels():
 
 
 def test_card_on_an_imported_set_lists_the_published_split(tmp_path):
-    from paad_data.dataset.paad_format import import_paad
+    from paad_data.interop.paad_csv import import_paad
 
     csv_path, images = write_set(tmp_path / "src", make_rows(6))
     import_paad(csv_path, images, tmp_path / "ds", split_name="train")

@@ -14,10 +14,10 @@ from paad_data.cli.main import app
 from typer.testing import CliRunner
 
 from paad_data import names
-from paad_data.dataset import layout
-from paad_data.dataset.extract import extract
 from paad_data.errors import UsageError
+from paad_data.extract.run import extract
 from paad_data.render.projection import project_path
+from paad_data.store import layout
 from paad_data.viz import preview
 from paad_data.viz.frame import preview_frame, sample_at
 
@@ -101,7 +101,7 @@ def test_choose_rows_picks_distinct_rows_of_the_asked_kind(flags, n, which, seed
 
 @pytest.fixture(scope="module")
 def imported(tmp_path_factory):
-    from paad_data.dataset.paad_format import import_paad
+    from paad_data.interop.paad_csv import import_paad
 
     root = tmp_path_factory.mktemp("imported")
     csv_path, images = write_set(root / "src", make_rows(12))

@@ -14,8 +14,8 @@ import numpy as np
 
 import paad_data
 from paad_data import names
-from paad_data.dataset import layout
 from paad_data.errors import DatasetError
+from paad_data.store import layout
 
 
 def complete_shards(dataset: Path) -> list[str]:

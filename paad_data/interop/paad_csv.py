@@ -27,18 +27,18 @@ import numpy.typing as npt
 import paad_data
 from paad_data import names
 from paad_data.config import CameraConfig, ExtractConfig
-from paad_data.dataset import layout
-from paad_data.dataset.extract import (
+from paad_data.errors import DatasetError, UsageError
+from paad_data.extract.pipeline import array_specs
+from paad_data.extract.run import (
     install_shard,
     recover_installs,
     shard_name,
 )
-from paad_data.dataset.hashing import recording_sha256
-from paad_data.dataset.index import complete_shards, write_index
-from paad_data.dataset.pipeline import array_specs
-from paad_data.dataset.writer import ShardWriter
-from paad_data.errors import DatasetError, UsageError
 from paad_data.render.projection import mirror_sample_arrays, render_path_image
+from paad_data.store import layout
+from paad_data.store.hashing import recording_sha256
+from paad_data.store.index import complete_shards, write_index
+from paad_data.store.writer import ShardWriter
 
 log = logging.getLogger(__name__)
 

@@ -1,6 +1,6 @@
 """Where things live in a dataset folder, and opening them read-only.
 
-Writers live in ``paad_data.dataset.writer``; everything here only reads.
+Writers live in ``paad_data.store.writer``; everything here only reads.
 """
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from paad_data import names
+from paad_data.config import CameraConfig
 from paad_data.errors import DatasetError
 
 
@@ -97,7 +98,7 @@ def read_shard_array(dataset: Path, shard: str, name: str) -> Any:
     writer's (no zarr import), else through zarr."""
     import numpy as np
 
-    from paad_data.dataset.chunks import ChunkFiles
+    from paad_data.store.chunks import ChunkFiles
 
     files = ChunkFiles.open(shard_path(dataset, shard) / name)
     if files is None:
@@ -106,3 +107,9 @@ def read_shard_array(dataset: Path, shard: str, name: str) -> Any:
     if count == 0:
         return np.zeros(files.shape, dtype=files.dtype)
     return np.concatenate([files.read(i) for i in range(count)])
+
+
+def shard_camera(group: Any) -> CameraConfig:
+    """The projection camera a shard was extracted with (its stored config)."""
+    stored = (group.attrs.asdict().get(names.ATTR_CONFIG) or {}).get("camera")
+    return CameraConfig(**stored) if stored else CameraConfig()

@@ -23,16 +23,16 @@ from typing import TYPE_CHECKING, Any
 import paad_data
 from paad_data import names
 from paad_data.config import ExtractConfig
-from paad_data.dataset import layout
-from paad_data.dataset.executors import Failure
-from paad_data.dataset.hashing import RecordingHash, recording_sha256
-from paad_data.dataset.index import complete_shards, write_index
-from paad_data.dataset.pipeline import Outcome, Progress, ProgressFn, RecordingPass
 from paad_data.errors import EmptyRecordingError, IncompleteRunError
+from paad_data.extract.executors import Failure
+from paad_data.extract.pipeline import Outcome, Progress, ProgressFn, RecordingPass
 from paad_data.recording import find_recordings
+from paad_data.store import layout
+from paad_data.store.hashing import RecordingHash, recording_sha256
+from paad_data.store.index import complete_shards, write_index
 
 if TYPE_CHECKING:
-    from paad_data.dataset.executors import Executor
+    from paad_data.extract.executors import Executor
 
 log = logging.getLogger(__name__)
 _NS = 1_000_000_000
@@ -114,7 +114,7 @@ def extract_recording(
     """Extract one recording into ``dataset/shards``; ``replaces`` is its old shard, if any.
 
     ``helper_process``: run the per-sample work in a second process (see
-    ``paad_data.dataset.sampler``); None: when this process may use two cores or more and
+    ``paad_data.extract.helper``); None: when this process may use two cores or more and
     the recording is large enough to repay the helper's start (``HELPER_MIN_BYTES``).
     Callers that already run one recording per core pass False."""
     path = Path(path)
@@ -187,6 +187,7 @@ def _attrs(path: Path, sha: str, out: Outcome, config: ExtractConfig) -> dict[st
         names.ATTR_CONFIG: config.to_dict(),
         names.ATTR_CONFIG_HASH: config.sha256(),
         names.ATTR_VERSION: paad_data.__version__,
+        names.ATTR_PATH_DRAWING: names.PATH_DRAWING,
         names.ATTR_DROPS: dict(sorted(out.drops.items())),
         names.ATTR_SKIPS: dict(sorted(out.skips.items())),
         names.ATTR_N_SAMPLES: out.n_samples,
@@ -334,7 +335,7 @@ def _run_on(
     results: list[ExtractResult | None], dataset: Path, config: ExtractConfig, *,
     msg_dirs: tuple[Path, ...], progress: ProgressFn | None,
 ) -> list[Failure]:
-    from paad_data.dataset.executors import Job
+    from paad_data.extract.executors import Job
 
     jobs = [Job(slot, path, old) for slot, path, old in todo]
     outcome = executor.run(jobs, dataset, config, msg_dirs, progress)

@@ -11,9 +11,9 @@ from pathlib import Path
 from typing import Any
 
 from paad_data.config import ExtractConfig
-from paad_data.dataset.extract import recording_day
-from paad_data.dataset.pipeline import RecordingPass
 from paad_data.errors import PaadError
+from paad_data.extract.pipeline import RecordingPass
+from paad_data.extract.run import recording_day
 from paad_data.recording import open_recording
 
 

@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from paad_data.dataset.decode import points_from_xy
+from paad_data.sample.decode import points_from_xy
 
 N_POINTS = 9
 

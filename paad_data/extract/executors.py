@@ -19,11 +19,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
 from paad_data.config import ExtractConfig
-from paad_data.dataset.pipeline import Progress, ProgressFn
 from paad_data.errors import MissingExtraError, UsageError
+from paad_data.extract.pipeline import Progress, ProgressFn
 
 if TYPE_CHECKING:
-    from paad_data.dataset.extract import ExtractResult
+    from paad_data.extract.run import ExtractResult
 
 log = logging.getLogger(__name__)
 
@@ -95,7 +95,7 @@ def _extract_task(
     replaces: str | None, topic: str | None,
 ) -> ExtractResult:
     """One Dask task: one recording into its own shard; progress goes out as worker events."""
-    from paad_data.dataset.extract import extract_recording
+    from paad_data.extract.run import extract_recording
 
     progress: ProgressFn | None = None
     if topic is not None:

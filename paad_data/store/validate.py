@@ -18,9 +18,9 @@ import numpy as np
 import numpy.typing as npt
 
 from paad_data import names
-from paad_data.dataset.layout import index_path, read_dataset_meta, shard_path, shards_dir
 from paad_data.errors import DatasetError
 from paad_data.resources import load_json_schema
+from paad_data.store.layout import index_path, read_dataset_meta, shard_path, shards_dir
 
 log = logging.getLogger(__name__)
 

@@ -15,7 +15,11 @@ from paad_data import names
 from paad_data.align import AlignSettings, Sample, StampTracker, StreamingAligner
 from paad_data.align.stamps import DEFAULT_JUMP_NS
 from paad_data.config import CameraConfig, ExtractConfig, TopicConfig
-from paad_data.dataset.decode import (
+from paad_data.extract.helper import Job, SampleMaker, SampleProcess, portable_frame
+from paad_data.recording import open_recording
+from paad_data.recording.base import Recording, RecordingInfo
+from paad_data.recording.raw import RawScan
+from paad_data.sample.decode import (
     RawReader,
     beam_count,
     camera_from_info,
@@ -24,12 +28,8 @@ from paad_data.dataset.decode import (
     points_from_xy,
     scan_of,
 )
-from paad_data.dataset.sampler import Job, SampleMaker, SampleProcess, portable_frame
-from paad_data.dataset.topics import RoleTopic, resolve_camera_info, resolve_topics
-from paad_data.dataset.writer import ArraySpec, ShardWriter
-from paad_data.recording import open_recording
-from paad_data.recording.base import Recording, RecordingInfo
-from paad_data.recording.raw import RawScan
+from paad_data.sample.topics import RoleTopic, resolve_camera_info, resolve_topics
+from paad_data.store.writer import ArraySpec, ShardWriter
 
 log = logging.getLogger(__name__)
 _NS = 1_000_000_000

@@ -8,7 +8,7 @@ import zarr
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from paad_data.dataset.writer import ArraySpec, ShardWriter
+from paad_data.store.writer import ArraySpec, ShardWriter
 
 SPECS = [ArraySpec("a", (3, 4), "uint8"), ArraySpec("b", (5,), "float32"),
          ArraySpec("t", (), "int64")]
@@ -60,7 +60,7 @@ def test_the_metadata_is_what_zarr_writes(tmp_path, compressor, sample_shape, dt
     """The hand-written zarr.json of an array equals zarr's own for the same array."""
     import json
 
-    from paad_data.dataset.writer import array_metadata
+    from paad_data.store.writer import array_metadata
 
     group = zarr.open_group(str(tmp_path / "z.zarr"), mode="w", zarr_format=3)
     group.create_array("x", shape=(37, *sample_shape), chunks=(32, *sample_shape),

@@ -36,10 +36,10 @@ import numpy.typing as npt
 
 from paad_data import names
 from paad_data.config import CameraConfig
-from paad_data.dataset.decode import decode_compressed, decode_image
-from paad_data.dataset.writer import ArraySpec, ShardWriter, write_metadata
 from paad_data.errors import DatasetError, PaadError
 from paad_data.render import projection
+from paad_data.sample.decode import decode_compressed, decode_image
+from paad_data.store.writer import ArraySpec, ShardWriter, write_metadata
 
 _LEN = struct.Struct("<Q")
 FINISH = "finish"
@@ -171,7 +171,7 @@ class SampleProcess:
         # thing. The helper imports from this process's sys.path, not its working folder.
         code = ("import signal; signal.signal(signal.SIGINT, signal.SIG_IGN); "
                 "import json, sys; sys.path[:] = json.loads(sys.argv[1]); "
-                "from paad_data.dataset.sampler import main; "
+                "from paad_data.extract.helper import main; "
                 "main(int(sys.argv[2]), int(sys.argv[3]))")
         self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 - closed by finish/abort
         read_fd, write_fd = os.pipe()

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from paad_data.dataset import hashing
-from paad_data.dataset.hashing import RecordingHash, recording_sha256
 from paad_data.errors import RecordingError
+from paad_data.store import hashing
+from paad_data.store.hashing import RecordingHash, recording_sha256
 
 
 @pytest.fixture

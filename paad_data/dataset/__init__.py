@@ -1,1 +1,0 @@
-"""paad_data.dataset."""

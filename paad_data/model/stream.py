@@ -1,0 +1,213 @@
+"""Batches for training and evaluation, read from the shards a whole chunk at a time.
+
+Zarr costs about a millisecond per array access, so a sample-at-a-time loader tops out
+near 300 samples/s. Here the unit of reading is one chunk of one shard: the chunk order is
+shuffled per epoch, chunks are split across loader workers (each opens its shards once),
+and an in-memory shuffle buffer mixes samples across chunks. Batches leave the workers as
+uint8 images and path images (4x less to move than floats); ``augment.prepare`` normalises
+them on the training device.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import torch
+from torch.utils.data import IterableDataset, get_worker_info
+
+from paad_data import names
+from paad_data.config import CameraConfig
+from paad_data.errors import DatasetError
+from paad_data.model.augment import Jitter, normalise_batch
+from paad_data.model.chunks import ChunkUnit, plan_chunks
+from paad_data.model.mirror import mirror_path_image, mirror_sample
+from paad_data.model.ranks import Ranks, unit_slice
+from paad_data.render.bev import render_bev_path_image
+from paad_data.store.chunks import ChunkFiles
+from paad_data.store.layout import open_shard, shard_camera, shard_path
+from paad_data.store.splits import SplitRows
+
+log = logging.getLogger(__name__)
+
+Batch = dict[str, torch.Tensor]
+KEY_INDEX = "index"  # the row of the split file each batch row came from
+KEY_WEIGHT = names.COL_WEIGHT
+
+
+class ChunkStream(IterableDataset[Batch]):
+    """Batches over a split, read by chunk; with ``shuffle``, a new order every epoch.
+
+    Each iteration is one epoch. The epoch counter lives in the object, so persistent
+    DataLoader workers (which hold copies) advance in step with the main process. With
+    ``normalise`` the batches leave already normalised (and jittered, with ``jitter``):
+    for CPU training, this moves that work into the workers.
+    """
+
+    def __init__(
+        self,
+        dataset: Path,
+        rows: SplitRows,
+        fields: tuple[str, ...],
+        *,
+        batch_size: int,
+        shuffle: bool,
+        seed: int = 0,
+        start_epoch: int = 0,
+        buffer_samples: int = 512,
+        normalise: bool = False,
+        jitter: Jitter | None = None,
+        ranks: Ranks | None = None,
+    ) -> None:
+        super().__init__()
+        self.ranks = ranks or Ranks()  # under torchrun, this rank reads only its units
+        self.dataset = dataset
+        self.rows = rows
+        self.fields = fields
+        self.batch_size = batch_size
+        self.shuffle = shuffle
+        self.seed = seed
+        self.epoch = start_epoch
+        self.buffer_samples = max(buffer_samples, batch_size)
+        self.normalise = normalise
+        self.jitter = jitter
+        self._arrays: dict[tuple[int, str], ChunkFiles | Any] = {}
+        # A mirrored row's path image is drawn anew from its mirrored plan, with the
+        # camera its shard was extracted with.
+        self._redraw = names.ARR_PATH_IMAGE in fields and bool(rows.flip.any())
+        self._read_fields = fields
+        if self._redraw and names.ARR_PATH_XY not in fields:
+            self._read_fields = (*fields, names.ARR_PATH_XY)
+        self._cameras: dict[int, CameraConfig] = {}
+        lengths = {}
+        for sid, shard in enumerate(rows.shards):
+            group = open_shard(dataset, shard)
+            self._cameras[sid] = shard_camera(group)
+            missing = [f for f in self._read_fields if f not in group]
+            if missing:
+                raise DatasetError(f"{dataset}: shard {shard} lacks array(s) {missing}; "
+                                   "rerun `paad-data extract`")
+            lengths[sid] = int(group[fields[0]].chunks[0])
+        self.units = plan_chunks(rows, lengths)
+
+    def _array(self, sid: int, field: str) -> ChunkFiles | Any:
+        """The field's chunk files where the layout is the writer's, else the zarr array."""
+        key = (sid, field)
+        if key not in self._arrays:
+            folder = shard_path(self.dataset, self.rows.shards[sid]) / field
+            files = ChunkFiles.open(folder)
+            if files is None:
+                log.debug("%s: not the shard writer's layout; reading through zarr", folder)
+            self._arrays[key] = files or open_shard(self.dataset, self.rows.shards[sid])[field]
+        return self._arrays[key]
+
+    def _read_chunk(self, unit: ChunkUnit) -> _Chunk:
+        """The unit's whole chunk of each field: one file read (or array access) each."""
+        arrays = {}
+        for f in self._read_fields:
+            source = self._array(unit.shard_id, f)
+            if isinstance(source, ChunkFiles):
+                arrays[f] = source.read(unit.start // source.chunk_len)
+            else:
+                arrays[f] = np.asarray(source[unit.start : unit.stop])
+        return _Chunk(arrays, self.rows.row[unit.positions] - unit.start, unit.positions,
+                      unit.shard_id)
+
+    def read_unit(self, unit: ChunkUnit) -> dict[str, np.ndarray]:
+        """The unit's samples (flip rows mirrored), one array access per field."""
+        chunk = self._read_chunk(unit)
+        n = len(unit.positions)
+        batch = self._gather({0: chunk}, np.zeros(n, np.int64), np.arange(n))
+        return {k: v.numpy() for k, v in batch.items()}
+
+    def _gather(self, chunks: dict[int, _Chunk], cid: npt.NDArray[np.int64],
+                item: npt.NDArray[np.int64]) -> Batch:
+        """A batch of the given (chunk, item) samples: each sample is copied once, from
+        its decoded chunk into the batch, mirrored on the way where its row says flip."""
+        n = len(cid)
+        picked = [chunks[int(c)] for c in cid]
+        positions = np.array([ch.positions[k] for ch, k in zip(picked, item, strict=True)],
+                             dtype=np.int64)
+        rows = [int(ch.local[k]) for ch, k in zip(picked, item, strict=True)]
+        flips = self.rows.flip[positions].tolist()
+        out: dict[str, np.ndarray] = {}
+        for field in self.fields:
+            first = picked[0].arrays[field]
+            buf = np.empty((n, *first.shape[1:]), dtype=first.dtype)
+            redraw = self._redraw and field == names.ARR_PATH_IMAGE
+            for j in range(n):
+                if not flips[j]:
+                    buf[j] = picked[j].arrays[field][rows[j]]
+                elif redraw:
+                    plan = picked[j].arrays[names.ARR_PATH_XY][rows[j]]
+                    buf[j] = mirror_path_image(plan, self._cameras[picked[j].shard_id])
+                else:
+                    buf[j] = mirror_sample(field, picked[j].arrays[field][rows[j]])
+            out[field] = buf
+        if names.ARR_PATH_XY in out:
+            out[names.ARR_PATH_IMAGE] = np.stack(
+                [render_bev_path_image(p) for p in out.pop(names.ARR_PATH_XY)]
+            )
+        out[names.ARR_LABEL] = self.rows.label[positions]
+        out[KEY_WEIGHT] = self.rows.weight[positions]
+        out[KEY_INDEX] = positions
+        return {k: torch.from_numpy(v) for k, v in out.items()}
+
+    def __iter__(self) -> Iterator[Batch]:
+        epoch = self.epoch
+        self.epoch += 1
+        info = get_worker_info()
+        worker, n_workers = (info.id, info.num_workers) if info is not None else (0, 1)
+        return self.batches(epoch, worker, n_workers)
+
+    def batches(self, epoch: int, worker: int, n_workers: int) -> Iterator[Batch]:
+        """One loader worker's batches of ``epoch``: its stride of the epoch's chunk order."""
+        part = unit_slice(self.ranks, worker, n_workers)
+        rng = np.random.default_rng([self.seed, epoch, part.start])
+        gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
+        units = self.units
+        if self.shuffle:
+            order = np.random.default_rng([self.seed, epoch]).permutation(len(units))
+            units = [units[i] for i in order]
+        # The shuffle buffer holds decoded chunks and a list of (chunk, item) still to send.
+        chunks: dict[int, _Chunk] = {}
+        pending = np.zeros((0, 2), dtype=np.int64)
+        for cid, unit in enumerate(units[part]):
+            chunks[cid] = self._read_chunk(unit)
+            n = len(unit.positions)
+            pending = np.concatenate([pending, np.stack([np.full(n, cid), np.arange(n)], 1)])
+            if len(pending) >= self.buffer_samples:
+                if self.shuffle:
+                    pending = pending[rng.permutation(len(pending))]
+                keep = len(pending) - (self.buffer_samples // 2 if self.shuffle else 0)
+                keep -= keep % self.batch_size
+                yield from self._send(chunks, pending[:keep], gen)
+                pending = pending[keep:]
+                live = set(pending[:, 0].tolist())
+                chunks = {c: v for c, v in chunks.items() if c in live}
+        if len(pending):
+            if self.shuffle:
+                pending = pending[rng.permutation(len(pending))]
+            yield from self._send(chunks, pending, gen)
+
+    def _send(self, chunks: dict[int, _Chunk], pending: npt.NDArray[np.int64],
+              gen: torch.Generator) -> Iterator[Batch]:
+        for lo in range(0, len(pending), self.batch_size):
+            part = pending[lo : lo + self.batch_size]
+            batch = self._gather(chunks, part[:, 0], part[:, 1])
+            yield normalise_batch(batch, self.jitter, gen) if self.normalise else batch
+
+
+@dataclass(frozen=True)
+class _Chunk:
+    """A decoded chunk per field, with the chunk row and split position of each sample."""
+
+    arrays: dict[str, np.ndarray]
+    local: npt.NDArray[np.int64]
+    positions: npt.NDArray[np.int64]
+    shard_id: int

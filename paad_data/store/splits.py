@@ -1,0 +1,96 @@
+"""Split files (``DATASET/splits/<name>/{train,test,val}.parquet``): read one and check
+its columns, in one place for every reader (training, evaluation, preview, export,
+validation)."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from paad_data import names
+from paad_data.errors import DatasetError, SplitError
+from paad_data.store.layout import open_shard, require_dataset
+
+SPLIT_COLUMNS = (names.COL_SHARD, names.COL_ROW, names.COL_DAY, names.COL_FLIP, names.COL_WEIGHT)
+
+
+def read_split_table(split_file: Path, columns: Sequence[str] = SPLIT_COLUMNS) -> Any:
+    """The split file as a pyarrow Table, once it has ``columns``; SplitError (one line,
+    naming the file) when it is missing, unreadable or lacks one."""
+    import pyarrow.parquet as pq
+
+    if not split_file.is_file():
+        raise SplitError(f"{split_file}: no such split file; run `paad-data split` first")
+    try:
+        table = pq.read_table(split_file)
+    except Exception as err:  # pyarrow raises several unrelated types for damaged files
+        raise SplitError(f"{split_file}: unreadable split file: {err}") from err
+    missing = [c for c in columns if c not in table.column_names]
+    if missing:
+        raise SplitError(f"{split_file}: missing column(s) {', '.join(missing)}; "
+                         "not a split file of this paad-data (rerun `paad-data split`)")
+    return table
+
+
+@dataclass(frozen=True)
+class SplitRows:
+    """A split file with each row's shard, row, flip, weight, day and (T,) label."""
+
+    path: Path
+    shards: tuple[str, ...]
+    shard_id: npt.NDArray[np.int32]
+    row: npt.NDArray[np.int64]
+    flip: npt.NDArray[np.bool_]
+    weight: npt.NDArray[np.float32]
+    day: npt.NDArray[np.str_]
+    label: npt.NDArray[np.uint8]
+
+    def __len__(self) -> int:
+        return len(self.row)
+
+    def with_labels(self, label: npt.NDArray[np.uint8]) -> SplitRows:
+        """The same rows with other labels."""
+        return dataclasses.replace(self, label=label)
+
+    def subset(self, positions: npt.NDArray[np.int64]) -> SplitRows:
+        """The rows at ``positions`` only (same shards), e.g. one rank's share of a split."""
+        return dataclasses.replace(
+            self, shard_id=self.shard_id[positions], row=self.row[positions],
+            flip=self.flip[positions], weight=self.weight[positions], day=self.day[positions],
+            label=self.label[positions],
+        )
+
+
+def read_split(dataset: Path, split_file: Path) -> SplitRows:
+    """Read a split file and the labels of its rows from the shards (one read per shard)."""
+    require_dataset(dataset)
+    table = read_split_table(split_file)
+    if table.num_rows == 0:
+        raise SplitError(f"{split_file}: the split file has no rows")
+    shard_col = np.asarray(table.column(names.COL_SHARD).to_pylist(), dtype=object)
+    shards, shard_id = np.unique(shard_col, return_inverse=True)
+    row = table.column(names.COL_ROW).to_numpy().astype(np.int64)
+    label = np.zeros((len(row), names.HORIZON), dtype=np.uint8)
+    for i, shard in enumerate(shards.tolist()):
+        labels = open_shard(dataset, shard)[names.ARR_LABEL]
+        mine = shard_id == i
+        if row[mine].min() < 0 or row[mine].max() >= labels.shape[0]:
+            raise DatasetError(f"{split_file}: rows of shard {shard} run past its "
+                               f"{labels.shape[0]} samples; the split is from another dataset")
+        label[mine] = np.asarray(labels[:])[row[mine]]
+    return SplitRows(
+        path=split_file,
+        shards=tuple(str(s) for s in shards.tolist()),
+        shard_id=shard_id.astype(np.int32),
+        row=row,
+        flip=table.column(names.COL_FLIP).to_numpy(zero_copy_only=False).astype(bool),
+        weight=table.column(names.COL_WEIGHT).to_numpy().astype(np.float32),
+        day=np.asarray(table.column(names.COL_DAY).to_pylist(), dtype=str),
+        label=label,
+    )
