@@ -63,6 +63,9 @@ class SamplingConfig:
     rate_hz: float = 3.0
     horizon: int = 10
     reaction_s: float = 0.0
+    # Which message of a stream a tick takes: the latest stamped at or before it ("stamp"),
+    # or the latest received at or before it ("receive": what an onboard node holds).
+    select: Literal["stamp", "receive"] = "stamp"
 
 
 @dataclass(frozen=True)

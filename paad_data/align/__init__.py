@@ -10,10 +10,10 @@ from paad_data.align.labels import (
     next_disengagement,
 )
 from paad_data.align.stamps import StampTracker
-from paad_data.align.stream import ROLES, AlignSettings, Sample, StreamingAligner
+from paad_data.align.stream import ROLES, SELECT_RULES, AlignSettings, Sample, StreamingAligner
 
 __all__ = [
-    "NO_DISENGAGEMENT", "ROLES", "AlignSettings", "BatchResult", "Sample", "StampTracker",
-    "StreamingAligner", "align_batch", "asof_index", "censored", "disengagements",
+    "NO_DISENGAGEMENT", "ROLES", "SELECT_RULES", "AlignSettings", "BatchResult", "Sample",
+    "StampTracker", "StreamingAligner", "align_batch", "asof_index", "censored", "disengagements",
     "horizon_labels", "next_disengagement", "stale_mask", "tick_grid", "tick_time_ns",
 ]

@@ -4,6 +4,12 @@ Messages arrive in receive-time order while their times (header stamps) may be e
 up to ``lag_ns``; a tick is aligned once every message that could precede it has arrived.
 Aligned ticks wait in a short pending queue until enough future drive mode is known to
 label them. Payloads are opaque (undecoded messages): nothing here decodes or does I/O.
+
+The selection rule (``AlignSettings.select``) says which message of a stream a tick
+takes: ``"stamp"``, the latest whose time (header stamp, see ``StampTracker``) is at or
+before the tick; ``"receive"``, the latest received at or before the tick, which is what
+an onboard node holds at that moment. Either way a message is stale when the tick is more
+than the stream's ``max_age`` past its time.
 """
 
 from __future__ import annotations
@@ -32,6 +38,14 @@ class AlignSettings:
     reaction_ns: int
     max_age_ns: dict[str, int]
     lag_ns: int
+    select: str = "stamp"  # or "receive"
+    keep_all: bool = False  # hand on every tick, with its status, instead of dropping it
+    label: bool = True  # False: no horizon labels (a tick is final once aligned)
+
+
+SELECT_RULES = ("stamp", "receive")
+# Statuses of the ticks handed on with keep_all (None: a sample).
+NO_MODE, MANUAL, MISSING_INPUT, STALE_INPUT = "no_mode", "manual", "missing_input", "stale_input"
 
 
 @dataclass(frozen=True)
@@ -43,6 +57,7 @@ class Sample:
     inputs: dict[str, Any]
     camera_fallbacks: tuple[Any, ...]
     label: npt.NDArray[np.uint8]
+    status: str | None = None  # with keep_all: why the tick is not a sample
 
 
 @dataclass
@@ -50,15 +65,17 @@ class _Pending:
     tick_ns: int
     inputs: dict[str, Any]
     camera_fallbacks: tuple[Any, ...]
+    status: str | None = None
 
 
 @dataclass
 class _Buffer:
     """One stream's recent messages, sorted by time."""
 
-    times: list[int] = field(default_factory=list)
+    times: list[int] = field(default_factory=list)  # the selection key
     payloads: list[Any] = field(default_factory=list)
     first_ns: int = _NEVER
+    ages: list[int] | None = None  # by receive time: each message's own time, for its age
 
     def add(self, time_ns: int, payload: Any) -> None:
         self.first_ns = min(self.first_ns, time_ns)
@@ -74,6 +91,8 @@ class _Buffer:
         if index > 0:
             del self.times[:index]
             del self.payloads[:index]
+            if self.ages is not None:
+                del self.ages[:index]
 
 
 class StreamingAligner:
@@ -83,11 +102,18 @@ class StreamingAligner:
     dropped ticks per reason.
     """
 
-    def __init__(self, settings: AlignSettings) -> None:
+    def __init__(self, settings: AlignSettings, ticks: list[int] | None = None) -> None:
+        """``ticks``: the tick times, ascending (replay's step clock); None: the
+        ``rate_hz`` grid from the first time every stream has a message."""
+        if settings.select not in SELECT_RULES:
+            raise ValueError(f"selection rule {settings.select!r}: use "
+                             f"{' or '.join(SELECT_RULES)}")
         self.s = settings
         self.drops: Counter[str] = Counter()
         self.n_ticks = 0
-        self._bufs = {role: _Buffer() for role in ROLES}
+        self._by_receive = settings.select == "receive"
+        self._bufs = {role: _Buffer(ages=[] if self._by_receive else None) for role in ROLES}
+        self._ticks = ticks
         self._mode_times: list[int] = []
         self._mode_auto: list[bool] = []
         self._mode_last_ns = -_NEVER
@@ -113,12 +139,18 @@ class StreamingAligner:
         # Called for every message of a recording: kept to plain comparisons and appends.
         buf = self._bufs[role]
         times = buf.times
-        if times and time_ns >= times[-1]:
+        if self._by_receive:  # messages come in receive order: appended, aged by their time
+            if not times:
+                buf.first_ns = receive_ns
+            times.append(receive_ns)
+            buf.payloads.append(payload)
+            buf.ages.append(time_ns)  # type: ignore[union-attr]
+        elif times and time_ns >= times[-1]:
             times.append(time_ns)
             buf.payloads.append(payload)
         else:
             buf.add(time_ns, payload)
-        self._end_ns = max(self._end_ns, time_ns)
+        self._end_ns = max(self._end_ns, time_ns, receive_ns if self._by_receive else time_ns)
         self._watermark_ns = max(self._watermark_ns, receive_ns)
         mode_changed = role == "mode"
         if mode_changed:
@@ -126,7 +158,8 @@ class StreamingAligner:
             self._mode_times.insert(i, time_ns)
             self._mode_auto.insert(i, bool(payload))
             self._mode_last_ns = max(self._mode_last_ns, time_ns)
-        closed_ns = self._watermark_ns - self.s.lag_ns - 1
+        # Every message that a tick at or before closed_ns could take has arrived.
+        closed_ns = self._watermark_ns - (0 if self._by_receive else self.s.lag_ns) - 1
         if self._start_ns is None:
             self._try_start(closed_ns)
         next_ns = self._next_tick_ns
@@ -140,13 +173,17 @@ class StreamingAligner:
         self._finished = True
         if self._start_ns is None:
             self._try_start(_NEVER)
-        self._advance(self._end_ns)
+        self._advance(_NEVER - 1 if self._ticks is not None else self._end_ns)
         out = self._resolve(self._mode_last_ns)
         self.drops["censored_end"] += len(self._pending)
         self._pending.clear()
         return out
 
     def _try_start(self, closed_ns: int) -> None:
+        if self._ticks is not None:
+            if self._ticks:
+                self._start_ns = self._next_tick_ns = self._ticks[0]
+            return
         firsts = [buf.first_ns for buf in self._bufs.values()]
         if _NEVER in firsts:
             return
@@ -157,11 +194,16 @@ class StreamingAligner:
 
     def _advance(self, closed_ns: int) -> bool:
         ticked = False
-        while self._next_tick_ns <= closed_ns and self._next_tick_ns <= self._end_ns:
+        ticks = self._ticks
+        end_ns = _NEVER if ticks is not None else self._end_ns
+        while self._next_tick_ns <= closed_ns and self._next_tick_ns <= end_ns:
             self._align_tick(self._next_tick_ns)
             self._k += 1
             assert self._start_ns is not None
-            self._next_tick_ns = tick_time_ns(self._start_ns, self._k, self.s.rate_hz)
+            if ticks is None:
+                self._next_tick_ns = tick_time_ns(self._start_ns, self._k, self.s.rate_hz)
+            else:
+                self._next_tick_ns = ticks[self._k] if self._k < len(ticks) else _NEVER
             ticked = True
         return ticked
 
@@ -170,17 +212,25 @@ class StreamingAligner:
         inputs: dict[str, Any] = {}
         fallbacks: tuple[Any, ...] = ()
         stale: str | None = None
+        stale_roles: list[str] = []
         for role, buf in self._bufs.items():
             i = bisect.bisect_right(buf.times, tick_ns) - 1
             max_age = self.s.max_age_ns[role]
-            if stale is None and (i < 0 or tick_ns - buf.times[i] > max_age):
-                stale = f"stale_{role}"
             if i < 0:
+                stale_roles.append(role)
+                stale = stale or f"stale_{role}"
                 continue
+            age = tick_ns - (buf.times[i] if buf.ages is None else buf.ages[i])
+            if age > max_age:
+                stale_roles.append(role)
+                stale = stale or f"stale_{role}"
             inputs[role] = buf.payloads[i]
             keep = bisect.bisect_left(buf.times, tick_ns - max_age, 0, i)
             if role == "camera":
-                fallbacks = tuple(reversed(buf.payloads[keep:i]))
+                fallbacks = tuple(
+                    p for k, p in zip(range(i - 1, keep - 1, -1), reversed(buf.payloads[keep:i]),
+                                      strict=True)
+                    if buf.ages is None or tick_ns - buf.ages[k] <= max_age)
             # Later ticks never need a message older than this tick's, bar a fresh fallback.
             buf.drop_before(keep)
         if stale is not None:
@@ -189,12 +239,21 @@ class StreamingAligner:
             self.drops["not_autonomous"] += 1
         else:
             self._pending.append(_Pending(tick_ns, inputs, fallbacks))
+            return
+        if self.s.keep_all:
+            self._pending.append(_Pending(tick_ns, inputs, fallbacks,
+                                          _status(inputs, stale_roles)))
 
     def _resolve(self, known_ns: int) -> list[Sample]:
         out: list[Sample] = []
         s = self.s
         while self._pending:
             tick = self._pending[0]
+            if tick.status is not None or not s.label:
+                out.append(Sample(tick.tick_ns, tick.inputs, tick.camera_fallbacks,
+                                  np.zeros(s.horizon, np.uint8), tick.status))
+                self._pending.pop(0)
+                continue
             dis = self._first_manual_after(tick.tick_ns, known_ns)
             if dis is None:
                 if horizon_end_ns(tick.tick_ns, s.rate_hz, s.horizon, s.reaction_ns) > known_ns:
@@ -223,3 +282,15 @@ class StreamingAligner:
         if cut > 64:
             del self._mode_times[:cut]
             del self._mode_auto[:cut]
+
+
+def _status(inputs: dict[str, Any], stale_roles: list[str]) -> str:
+    """Why a tick is not a sample, as replay reports it: the drive mode first (unknown,
+    then manual), then a stream with no message yet, then a stale one."""
+    if "mode" not in inputs:
+        return NO_MODE
+    if not inputs["mode"] and "mode" not in stale_roles:
+        return MANUAL
+    if any(role not in inputs for role in stale_roles):
+        return MISSING_INPUT
+    return STALE_INPUT if stale_roles else MANUAL

@@ -29,44 +29,16 @@ import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any, NamedTuple
+from typing import IO, Any
 
-import numpy as np
-import numpy.typing as npt
-
-from paad_data import names
 from paad_data.config import CameraConfig
 from paad_data.errors import DatasetError, PaadError
-from paad_data.render import projection
-from paad_data.sample.decode import decode_compressed, decode_image
+from paad_data.sample.builder import Job, SampleMaker
 from paad_data.store.writer import ArraySpec, ShardWriter, write_metadata
 
 _LEN = struct.Struct("<Q")
 FINISH = "finish"
 _BATCH = 32  # jobs per message to the helper
-
-
-class RawFrame(NamedTuple):
-    """A raw ``sensor_msgs/Image``, as ``decode_image`` reads it (picklable)."""
-
-    encoding: str
-    height: int
-    width: int
-    step: int
-    data: bytes
-
-
-@dataclass(frozen=True)
-class Job:
-    """One sample's inputs: its tick, labels, camera frames (the chosen one first, then
-    its fresh fallbacks: ``(time_ns, frame)``, a frame being JPEG/PNG bytes or a raw
-    Image), plan points and LiDAR ranges (None: not finite, stored as NaN)."""
-
-    tick_ns: int
-    label: npt.NDArray[np.uint8]
-    frames: tuple[tuple[int, Any], ...]
-    plan: npt.NDArray[np.float32]
-    ranges: npt.NDArray[np.float32] | None
 
 
 @dataclass(frozen=True)
@@ -77,52 +49,6 @@ class Summary:
     n_written: int
     bad_frames: tuple[int, ...]
     n_damaged: int
-
-
-class SampleMaker:
-    """Job to row. Remembers the frames that failed, so a later sample that falls back on
-    one does not try it again (and it is reported once)."""
-
-    def __init__(self, camera: CameraConfig) -> None:
-        self.camera = camera
-        self._bad: set[int] = set()
-
-    def make(self, job: Job) -> tuple[dict[str, Any] | None, list[int]]:
-        """The row for the writer (None when no frame decodes) and the newly bad frames."""
-        cam = self.camera
-        bad: list[int] = []
-        for time_ns, frame in job.frames:
-            if time_ns in self._bad:
-                continue
-            if isinstance(frame, bytes | memoryview):
-                image = decode_compressed(frame, cam.width_px, cam.height_px)
-            else:
-                image = decode_image(frame, cam.width_px, cam.height_px)
-            if image is not None:
-                return {
-                    names.ARR_IMAGE: image,
-                    names.ARR_PATH_IMAGE: projection.render_path_image(job.plan, cam),
-                    names.ARR_PATH_XY: job.plan,
-                    names.ARR_LIDAR: job.ranges if job.ranges is not None else np.nan,
-                    names.ARR_LABEL: job.label,
-                    names.ARR_STAMP: np.int64(job.tick_ns),
-                }, bad
-            self._bad.add(time_ns)
-            bad.append(time_ns)
-        return None, bad
-
-
-def portable_frame(frame: Any) -> Any:
-    """A frame as the helper process can receive it: bytes, or a ``RawFrame``."""
-    if isinstance(frame, bytes):
-        return frame
-    if isinstance(frame, memoryview):
-        return frame.tobytes()
-    encoding = getattr(frame, "encoding", None)
-    if encoding is None:  # a decoded CompressedImage
-        return np.ascontiguousarray(frame.data, dtype=np.uint8).tobytes()
-    return RawFrame(str(encoding), int(frame.height), int(frame.width), int(frame.step),
-                    np.ascontiguousarray(frame.data, dtype=np.uint8).tobytes())
 
 
 @dataclass(frozen=True)

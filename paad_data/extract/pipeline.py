@@ -12,30 +12,24 @@ from pathlib import Path
 from typing import Any
 
 from paad_data import names
-from paad_data.align import AlignSettings, Sample, StampTracker, StreamingAligner
-from paad_data.align.stamps import DEFAULT_JUMP_NS
-from paad_data.config import CameraConfig, ExtractConfig, TopicConfig
-from paad_data.extract.helper import Job, SampleMaker, SampleProcess, portable_frame
+from paad_data.align import Sample, StreamingAligner
+from paad_data.config import CameraConfig, ExtractConfig
+from paad_data.extract.helper import SampleProcess
 from paad_data.recording import open_recording
 from paad_data.recording.base import Recording, RecordingInfo
-from paad_data.recording.raw import RawScan
-from paad_data.sample.decode import (
-    RawReader,
-    beam_count,
-    camera_from_info,
-    field_value,
-    lidar_ranges,
-    points_from_xy,
-    scan_of,
+from paad_data.sample.builder import (
+    Job,
+    MessageReader,
+    SampleMaker,
+    align_settings,
+    job_of,
+    resolve_camera,
 )
-from paad_data.sample.topics import RoleTopic, resolve_camera_info, resolve_topics
+from paad_data.sample.topics import RoleTopic, resolve_topics
 from paad_data.store.writer import ArraySpec, ShardWriter
 
 log = logging.getLogger(__name__)
-_NS = 1_000_000_000
 PROGRESS_EVERY = 4096
-_FALLBACK_TEXT = {"stamp_backwards": "go backwards",
-                  "stamp_jump": f"jump more than {DEFAULT_JUMP_NS / _NS:g} s from the receive time"}
 
 
 @dataclass
@@ -81,19 +75,6 @@ def array_specs(config: ExtractConfig) -> list[ArraySpec]:
     ]
 
 
-def align_settings(config: ExtractConfig) -> AlignSettings:
-    t = config.topics
-    ages: dict[str, TopicConfig] = {"camera": t.camera, "lidar": t.lidar, "plan": t.plan,
-                                    "mode": t.mode}
-    return AlignSettings(
-        rate_hz=config.sampling.rate_hz,
-        horizon=config.sampling.horizon,
-        reaction_ns=round(config.sampling.reaction_s * _NS),
-        max_age_ns={role: round(c.max_age_s * _NS) for role, c in ages.items()},
-        lag_ns=DEFAULT_JUMP_NS,
-    )
-
-
 class RecordingPass:
     """One streaming pass; with a writer it extracts, without one it only counts (inspect).
 
@@ -117,7 +98,6 @@ class RecordingPass:
         self.helper_process = helper_process
         self.writer: ShardWriter | SampleProcess | None = None
         self._maker: SampleMaker | None = None
-        self._last_mode: tuple[int, bool] | None = None
         self._decoder: ThreadPoolExecutor | None = None
         self._queued: deque[tuple[Job, Future[tuple[dict[str, Any] | None, list[int]]]]] = (
             deque()
@@ -134,7 +114,7 @@ class RecordingPass:
             with open_recording(self.path, self.msg_dirs) as rec:
                 info = rec.info  # its warnings were logged by the recording as it found them
                 topics = resolve_topics(self.path, info, self.config)
-                camera = self._camera(rec, info)
+                camera = resolve_camera(self.path, rec, self.config)
                 out = Outcome(info, topics, camera)
                 self._maker = SampleMaker(camera)
                 output = self.config.output
@@ -153,62 +133,28 @@ class RecordingPass:
             raise
         return out
 
-    def _camera(self, rec: Recording, info: RecordingInfo) -> CameraConfig:
-        camera = self.config.camera
-        if camera.intrinsics != "camera-info":
-            return camera
-        found = resolve_camera_info(self.path, info, self.config)
-        for message in rec.messages([found.topic]):
-            return camera_from_info(message.msg, camera)
-        return camera
-
     def _stream(self, rec: Recording, out: Outcome) -> None:
-        t = self.config.topics
-        role_of = {rt.topic: role for role, rt in out.topics.items()}
-        sources = {"camera": t.camera.stamp, "lidar": t.lidar.stamp, "plan": t.plan.stamp,
-                   "mode": t.mode.stamp}
-        trackers = {role: StampTracker(src) for role, src in sources.items()}
+        reader = MessageReader(self.path, rec, self.config, out.topics, out.skips)
         aligner = StreamingAligner(align_settings(self.config))
-        reader = RawReader(rec, self.config.camera.n_path_points)
         status = Progress(self.path.name, total_messages=sum(
             out.info.topics[rt.topic].count for rt in out.topics.values()))
-        self._last_mode = None
         count = 0
-        # The loop runs for every message: names bound locally, the common cases inline.
+        # The loop runs for every message: names bound locally.
         read, push, emit, progress = reader.read, aligner.push, self._emit, self.progress
-        skips = out.skips
-        n_beams = t.lidar.n_beams
-        for raw in rec.raw_messages(list(role_of)):
+        for raw in rec.raw_messages(list(reader.role_of)):
             count += 1
-            role = role_of[raw.topic]
-            got = read(role, raw)
-            if got is None:  # damaged bytes: skipped (the recording warns once per topic)
-                skips["undecodable_message"] += 1
+            got = read(raw)
+            if got is None:
                 continue
-            stamp_ns, view = got
-            tracker = trackers[role]
-            had_fallback = tracker.fallback
-            time_ns = tracker.time_ns(stamp_ns, raw.log_time_ns)
-            if tracker.fallback is not had_fallback:
-                self._fell_back(role, raw.topic, raw.log_time_ns, tracker, out)
-            if time_ns is None:
-                skips["duplicate_message"] += 1
-                continue
-            if role == "camera":
-                payload: Any = (time_ns, view)
-            elif role == "lidar" and type(view) is RawScan and view.n_ranges == n_beams:
-                payload = view
-            else:
-                payload = self._payload(role, time_ns, view, out)
-                if payload is None:
-                    continue
-            done = push(role, time_ns, raw.log_time_ns, payload)
+            done = push(got[0], got[1], raw.log_time_ns, got[2])
             if done:
                 for sample in done:
                     emit(sample, out)
             if progress is not None and count % PROGRESS_EVERY == 0:
                 status.messages, status.samples = count, out.n_samples
                 progress(status)
+        out.autonomous_s = reader.mode.autonomous_s
+        out.disengagements = list(reader.mode.disengagements)
         self._finish(aligner, out, status, count)
 
     def _finish(self, aligner: StreamingAligner, out: Outcome, status: Progress, count: int
@@ -224,48 +170,13 @@ class RecordingPass:
             status.messages, status.samples, status.done = count, out.n_samples, True
             self.progress(status)
 
-    def _fell_back(self, role: str, topic: str, receive_ns: int, tracker: StampTracker,
-                   out: Outcome) -> None:
-        assert tracker.fallback is not None
-        out.skips[f"{role}_{tracker.fallback}"] += 1
-        log.warning("%s: topic %s: header stamps %s at %d ns; using receive times from here",
-                    self.path, topic, _FALLBACK_TEXT[tracker.fallback], receive_ns)
-
-    def _payload(self, role: str, time_ns: int, view: Any, out: Outcome) -> Any:
-        """What the aligner keeps of a message (undecoded where possible); None: skipped."""
-        t = self.config.topics
-        if role == "camera":
-            return (time_ns, view)
-        if role == "lidar":
-            if beam_count(view) != t.lidar.n_beams:
-                if t.lidar.on_wrong_beams != "resample":
-                    out.skips["wrong_beam_count"] += 1
-                    return None
-                out.skips["resampled_beams"] += 1
-            return view
-        if role == "plan":
-            points = points_from_xy(view[0], view[1], self.config.camera.n_path_points)
-            if points is None:
-                out.skips["damaged_plan"] += 1
-            return points
-        auto = int(field_value(view, t.mode.field, out.topics["mode"].topic, self.path)) == (
-            t.mode.autonomous_value
-        )
-        last = self._last_mode
-        if last is not None and last[1]:
-            out.autonomous_s += max(0, time_ns - last[0]) / _NS
-            if not auto:
-                out.disengagements.append(time_ns)
-        self._last_mode = (time_ns, auto)
-        return auto
-
     def _emit(self, sample: Sample, out: Outcome) -> None:
         """Hand a sample on: to the helper process, or to a frame-decoding thread here
         (cv2 frees the GIL) while this one reads on; rows reach the writer in tick order."""
         if self.writer is None:  # inspect: no decoding
             out.n_samples += 1
             return
-        job = self._job(sample)
+        job = job_of(sample, self.config, portable=isinstance(self.writer, SampleProcess))
         if isinstance(self.writer, SampleProcess):
             self.writer.submit(job)
             out.n_samples += 1  # corrected by the helper's Summary at the end
@@ -276,15 +187,6 @@ class RecordingPass:
         self._queued.append((job, self._decoder.submit(self._maker.make, job)))
         while self._queued and (len(self._queued) > 8 or self._queued[0][1].done()):
             self._write_next(out)
-
-    def _job(self, sample: Sample) -> Job:
-        lidar = self.config.topics.lidar
-        ranges, _ = lidar_ranges(scan_of(sample.inputs["lidar"]), lidar.n_beams,
-                                 lidar.on_wrong_beams == "resample")
-        frames = (sample.inputs["camera"], *sample.camera_fallbacks)
-        if isinstance(self.writer, SampleProcess):
-            frames = tuple((t, portable_frame(frame)) for t, frame in frames)
-        return Job(sample.tick_ns, sample.label, frames, sample.inputs["plan"], ranges)
 
     def _drain(self, out: Outcome) -> None:
         if isinstance(self.writer, SampleProcess):

@@ -15,7 +15,8 @@ from paad_data.config import CameraConfig, ExtractConfig
 from paad_data.errors import DatasetError
 from paad_data.extract import helper as helper_module
 from paad_data.extract import pipeline
-from paad_data.extract.helper import Job, SampleProcess, portable_frame
+from paad_data.extract.helper import SampleProcess
+from paad_data.sample.builder import Job, portable_frame
 from paad_data.extract.pipeline import RecordingPass, array_specs
 from paad_data.extract.run import extract_recording
 from paad_data.sample.decode import decode_image

@@ -57,7 +57,7 @@ def test_second_recording_is_added_and_rerun_does_nothing(two_bags, tmp_path) ->
     assert not changed.up_to_date
     assert complete_shards(ds) == sorted([ra.shard, rb.shard])
     assert not any(p.name.startswith(names.TMP_PREFIX) for p in layout.shards_dir(ds).iterdir())
-    assert json.loads((ds / names.DATASET_META_FILE).read_text())["format_version"] == 1
+    assert json.loads((ds / names.DATASET_META_FILE).read_text())["format_version"] == 2
 
 
 def test_same_bytes_whatever_the_run_or_worker_count(two_bags, tmp_path) -> None:
