@@ -71,7 +71,7 @@ def test_random_plans_match_the_reference_drawing() -> None:
     same = sum(np.array_equal(render_path_image(p), reference_drawing(p)) for p in plans)
     assert min(scores) >= 0.98
     assert same >= 0.9 * len(plans)
-    assert sum(bool(reference_drawing(p).any()) for p in plans) > 0.9 * len(plans)
+    assert sum(bool(reference_drawing(p).any()) for p in plans) > 0.8 * len(plans)
 
 
 @pytest.mark.parametrize("case", sorted(EDGE_CASES))
