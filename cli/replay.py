@@ -33,6 +33,11 @@ def replay(
     baseline: str | None = typer.Option(
         None, "--baseline", help="Also score a baseline beside the model: lidar."
     ),
+    select: str | None = typer.Option(
+        None, "--select",
+        help="Which message a step takes: stamp or receive (default: the training dataset's "
+        "sampling.select).",
+    ),
     config_file: Path | None = typer.Option(
         None, "--dataset-config", "--config",
         help="Extraction config (TOML) to render inputs with (default: the training dataset's).",
@@ -55,7 +60,7 @@ def replay(
 
     settings = ReplaySettings(rate_hz=rate_hz, gamma=gamma, threshold=threshold,
                               consecutive=consecutive, window_s=window_s, realtime=realtime,
-                              baseline=baseline)
+                              baseline=baseline, select=select)
     settings.check()
     config = load_config(config_file) if config_file is not None else None
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from paad_data.align import SELECT_RULES
 from paad_data.errors import UsageError
 from paad_data.replay.alarms import Matching, anomaly_scores, match_alarms, raise_alarms
 from paad_data.replay.baseline import LidarBaseline, baseline_scores
@@ -38,6 +39,7 @@ class ReplaySettings:
     baseline: str | None = None  # "lidar" or None
     lidar: LidarBaseline = field(default_factory=LidarBaseline)
     batch_size: int = 32
+    select: str | None = None  # the selection rule; None: that of the model's dataset
 
     def check(self) -> None:
         """Raise UsageError naming the first option value that cannot be used."""
@@ -53,6 +55,8 @@ class ReplaySettings:
             (self.baseline not in (None, *BASELINES), f"--baseline {self.baseline}",
              f"use one of {', '.join(BASELINES)}"),
             (self.batch_size < 1, f"batch size {self.batch_size}", "give at least 1"),
+            (self.select not in (None, *SELECT_RULES), f"--select {self.select}",
+             f"use one of {', '.join(SELECT_RULES)}"),
         ]
         for bad, what, fix in problems:
             if bad:

@@ -109,7 +109,8 @@ def replay(
     config = config or ExtractConfig()
     stream = StreamSettings(rate_hz=settings.rate_hz, horizon=horizon,
                             batch_size=settings.batch_size, realtime=settings.realtime,
-                            baseline=settings.lidar if settings.baseline else None)
+                            baseline=settings.lidar if settings.baseline else None,
+                            select=settings.select)
     _prepare(out_dir)
     results, total = [], Timing()
     with _torch_threads(threads if checkpoint is not None else None):

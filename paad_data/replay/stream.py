@@ -1,11 +1,11 @@
-"""Stream one recording as the robot's onboard node would: keep the latest message of each
-topic and, at each step of a fixed-rate clock in autonomous mode, build the model's inputs
-with the extractor's own functions and run the model.
+"""Stream one recording as the robot's onboard node would: at each step of a fixed-rate
+clock in autonomous mode, build the model's inputs and run the model.
 
-The step clock runs on receive time: a step at t sees the messages received at or before
-t. Message times (for staleness and disengagements) follow the extraction config's stamp
-source, through the same ``StampTracker`` as extraction. Steps are batched for the model;
-results are those of step-by-step inference.
+The inputs are built by the sample stage (``paad_data.sample.builder``), the same code
+that built the training shards: the same message reading, stamp tracking, selection rule
+(``sampling.select`` of the model's dataset, unless overridden), staleness limits, frame
+decoding and path drawing. So a step at an extraction tick gets exactly that sample's
+arrays. Steps are batched for the model; results are those of step-by-step inference.
 """
 
 from __future__ import annotations
@@ -22,21 +22,21 @@ import numpy as np
 import numpy.typing as npt
 
 from paad_data import names
-from paad_data.align.stamps import StampTracker
-from paad_data.config import CameraConfig, ExtractConfig
+from paad_data.align import Sample, StreamingAligner
+from paad_data.align import stream as align_stream
+from paad_data.config import ExtractConfig
 from paad_data.errors import EmptyRecordingError, TrainingError
-from paad_data.recording import Message, header_stamp_ns, open_recording
-from paad_data.recording.base import Recording
-from paad_data.render.projection import render_path_image
+from paad_data.recording import open_recording
 from paad_data.replay.baseline import LidarBaseline, blocked_fraction
-from paad_data.sample.decode import (
-    camera_from_info,
-    decode_image,
-    field_value,
-    lidar_ranges,
-    plan_points,
+from paad_data.sample.builder import (
+    MessageReader,
+    SampleMaker,
+    align_settings,
+    job_of,
+    resolve_camera,
 )
-from paad_data.sample.topics import resolve_camera_info, resolve_topics
+from paad_data.sample.decode import scan_angles, scan_of
+from paad_data.sample.topics import resolve_topics
 
 log = logging.getLogger(__name__)
 
@@ -116,6 +116,8 @@ class StreamSettings:
     batch_size: int = 32
     realtime: bool = False
     baseline: LidarBaseline | None = None
+    select: str | None = None  # the selection rule; None: the extraction config's
+    ticks: tuple[int, ...] | None = None  # explicit step times; None: the rate_hz clock
 
 
 class Pacer:
@@ -140,12 +142,6 @@ class Pacer:
 
 
 @dataclass
-class _Latest:
-    time_ns: int
-    msg: Any
-
-
-@dataclass
 class _Pending:
     rows: list[int] = field(default_factory=list)
     arrays: dict[str, list[Any]] = field(default_factory=dict)
@@ -156,32 +152,25 @@ class _Pending:
             self.arrays.setdefault(key, []).append(value)
 
 
-class _Stepper:
-    """The onboard node's state over one recording, and the steps it has taken."""
+_STATUS_CODES = {align_stream.NO_MODE: NO_MODE, align_stream.MANUAL: MANUAL,
+                 align_stream.MISSING_INPUT: MISSING_INPUT,
+                 align_stream.STALE_INPUT: STALE_INPUT}
 
-    def __init__(self, path: Path, rec: Recording, config: ExtractConfig, *,
-                 predictor: Predictor, settings: StreamSettings, pacer: Pacer | None) -> None:
+
+class _Stepper:
+    """The steps taken over one recording: each aligned tick (a sample, or why not) is
+    one step; a sample's arrays are built by the sample maker and batched for the model."""
+
+    def __init__(self, path: Path, config: ExtractConfig, maker: SampleMaker, *,
+                 predictor: Predictor, settings: StreamSettings, pacer: Pacer | None,
+                 start_ns: int) -> None:
         self.path = path
         self.config = config
+        self.maker = maker
         self.predictor = predictor
         self.settings = settings
         self.pacer = pacer if settings.realtime else None
-        info = rec.info
-        self.start_ns, self.end_ns = info.start_ns, info.end_ns
-        self.topics = resolve_topics(path, info, config)
-        self.role_of = {rt.topic: role for role, rt in self.topics.items()}
-        self.camera = _camera(path, rec, config)
-        t = config.topics
-        sources = {"camera": t.camera, "lidar": t.lidar, "plan": t.plan, "mode": t.mode}
-        self.trackers = {role: StampTracker(c.stamp) for role, c in sources.items()}
-        self.max_age_ns = {role: round(c.max_age_s * _NS) for role, c in sources.items()}
-        self.latest: dict[str, _Latest] = {}
-        self.auto: bool | None = None
-        self.mode_ns: list[int] = []
-        self.mode_auto: list[bool] = []
-        self.disengagements: list[int] = []
-        self.unseen: list[int] = []  # disengagements not yet seen by a step
-        self.seen_at: list[int] = []
+        self.start_ns = start_ns
         self.tick_ns: list[int] = []
         self.mode: list[int] = []
         self.status: list[int] = []
@@ -189,74 +178,38 @@ class _Stepper:
         self.blocked: dict[int, float] = {}
         self.pending = _Pending()
         self.timing = Timing()
-        self._frame: tuple[Any, Any] | None = None  # (message, decoded frame)
 
-    def on_message(self, message: Message) -> None:
-        role = self.role_of[message.topic]
-        stamp = self.trackers[role].time_ns(header_stamp_ns(message.msg), message.log_time_ns)
-        if stamp is None:  # the same time as the topic's previous message: a duplicate
-            return
-        self.latest[role] = _Latest(stamp, message.msg)
-        if role == "mode":
-            mode = self.config.topics.mode
-            auto = int(field_value(message.msg, mode.field, message.topic, self.path)) == \
-                mode.autonomous_value
-            if self.auto and not auto:
-                self.disengagements.append(stamp)
-                self.unseen.append(stamp)
-            self.auto = auto
-            self.mode_ns.append(stamp)
-            self.mode_auto.append(auto)
-
-    def step(self, tick_ns: int) -> None:
+    def step(self, sample: Sample) -> None:
         row = len(self.tick_ns)
         if self.pacer is not None:
-            self.timing.paced_s += self.pacer.wait(tick_ns - self.start_ns)
-        self.tick_ns.append(tick_ns)
-        self.seen_at.extend([row] * len(self.unseen))
-        self.unseen.clear()
-        self.mode.append(-1 if self.auto is None else int(self.auto))
-        self.status.append(self._take(row, tick_ns))
+            self.timing.paced_s += self.pacer.wait(sample.tick_ns - self.start_ns)
+        self.tick_ns.append(sample.tick_ns)
+        mode = sample.inputs.get("mode")
+        self.mode.append(-1 if mode is None else int(bool(mode)))
+        self.status.append(self._take(row, sample))
         if len(self.pending.rows) >= (1 if self.pacer else self.settings.batch_size):
             self.flush()
 
-    def _take(self, row: int, tick_ns: int) -> int:
+    def _take(self, row: int, sample: Sample) -> int:
         """The step's status; a scored step's inputs go to the pending batch."""
-        if self.auto is None:
-            return NO_MODE
-        if not self.auto:
-            return MANUAL
-        inputs = {role: self.latest.get(role) for role in ("camera", "lidar", "plan")}
-        if any(v is None for v in inputs.values()):
-            return MISSING_INPUT
-        if any(tick_ns - v.time_ns > self.max_age_ns[r] for r, v in inputs.items() if v):
-            return STALE_INPUT
+        if sample.status is not None:
+            return _STATUS_CODES[sample.status]
         started = time.perf_counter()
-        cam, lidar = self.camera, self.config.topics.lidar
-        image = self._image(inputs["camera"].msg)  # type: ignore[union-attr]
-        scan = inputs["lidar"].msg  # type: ignore[union-attr]
-        ranges, _ = lidar_ranges(scan, lidar.n_beams, lidar.on_wrong_beams == "resample")
-        path_xy = plan_points(inputs["plan"].msg, cam.n_path_points)  # type: ignore[union-attr]
-        decoded = time.perf_counter()
-        self.timing.decode_s += decoded - started
-        if image is None or ranges is None or path_xy is None:
+        render_before = self.maker.render_s
+        job = job_of(sample, self.config)
+        made, _ = self.maker.make(job)
+        rendered = self.maker.render_s - render_before
+        done = time.perf_counter()
+        self.timing.decode_s += done - started - rendered
+        self.timing.render_s += rendered
+        if made is None:  # no frame of the step decodes
             return BAD_INPUT
-        path_image = render_path_image(path_xy, cam)
-        rendered = time.perf_counter()
-        self.timing.render_s += rendered - decoded
         if self.settings.baseline is not None:
-            self.blocked[row] = _blocked(scan, ranges, self.settings.baseline)
-            self.timing.baseline_s += time.perf_counter() - rendered
-        self.pending.add(row, image=image, path_image=path_image, path_xy=path_xy,
-                         lidar=ranges, stamp_ns=np.int64(tick_ns))
+            scan = sample.inputs["lidar"]
+            self.blocked[row] = _blocked(scan, made[names.ARR_LIDAR], self.settings.baseline)
+            self.timing.baseline_s += time.perf_counter() - done
+        self.pending.add(row, **{k: made[k] for k in _MODEL_ARRAYS})
         return SCORED
-
-    def _image(self, msg: Any) -> Any:
-        """The frame of ``msg``, decoded once however many steps use it."""
-        if self._frame is None or self._frame[0] is not msg:
-            cam = self.camera
-            self._frame = (msg, decode_image(msg, cam.width_px, cam.height_px))
-        return self._frame[1]
 
     def flush(self) -> None:
         pending = self.pending
@@ -264,9 +217,6 @@ class _Stepper:
             return
         self.pending = _Pending()
         batch = {k: np.stack(v) for k, v in pending.arrays.items()}
-        keys = {names.ARR_IMAGE: "image", names.ARR_PATH_IMAGE: "path_image",
-                names.ARR_PATH_XY: "path_xy", names.ARR_LIDAR: "lidar", names.ARR_STAMP: "stamp_ns"}
-        batch = {name: batch[key] for name, key in keys.items()}
         started = time.perf_counter()
         out = np.asarray(self.predictor(batch), dtype=np.float32)
         self.timing.model_s += time.perf_counter() - started
@@ -277,7 +227,7 @@ class _Stepper:
         for row, probs in zip(pending.rows, out, strict=True):
             self.probs[row] = probs
 
-    def trace(self) -> Trace:
+    def trace(self, reader: MessageReader, end_ns: int) -> Trace:
         n, horizon = len(self.tick_ns), self.settings.horizon
         probs = np.full((n, horizon), np.nan, dtype=np.float32)
         for row, p in self.probs.items():
@@ -286,38 +236,35 @@ class _Stepper:
         for row, value in self.blocked.items():
             blocked[row] = value
         status = np.asarray(self.status, dtype=np.int8)
+        ticks = np.asarray(self.tick_ns, dtype=np.int64)
         self.timing.steps, self.timing.scored = n, int((status == SCORED).sum())
+        mode = reader.mode
+        # A disengagement is seen by the first step at or after its message arrived.
+        seen = np.searchsorted(ticks, np.asarray(mode.disengagements_received, np.int64))
         return Trace(
-            name=self.path.name, path=self.path, start_ns=self.start_ns, end_ns=self.end_ns,
-            tick_ns=np.asarray(self.tick_ns, dtype=np.int64),
-            mode=np.asarray(self.mode, dtype=np.int8), status=status, probabilities=probs,
-            blocked=blocked, mode_ns=np.asarray(self.mode_ns, dtype=np.int64),
-            mode_auto=np.asarray(self.mode_auto, dtype=bool),
-            disengagements_ns=np.asarray(self.disengagements, dtype=np.int64),
-            disengagement_row=np.asarray(self.seen_at, dtype=np.int64), timing=self.timing,
+            name=self.path.name, path=self.path, start_ns=self.start_ns, end_ns=end_ns,
+            tick_ns=ticks, mode=np.asarray(self.mode, dtype=np.int8), status=status,
+            probabilities=probs, blocked=blocked,
+            mode_ns=np.asarray(mode.times, dtype=np.int64),
+            mode_auto=np.asarray(mode.auto, dtype=bool),
+            disengagements_ns=np.asarray(mode.disengagements, dtype=np.int64),
+            disengagement_row=np.minimum(seen, max(n - 1, 0)).astype(np.int64),
+            timing=self.timing,
         )
 
 
-def _camera(path: Path, rec: Recording, config: ExtractConfig) -> CameraConfig:
-    """The projection camera, from the recording's CameraInfo where the config asks."""
-    camera = config.camera
-    if camera.intrinsics != "camera-info":
-        return camera
-    found = resolve_camera_info(path, rec.info, config)
-    for message in rec.messages([found.topic]):
-        return camera_from_info(message.msg, camera)
-    return camera
+_MODEL_ARRAYS = (names.ARR_IMAGE, names.ARR_PATH_IMAGE, names.ARR_PATH_XY, names.ARR_LIDAR,
+                 names.ARR_STAMP)
 
 
 def _blocked(scan: Any, ranges: npt.NDArray[np.float32], baseline: LidarBaseline) -> float:
     """The blocked fraction of one scan; a resampled scan spreads its field of view over
     the new beam count."""
-    n_orig = len(np.asarray(scan.ranges))
-    increment = float(scan.angle_increment)
+    n_orig = len(np.asarray(scan_of(scan).ranges))
+    angle_min, increment = scan_angles(scan)
     if n_orig != len(ranges) and len(ranges) > 1:
         increment *= (n_orig - 1) / (len(ranges) - 1)
-    return float(blocked_fraction(ranges[None], [float(scan.angle_min)], [increment],
-                                  baseline)[0])
+    return float(blocked_fraction(ranges[None], [angle_min], [increment], baseline)[0])
 
 
 def step_times(start_ns: int, end_ns: int, rate_hz: float) -> Iterator[int]:
@@ -337,31 +284,41 @@ def stream_recording(
     """Replay one recording through ``predictor``; every step's outcome, and the timing."""
     wall = time.perf_counter()
     with open_recording(path, msg_dirs) as rec:  # it logs its warnings itself
-        if rec.info.message_count == 0:
+        info = rec.info
+        if info.message_count == 0:
             raise EmptyRecordingError(f"{path}: the recording holds no messages")
-        stepper = _Stepper(path, rec, config, predictor=predictor, settings=settings,
-                           pacer=(pacer or Pacer()) if settings.realtime else None)
-        ticks = list(step_times(stepper.start_ns, stepper.end_ns, settings.rate_hz))
-        k = 0
-        messages = iter(rec.messages(list(stepper.role_of)))
+        topics = resolve_topics(path, info, config)
+        reader = MessageReader(path, rec, config, topics)
+        maker = SampleMaker(resolve_camera(path, rec, config))
+        ticks = list(settings.ticks) if settings.ticks is not None else list(
+            step_times(info.start_ns, info.end_ns, settings.rate_hz))
+        aligner = StreamingAligner(
+            align_settings(config, rate_hz=settings.rate_hz, select=settings.select,
+                           keep_all=True, label=False), ticks=ticks)
+        stepper = _Stepper(path, config, maker, predictor=predictor, settings=settings,
+                           pacer=(pacer or Pacer()) if settings.realtime else None,
+                           start_ns=ticks[0] if ticks else info.start_ns)
+        read, push, step = reader.read, aligner.push, stepper.step
+        messages = iter(rec.raw_messages(list(reader.role_of)))
         while True:
             started = time.perf_counter()
-            message = next(messages, None)
+            raw = next(messages, None)
+            got = None if raw is None else read(raw)
             stepper.timing.read_s += time.perf_counter() - started
-            if message is None:
+            if raw is None:
                 break
-            while k < len(ticks) and ticks[k] < message.log_time_ns:
-                stepper.step(ticks[k])
-                k += 1
-                if progress is not None and k % 50 == 0:
-                    progress(path.name, k, len(ticks))
-            stepper.on_message(message)
-        for tick in ticks[k:]:
-            stepper.step(tick)
+            if got is None:
+                continue
+            for sample in push(got[0], got[1], raw.log_time_ns, got[2]):
+                step(sample)
+                if progress is not None and len(stepper.tick_ns) % 50 == 0:
+                    progress(path.name, len(stepper.tick_ns), len(ticks))
+        for sample in aligner.finish():
+            step(sample)
         stepper.flush()
     if progress is not None:
         progress(path.name, len(ticks), len(ticks))
-    trace = stepper.trace()
+    trace = stepper.trace(reader, info.end_ns)
     trace.timing.wall_s = time.perf_counter() - wall - trace.timing.paced_s
     if not trace.disengagements_ns.size and not trace.autonomous.any():
         log.warning("%s: the robot is never in autonomous mode; nothing to score", path)

@@ -8,6 +8,7 @@ raises only for problems of the whole topic (a field path the type does not have
 from __future__ import annotations
 
 import logging
+import struct
 from collections.abc import Callable
 from typing import Any
 
@@ -240,6 +241,15 @@ class RawReader:
 def beam_count(view: Any) -> int:
     """The number of ranges of a lidar view (see ``RawReader``)."""
     return view.n_ranges if type(view) is RawScan else len(view.ranges)
+
+
+def scan_angles(view: Any) -> tuple[float, float]:
+    """A lidar view's ``(angle_min, angle_increment)``."""
+    if type(view) is RawScan:
+        order = "<" if view.little else ">"  # angle_min, angle_max, angle_increment
+        first, _, increment = struct.unpack_from(order + "fff", view.data, view.at)
+        return float(first), float(increment)
+    return float(view.angle_min), float(view.angle_increment)
 
 
 def scan_of(view: Any) -> Any:

@@ -1,8 +1,12 @@
 """Replay of a recording whose every message time is known, with a stub model whose
-outputs are known per step: the steps, alarms, disengagements and counts, exactly."""
+outputs are known per step: the steps, alarms, disengagements and counts, exactly.
+
+Most tests replay with the receive rule (``sampling.select = "receive"``: a step takes
+what has arrived by its time, as an onboard node does); one checks the stamp rule."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -11,11 +15,13 @@ from replay_bags import FORWARD, PARTIAL_BEAMS, T0, Spec, write_bag
 from replay_recount import read_scores, recount
 
 from paad_data import names
+from paad_data.config import ExtractConfig
 from paad_data.errors import TopicError, UsageError
 from paad_data.replay.report import ReplaySettings
 from paad_data.replay.run import replay
 from paad_data.replay.stream import (
     MANUAL,
+    MISSING_INPUT,
     NO_MODE,
     SCORED,
     Pacer,
@@ -23,6 +29,8 @@ from paad_data.replay.stream import (
     stream_recording,
 )
 
+RECEIVE = dataclasses.replace(
+    ExtractConfig(), sampling=dataclasses.replace(ExtractConfig().sampling, select="receive"))
 STEP_NS = 100_000_000
 N_STEPS = 202  # the last message is received at 20.0017 s: steps 0 .. 20.1 s
 # Steps (k: at k x 100 ms) where the stub predicts failure at every horizon step.
@@ -60,7 +68,8 @@ def _steps_s(times_ns) -> list[float]:
 def replayed(known_bag, tmp_path_factory):
     stub = Stub()
     out = tmp_path_factory.mktemp("out")
-    result = replay([known_bag], out, ReplaySettings(baseline="lidar"), predictor=stub)
+    result = replay([known_bag], out, ReplaySettings(baseline="lidar"), predictor=stub,
+                    config=RECEIVE)
     return stub, result
 
 
@@ -76,6 +85,19 @@ def test_steps_and_modes(replayed) -> None:
     assert trace.status.tolist() == expected.tolist()
     assert stub.seen == np.flatnonzero(expected == SCORED).tolist()  # only scored steps
     assert max(stub.batches) == 32
+
+
+def test_the_stamp_rule_takes_messages_stamped_by_the_step(known_bag) -> None:
+    stub = Stub()
+    trace = stream_recording(known_bag, ExtractConfig(), stub, StreamSettings())
+    expected = np.full(N_STEPS, SCORED)
+    expected[0] = MISSING_INPUT  # mode 0 is stamped at 0 s, the first frame at 5 ms
+    expected[60:80] = MANUAL  # step k takes mode message k, stamped at its time
+    expected[140:160] = MANUAL
+    assert trace.status.tolist() == expected.tolist()
+    assert stub.seen == np.flatnonzero(expected == SCORED).tolist()
+    # A disengagement is seen by the first step after its message arrived, either way.
+    assert trace.disengagement_row.tolist() == [61, 141]
 
 
 def test_alarms_disengagements_and_counts(replayed) -> None:
@@ -152,7 +174,6 @@ def test_batches_give_the_step_by_step_results(tmp_path) -> None:
     """The real (untrained, tiny) model: batching steps changes nothing."""
     import torch
 
-    from paad_data.config import ExtractConfig
     from paad_data.model.checkpoint import predict
     from paad_data.model.network import PAAD, ModelConfig
 
@@ -162,7 +183,7 @@ def test_batches_give_the_step_by_step_results(tmp_path) -> None:
 
     def run(batch_size: int):
         settings = StreamSettings(batch_size=batch_size)
-        return stream_recording(short, ExtractConfig(), lambda b: predict(model, b),
+        return stream_recording(short, RECEIVE, lambda b: predict(model, b),
                                 settings).probabilities
 
     one, many = run(1), run(8)
@@ -181,9 +202,7 @@ def test_realtime_paces_to_the_recording(known_bag) -> None:
         now[0] += seconds
 
     stub = Stub()
-    from paad_data.config import ExtractConfig
-
-    trace = stream_recording(known_bag, ExtractConfig(), stub, StreamSettings(realtime=True),
+    trace = stream_recording(known_bag, RECEIVE, stub, StreamSettings(realtime=True),
                              pacer=Pacer(clock=lambda: now[0], sleep=sleep))
     assert trace.timing.paced_s == pytest.approx((N_STEPS - 1) * 0.1)
     assert len(slept) == N_STEPS - 1 and all(s == pytest.approx(0.1) for s in slept)
