@@ -33,7 +33,6 @@ import pyarrow.parquet as pq
 import torch
 import zarr
 from torch.utils.data import DataLoader, Dataset
-from zarr.codecs import BloscCodec
 
 from paad_data import names
 from paad_data.config import OutputConfig
@@ -42,6 +41,8 @@ from paad_data.model.chunks import fields_for
 from paad_data.model.loader import make_loader
 from paad_data.model.stream import ChunkStream
 from paad_data.render import render_path_image
+from paad_data.store.index import write_index
+from paad_data.store.install import write_shard
 from paad_data.store.layout import index_path, shard_path
 from paad_data.store.splits import read_split
 
@@ -67,39 +68,24 @@ def synth_samples(rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
     }
 
 
-IMAGE_CODEC = OutputConfig().image_compressor  # "none" by default
-
-
-def blosc_lz4(itemsize: int) -> BloscCodec:
-    """The extractor's default codec: blosc-lz4, byte shuffle for multi-byte types only."""
-    shuffle = "shuffle" if itemsize > 1 else "noshuffle"
-    return BloscCodec(cname="lz4", clevel=5, shuffle=shuffle, typesize=itemsize)
+OUTPUT = OutputConfig()  # the extractor's codecs: blosc-lz4, images uncompressed by default
 
 
 def write_dataset(root: Path, n: int, shards: int, rng: np.random.Generator) -> Path:
-    """Shards, index and a train split (every row, plus each anomaly mirrored)."""
-    rows = []
+    """Shards (with the extractor's writer), the index and a train split (every row, plus
+    each anomaly mirrored)."""
     per = n // shards
     for s in range(shards):
         data = synth_samples(rng, per)
-        group = zarr.open_group(str(shard_path(root, f"s{s}")), mode="w", zarr_format=3)
-        for key in names.SHARD_ARRAYS:
-            value = data[key]
-            codec = None if key == names.ARR_IMAGE and IMAGE_CODEC == "none" else blosc_lz4(
-                value.dtype.itemsize)
-            group.create_array(key, shape=value.shape, dtype=value.dtype,
-                               chunks=(32, *value.shape[1:]), compressors=codec)[:] = value
-        rows += [(f"s{s}", i, bool(data["anomalous"][i])) for i in range(per)]
-    index = {
-        names.COL_SHARD: [r[0] for r in rows], names.COL_ROW: [r[1] for r in rows],
-        names.COL_STAMP: [0] * len(rows), names.COL_RECORDING: [r[0] for r in rows],
-        names.COL_DAY: ["2020-09-01"] * len(rows), names.COL_ANOMALOUS: [r[2] for r in rows],
-        names.COL_FIRST_FAILURE: [4 if r[2] else -1 for r in rows],
-        names.COL_RECORDING_START: [0] * len(rows),
-    }
-    pq.write_table(pa.table(index), index_path(root))
-    train = pa.table(index)
-    mirrored = train.filter(pa.array(index[names.COL_ANOMALOUS]))
+        arrays = {key: data[key] for key in names.SHARD_ARRAYS}
+        attrs = {names.ATTR_DAY: "2020-09-01", names.ATTR_START_NS: 0,
+                 names.ATTR_N_SAMPLES: per, names.ATTR_RECORDING: {"name": f"s{s}"}}
+        write_shard(root, f"s{s}", arrays, attrs, chunk_samples=OUTPUT.chunk_samples,
+                    compressor=OUTPUT.compressor,
+                    compressors={names.ARR_IMAGE: OUTPUT.image_compressor})
+    write_index(root)
+    train = pq.read_table(index_path(root))
+    mirrored = train.filter(train[names.COL_ANOMALOUS])
     train = pa.concat_tables([train, mirrored])
     flip = [False] * (train.num_rows - mirrored.num_rows) + [True] * mirrored.num_rows
     train = train.append_column(names.COL_FLIP, pa.array(flip))

@@ -7,12 +7,10 @@ from pathlib import Path
 import typer
 from paad_data.cli._common import console
 
-from paad_data import names
-
 
 def card(
-    dataset: Path = typer.Argument(
-        Path(names.DEFAULT_DATASET_DIR), help="Dataset folder (default ./dataset)."
+    dataset: Path | None = typer.Argument(
+        None, help="Dataset folder (default: paad.toml's [dataset] dir, else ./dataset)."
     ),
     n_preview: int = typer.Option(8, "--n", min=0, help="Datapoints in the preview (0: none)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the preview's choice of datapoints."),
@@ -21,6 +19,9 @@ def card(
     ),
 ) -> None:
     """Write DATASET/README.md (sources, config, counts per day) with card/*.png pictures."""
+    from paad_data.project import dataset_dir
+
+    dataset = dataset_dir(dataset)
     from paad_data.viz.card import SOURCE_RECORDING, write_card
 
     result = write_card(dataset, n_preview=n_preview, seed=seed, reread=not no_reread)

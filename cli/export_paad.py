@@ -8,12 +8,10 @@ from pathlib import Path
 import typer
 from paad_data.cli._common import console, err_console
 
-from paad_data import names
-
 
 def export_paad(
-    dataset: Path = typer.Argument(
-        Path(names.DEFAULT_DATASET_DIR), help="Dataset folder (default ./dataset)."
+    dataset: Path | None = typer.Argument(
+        None, help="Dataset folder (default: paad.toml's [dataset] dir, else ./dataset)."
     ),
     split: Path | None = typer.Option(
         None, "--split", help="Split file to export (e.g. DATASET/splits/default/train.parquet)."
@@ -21,9 +19,12 @@ def export_paad(
     output: Path = typer.Option(..., "--output", "-o", help="Folder to write into."),
 ) -> None:
     """Write OUTPUT/labeled_data_<split>.csv and OUTPUT/images_<split>/ (all: whole dataset)."""
+    from paad_data.project import dataset_dir
+
+    dataset = dataset_dir(dataset)
     from rich.progress import Progress, TextColumn, TimeElapsedColumn
 
-    from paad_data.interop.paad_csv import export_paad as run_export
+    from paad_data.interop.exporter import export_paad as run_export
 
     with Progress(TextColumn("{task.description}"), TextColumn("{task.completed} rows"),
                   TimeElapsedColumn(), console=err_console, transient=True) as bar:

@@ -51,7 +51,7 @@ def extract(
 
     from paad_data.errors import IncompleteRunError, UsageError
     from paad_data.extract.run import extract as run_extract
-    from paad_data.project import default_dataset_dir
+    from paad_data.project import dataset_dir
 
     config = load_config(config_file)
     if print_config:
@@ -64,7 +64,7 @@ def extract(
             raise UsageError(f"--intrinsics {intrinsics}: use one of {', '.join(_INTRINSICS)}")
         camera = dataclasses.replace(config.camera, intrinsics=intrinsics)  # type: ignore[arg-type]
         config = dataclasses.replace(config, camera=camera)
-    dataset = output if output is not None else default_dataset_dir()
+    dataset = dataset_dir(output)
     started = time.perf_counter()
     incomplete: IncompleteRunError | None = None
     with _ProgressView() as view:

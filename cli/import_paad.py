@@ -32,10 +32,10 @@ def import_paad(
     from rich.progress import Progress, TextColumn, TimeElapsedColumn
 
     from paad_data.config import load_config
-    from paad_data.interop.paad_csv import import_paad as run_import
-    from paad_data.project import default_dataset_dir
+    from paad_data.interop.importer import import_paad as run_import
+    from paad_data.project import dataset_dir
 
-    dataset = output if output is not None else default_dataset_dir()
+    dataset = dataset_dir(output)
     with Progress(TextColumn("{task.description}"), TextColumn("{task.completed} rows"),
                   TimeElapsedColumn(), console=err_console, transient=True) as bar:
         task = bar.add_task(csv_file.name, total=None)

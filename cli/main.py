@@ -1,24 +1,105 @@
 """The ``paad-data`` command: a typer app whose commands live one per module in this package.
 
-Every module here except this one and those starting with ``_`` defines ``register(app)``.
-Errors from the library (``PaadError``) end as one line on stderr and the error's exit code;
-``--debug`` shows the traceback instead.
+Each command module defines ``register(app)``; ``COMMANDS`` names them, with the line
+that ``paad-data --help`` shows, so that a command's module (and what it imports) is
+imported only when that command runs: ``--help`` and ``--version`` import none of them.
+Errors from the library (``PaadError``) end as one line on stderr and the error's exit
+code; usage errors get click's message, a "Try ... --help" line and exit 2; ``--debug``
+shows the traceback instead.
 """
 
 from __future__ import annotations
 
 import importlib
 import logging
-import pkgutil
 import sys
+from typing import Any
 
 import typer
+from typer.core import TyperCommand, TyperGroup, TyperOption
 
 import paad_data
 from paad_data.errors import PaadError
 
+# command: (module in this package, the one-line help of `paad-data --help`)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "card": ("card", "Write DATASET/README.md (sources, config, counts per day) with "
+             "card/*.png pictures."),
+    "demo": ("demo", "Synthesise field recordings, extract them, split by day, train "
+             "briefly and evaluate."),
+    "evaluate": ("evaluate", "Score SPLIT over every (datapoint, step); write predictions, "
+                 "PR curve, score density."),
+    "export-paad": ("export_paad", "Write OUTPUT/labeled_data_<split>.csv and "
+                    "OUTPUT/images_<split>/ (all: whole dataset)."),
+    "extract": ("extract", "Extract RECORDINGS into DATASET/shards and rebuild "
+                "DATASET/index.parquet."),
+    "import-paad": ("import_paad", "Import CSV_FILE and IMAGES_DIR as one shard; bad rows "
+                    "are reported by line number."),
+    "inspect": ("inspect", "Summarise each recording without writing anything; a broken one "
+                "gives one error line."),
+    "preview": ("preview", "Draw datapoints: camera image with the path (green to red by "
+                "label), LiDAR from above."),
+    "replay": ("replay", "Replay RECORDINGS through the model of --checkpoint; report "
+               "detections per recording."),
+    "split": ("split", "Write DATASET/splits/NAME/{train,test,val}.parquet and summary.json: "
+              "no day in two splits."),
+    "synth": ("synth", "Write DAYS x RECORDINGS-PER-DAY simulated recordings (camera, LiDAR, "
+              "MPC plan, drive mode)."),
+    "train": ("train", "Train PAAD; after each epoch, score the test (or val) split; keep "
+              "best.pt and last.pt."),
+    "validate": ("validate", "Check DATASET against its format: every problem is listed; "
+                 "exit non-zero if any."),
+}
+
+
+class _LazyGroup(TyperGroup):
+    """Commands imported on first use; the group's help lists them from ``COMMANDS``."""
+
+    _listing = False
+
+    def list_commands(self, ctx: Any) -> list[str]:  # noqa: ARG002 - click's signature
+        return list(COMMANDS)
+
+    def get_command(self, ctx: Any, cmd_name: str) -> Any:  # noqa: ARG002
+        entry = COMMANDS.get(cmd_name)
+        if entry is None:
+            return None
+        module_name, short = entry
+        if self._listing:  # the group's own --help: the line, not the module
+            return TyperCommand(cmd_name, help=short)
+        module = importlib.import_module(f"paad_data.cli.{module_name}")
+        sub = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
+        module.register(sub)
+        command = typer.main.get_command(sub)
+        command.name = cmd_name
+        return command
+
+    def format_help(self, ctx: Any, formatter: Any) -> None:
+        self._listing = True
+        try:
+            super().format_help(ctx, formatter)
+        finally:
+            self._listing = False
+
+
+def _flags_without_metavar() -> None:
+    """Show flags as click does, with no ``<bool>`` after them (typer 0.2x prints one)."""
+    shown = TyperOption.display_type_rich
+    if getattr(shown, "_paad_flags", False):
+        return
+
+    def display_type_rich(self: TyperOption, ctx: Any) -> str | None:
+        return None if self.is_flag else shown(self, ctx)
+
+    display_type_rich._paad_flags = True  # type: ignore[attr-defined]
+    TyperOption.display_type_rich = display_type_rich  # type: ignore[method-assign]
+
+
+_flags_without_metavar()
+
 app = typer.Typer(
     name="paad-data",
+    cls=_LazyGroup,
     help="Turn robot recordings into PAAD failure-prediction training data, and train PAAD.",
     no_args_is_help=True,
     add_completion=False,
@@ -50,16 +131,17 @@ def _main(
     )
 
 
-def _register_commands() -> None:
-    package = importlib.import_module("paad_data.cli")
-    for info in sorted(pkgutil.iter_modules(package.__path__), key=lambda m: m.name):
-        if info.name in {"main"} or info.name.startswith("_"):
-            continue
-        module = importlib.import_module(f"paad_data.cli.{info.name}")
-        module.register(app)
+def _usage_error(err: BaseException) -> bool:
+    """Whether ``err`` is click's (or typer's own click's) error about the command line."""
+    from typer.exceptions import TyperException
 
-
-_register_commands()
+    if isinstance(err, TyperException) and hasattr(err, "show"):
+        return True
+    try:
+        import click
+    except ImportError:  # typer carries its own click
+        return False
+    return isinstance(err, click.ClickException)
 
 
 def run() -> None:
@@ -83,11 +165,9 @@ def run() -> None:
         typer.echo("paad-data: aborted", err=True)
         sys.exit(1)
     except Exception as err:  # click usage errors and the like
-        import click
-
-        if isinstance(err, click.ClickException):
-            err.show()
-            sys.exit(err.exit_code)
+        if _usage_error(err):
+            err.show()  # type: ignore[attr-defined]
+            sys.exit(err.exit_code)  # type: ignore[attr-defined]
         if _state["debug"]:
             raise
         typer.echo(f"paad-data: internal error: {type(err).__name__}: {err} "

@@ -44,8 +44,8 @@ def summary_table(title: str, summary: dict[str, Any]) -> Table:
 
 
 def split(
-    dataset: Path = typer.Argument(
-        Path(names.DEFAULT_DATASET_DIR), help="Dataset folder (default ./dataset)."
+    dataset: Path | None = typer.Argument(
+        None, help="Dataset folder (default: paad.toml's [dataset] dir, else ./dataset)."
     ),
     by_day: bool = typer.Option(False, "--by-day", help="Split by recording day (required)."),
     test_days: str | None = typer.Option(None, "--test-days", help="Test days, D1,D2,..."),
@@ -65,6 +65,9 @@ def split(
     ),
 ) -> None:
     """Write DATASET/splits/NAME/{train,test,val}.parquet and summary.json: no day in two splits."""
+    from paad_data.project import dataset_dir
+
+    dataset = dataset_dir(dataset)
     if not by_day:
         raise UsageError("only day splits are supported: add --by-day")
     request = SplitRequest(

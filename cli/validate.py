@@ -8,13 +8,12 @@ from pathlib import Path
 import typer
 from paad_data.cli._common import console, err_console
 
-from paad_data import names
 from paad_data.store.validate import array_checksums, require_valid, validate_dataset
 
 
 def validate(
-    dataset: Path = typer.Argument(
-        Path(names.DEFAULT_DATASET_DIR), help="Dataset folder (default ./dataset)."
+    dataset: Path | None = typer.Argument(
+        None, help="Dataset folder (default: paad.toml's [dataset] dir, else ./dataset)."
     ),
     checksums: bool = typer.Option(
         False, "--checksums", help="Print a sha256 of each array's decoded contents, per shard."
@@ -22,6 +21,9 @@ def validate(
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout."),
 ) -> None:
     """Check DATASET against its format: every problem is listed; exit non-zero if any."""
+    from paad_data.project import dataset_dir
+
+    dataset = dataset_dir(dataset)
     report = validate_dataset(dataset)
     sums = array_checksums(dataset) if checksums else None
     if as_json:

@@ -1,5 +1,6 @@
-"""Where the dataset lives when no ``-o`` is given: ``./dataset``, or ``paad.toml``'s
-``[dataset] dir`` (relative to the folder holding paad.toml)."""
+"""Where the dataset lives when a command is not given one: ``paad.toml``'s ``[dataset]
+dir`` (relative to the folder holding paad.toml), else ``./dataset``. Every command finds
+it through ``dataset_dir``."""
 
 from __future__ import annotations
 
@@ -26,3 +27,9 @@ def default_dataset_dir(cwd: Path | None = None) -> Path:
                 raise ConfigError(f"{project}: [dataset] dir must be a folder name")
             return here / folder
     return here / names.DEFAULT_DATASET_DIR
+
+
+def dataset_dir(given: Path | None, cwd: Path | None = None) -> Path:
+    """The dataset a command works on: ``given`` where the user named one, else the
+    project's (``default_dataset_dir``)."""
+    return given if given is not None else default_dataset_dir(cwd)

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from paad_data.align.grid import tick_time_ns
+from paad_data.align.grid import NS_PER_S, tick_time_ns
 from paad_data.align.labels import horizon_end_ns, horizon_labels
 
 ROLES = ("camera", "lidar", "plan", "mode")
@@ -197,6 +197,8 @@ class StreamingAligner:
         ticks = self._ticks
         end_ns = _NEVER if ticks is not None else self._end_ns
         while self._next_tick_ns <= closed_ns and self._next_tick_ns <= end_ns:
+            if ticks is None and not self.s.keep_all:
+                self._skip_stale_run(min(closed_ns, end_ns))
             self._align_tick(self._next_tick_ns)
             self._k += 1
             assert self._start_ns is not None
@@ -206,6 +208,45 @@ class StreamingAligner:
                 self._next_tick_ns = ticks[self._k] if self._k < len(ticks) else _NEVER
             ticked = True
         return ticked
+
+    def _skip_stale_run(self, last_ns: int) -> None:
+        """Count, without aligning each, the ticks before the next one that could differ
+        from this stale one (a gap in the streams, such as a clock that jumped ahead: a
+        3 Hz grid over months would otherwise be walked tick by tick). Every message a
+        tick at or before ``last_ns`` can take has arrived, so the run is known; the run's
+        last tick is left to ``_align_tick``, which trims the buffers as before."""
+        tick_ns = self._next_tick_ns
+        reason_ends: int | None = None
+        reason = ""
+        earlier_onsets: list[int] = []
+        for role, buf in self._bufs.items():
+            times = buf.times
+            i = bisect.bisect_right(times, tick_ns) - 1
+            nxt = times[i + 1] if i + 1 < len(times) else _NEVER
+            max_age = self.s.max_age_ns[role]
+            age_from = -_NEVER if i < 0 else (times[i] if buf.ages is None else buf.ages[i])
+            if i < 0 or tick_ns - age_from > max_age:  # stale until its next message
+                reason_ends = min([nxt, *earlier_onsets])
+                reason = f"stale_{role}"
+                break
+            earlier_onsets.append(min(age_from + max_age + 1, nxt))
+        if reason_ends is None:
+            return
+        end_ns = min(reason_ends - 1, last_ns)  # the run's ticks are all <= end_ns
+        assert self._start_ns is not None
+        period = NS_PER_S / self.s.rate_hz
+        k_end = self._k + max(int((end_ns - tick_ns) // period) - 1, 0)
+        while tick_time_ns(self._start_ns, k_end + 1, self.s.rate_hz) <= end_ns:
+            k_end += 1
+        skipped = k_end - self._k  # ticks k .. k_end - 1; tick k_end is aligned as usual
+        if skipped < 2:
+            return
+        self.n_ticks += skipped
+        self._align_tick(tick_ns)  # counts the run's drop reason once, trims the buffers
+        self.n_ticks -= 1
+        self.drops[reason] += skipped - 1
+        self._k = k_end
+        self._next_tick_ns = tick_time_ns(self._start_ns, k_end, self.s.rate_hz)
 
     def _align_tick(self, tick_ns: int) -> None:
         self.n_ticks += 1

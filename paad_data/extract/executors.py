@@ -1,10 +1,11 @@
-"""Where extraction runs past one machine: a Dask cluster, one task per recording.
+"""Where extraction runs: here (``LocalExecutor``: in this process, or a pool of worker
+processes) or on a Dask cluster (``DaskExecutor``), one task per recording.
 
 Each task extracts one recording into its own shard (written under a temporary name and
 renamed when complete, as ``extract_recording`` does) and returns its ``ExtractResult``;
-the driver (``extract``) writes the index once, at the end. A task that raises, or whose
-worker dies, runs again (``retries``); a recording that fails on every attempt is reported
-as a ``Failure`` while the others complete. Dask is the optional ``dask`` extra.
+the driver (``extract``) writes the index once, at the end. A recording that fails is
+reported as a ``Failure`` while the others complete; on Dask a task that raises, or whose
+worker dies, runs again first (``retries``). Dask is the optional ``dask`` extra.
 """
 
 from __future__ import annotations
@@ -12,18 +13,18 @@ from __future__ import annotations
 import dataclasses
 import logging
 import os
+import threading
 import uuid
 from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import Any, Protocol
 
 from paad_data.config import ExtractConfig
 from paad_data.errors import MissingExtraError, UsageError
 from paad_data.extract.pipeline import Progress, ProgressFn
-
-if TYPE_CHECKING:
-    from paad_data.extract.run import ExtractResult
+from paad_data.extract.shard import ExtractResult, extract_recording
 
 log = logging.getLogger(__name__)
 
@@ -48,6 +49,7 @@ class Failure:
 
     recording: Path
     error: str
+    exception: BaseException | None = None  # the error itself, where it ran here
 
 
 @dataclass(frozen=True)
@@ -95,8 +97,6 @@ def _extract_task(
     replaces: str | None, topic: str | None,
 ) -> ExtractResult:
     """One Dask task: one recording into its own shard; progress goes out as worker events."""
-    from paad_data.extract.run import extract_recording
-
     progress: ProgressFn | None = None
     if topic is not None:
         from distributed import get_worker
@@ -114,6 +114,99 @@ def _error_text(err: BaseException, *, retries: int) -> str:
     if type(err).__name__ == "KilledWorker":
         return f"its worker died on each of {retries + 1} attempts ({err})"
     return f"{type(err).__name__}: {err}"
+
+
+class LocalExecutor:
+    """Extraction on this machine: the recordings one after the other in this process
+    (``workers`` 1, or one recording), else in a pool of ``workers`` spawned processes
+    (default: one per core), each running one recording at a time."""
+
+    def __init__(self, workers: int | None = None) -> None:
+        if workers is not None and workers < 1:
+            raise UsageError(f"workers {workers}: must be 1 or more")
+        self.workers = workers
+
+    def run(
+        self, jobs: Sequence[Job], dataset: Path, config: ExtractConfig,
+        msg_dirs: tuple[Path, ...], progress: ProgressFn | None,
+    ) -> RunOutcome:
+        """Every job, in order or in the pool; a failure does not stop the others."""
+        n_workers = min(self.workers or os.cpu_count() or 1, len(jobs))
+        results: dict[int, ExtractResult] = {}
+        errors: list[tuple[Job, Exception]] = []
+        if n_workers <= 1:
+            for job in jobs:
+                try:
+                    results[job.slot] = extract_recording(
+                        job.path, dataset, config, msg_dirs, progress=progress,
+                        replaces=job.replaces)
+                except Exception as err:  # reported with the others once they are done
+                    errors.append((job, err))
+        else:
+            for job, outcome in _run_pool(jobs, dataset, config, msg_dirs=msg_dirs,
+                                          n_workers=n_workers, progress=progress):
+                if isinstance(outcome, Exception):
+                    errors.append((job, outcome))
+                else:
+                    results[job.slot] = outcome
+        failures = []
+        for job, error in errors:
+            failures.append(Failure(job.path, f"{type(error).__name__}: {error}", error))
+            if len(jobs) > 1:
+                log.error("%s: failed: %s", job.path, failures[-1].error)
+            log.debug("%s: failure details", job.path, exc_info=error)
+        return RunOutcome(results, failures)
+
+
+def _pool_task(args: tuple[Path, Path, ExtractConfig, tuple[Path, ...], str | None, Any]
+               ) -> ExtractResult:
+    path, dataset, config, msg_dirs, replaces, queue = args
+    progress = queue.put if queue is not None else None
+    return extract_recording(  # one recording per core already: no helper process
+        path, dataset, config, msg_dirs, progress=progress, replaces=replaces,
+        helper_process=False,
+    )
+
+
+def _run_pool(
+    jobs: Sequence[Job], dataset: Path, config: ExtractConfig, *,
+    msg_dirs: tuple[Path, ...], n_workers: int, progress: ProgressFn | None,
+) -> list[tuple[Job, ExtractResult | Exception]]:
+    """Each job's result or error, from ``n_workers`` spawned processes."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    manager = ctx.Manager() if progress is not None else None
+    queue = manager.Queue() if manager is not None else None
+    stop = threading.Event()
+
+    def drain() -> None:
+        while queue is not None and progress is not None and not stop.is_set():
+            try:
+                item: Progress = queue.get(timeout=0.1)
+            except Exception:  # noqa: S112 - the queue's Empty; poll again
+                continue
+            progress(item)
+
+    drainer = threading.Thread(target=drain, daemon=True)
+    drainer.start()
+    outcomes: list[tuple[Job, ExtractResult | Exception]] = []
+    try:
+        with ProcessPoolExecutor(n_workers, mp_context=ctx) as pool:
+            futures = [(job, pool.submit(_pool_task, (job.path, dataset, config, msg_dirs,
+                                                      job.replaces, queue)))
+                       for job in jobs]
+            for job, future in futures:
+                try:
+                    outcomes.append((job, future.result()))
+                except Exception as err:  # the worker's error, or its death (BrokenProcessPool)
+                    outcomes.append((job, err))
+    finally:
+        stop.set()
+        drainer.join()
+        if manager is not None:
+            manager.shutdown()
+    return outcomes
 
 
 class DaskExecutor:

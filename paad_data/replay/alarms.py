@@ -52,15 +52,6 @@ def raise_alarms(scores: npt.ArrayLike, armed: npt.ArrayLike, threshold: float,
     return np.asarray(above & (run == consecutive), dtype=bool)
 
 
-def disengagement_times(times_ns: npt.ArrayLike, autonomous: npt.ArrayLike) -> I64:
-    """The times of the first manual drive-mode message after an autonomous one."""
-    times = np.asarray(times_ns, dtype=np.int64)
-    auto = np.asarray(autonomous, dtype=bool)
-    if len(auto) < 2:
-        return np.zeros(0, dtype=np.int64)
-    return np.asarray(times[1:][auto[:-1] & ~auto[1:]], dtype=np.int64)
-
-
 @dataclass(frozen=True)
 class Matching:
     """Alarms against disengagements: per disengagement whether it was detected and the

@@ -23,6 +23,7 @@ from paad_data.split.assign import counts, make_splits
 from paad_data.split.balance import Balance
 from paad_data.split.days import parse_tz, recording_days
 from paad_data.split.plan import DayPlan, choose_days, fold_plans
+from paad_data.store.atomic import replace_folder
 from paad_data.store.layout import open_shard, read_dataset_meta, read_index, require_dataset
 
 log = logging.getLogger(__name__)
@@ -169,7 +170,7 @@ def split_dataset(dataset: Path, request: SplitRequest) -> SplitResult:
                 "folds": {sub: list(plan.test) for sub, plan in plans.items()},
             }
             _write_json(tmp / names.SPLIT_SUMMARY_FILE, top)
-        _replace(tmp, final)
+        replace_folder(tmp, final)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp)
@@ -239,16 +240,6 @@ def _write_plan(
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
     path.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n", encoding="utf-8")
-
-
-def _replace(tmp: Path, final: Path) -> None:
-    """Move the finished ``tmp`` folder to ``final``, replacing an earlier split there."""
-    old = final.with_name(f"{names.TMP_PREFIX}{final.name}-old-{os.getpid()}")
-    if final.exists():
-        final.rename(old)
-    tmp.rename(final)
-    if old.exists():
-        shutil.rmtree(old)
 
 
 def _check_name(name: str) -> None:

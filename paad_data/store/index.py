@@ -16,6 +16,7 @@ import paad_data
 from paad_data import names
 from paad_data.errors import DatasetError
 from paad_data.store import layout
+from paad_data.store.atomic import replace_file
 
 
 def complete_shards(dataset: Path) -> list[str]:
@@ -81,24 +82,18 @@ def build_index(dataset: Path) -> Any:
     return pa.concat_tables(tables)
 
 
-def _replace_atomically(target: Path, write: Any) -> None:
-    tmp = target.with_name(f"{names.TMP_PREFIX}{target.name}")
-    write(tmp)
-    tmp.replace(target)
-
-
 def write_index(dataset: Path) -> int:
     """Rebuild ``index.parquet`` and ``dataset.json`` from the shards; returns the row count."""
     import pyarrow.parquet as pq
 
     table = build_index(dataset)
-    _replace_atomically(layout.index_path(dataset), lambda p: pq.write_table(table, p))
+    replace_file(layout.index_path(dataset), lambda p: pq.write_table(table, p))
     meta = {
         "format_version": names.DATASET_FORMAT_VERSION,
         "paad_data_version": paad_data.__version__,
     }
     text = json.dumps(meta, indent=2, sort_keys=True) + "\n"
-    _replace_atomically(
+    replace_file(
         dataset / names.DATASET_META_FILE, lambda p: p.write_text(text, encoding="utf-8")
     )
     return int(table.num_rows)

@@ -38,6 +38,20 @@ def read_split_table(split_file: Path, columns: Sequence[str] = SPLIT_COLUMNS) -
     return table
 
 
+def rows_table(dataset: Path, split_file: Path | None) -> Any:
+    """The rows a reader draws from, with at least shard, row and flip: those of
+    ``split_file``, or every row of the index, unmirrored, when none is given."""
+    import pyarrow as pa
+
+    from paad_data.store.layout import read_index
+
+    if split_file is None:
+        index = read_index(dataset)
+        return index.append_column(names.COL_FLIP, pa.array(np.zeros(index.num_rows, bool)))
+    require_dataset(dataset)
+    return read_split_table(Path(split_file), (names.COL_SHARD, names.COL_ROW, names.COL_FLIP))
+
+
 @dataclass(frozen=True)
 class SplitRows:
     """A split file with each row's shard, row, flip, weight, day and (T,) label."""

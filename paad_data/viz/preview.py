@@ -26,6 +26,7 @@ from paad_data.errors import DatasetError, UsageError
 from paad_data.render.projection import mirror_sample_arrays, project_path
 from paad_data.store import layout
 from paad_data.store.layout import shard_camera
+from paad_data.store.splits import rows_table
 
 U8 = npt.NDArray[np.uint8]
 RGB = tuple[int, int, int]
@@ -267,25 +268,6 @@ def scaled(rgb: U8, scale: float) -> U8:
 # ---------------------------------------------------------------- the dataset edge
 
 
-def _table(dataset: Path, split_file: Path | None) -> Any:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    if split_file is None:
-        index = layout.read_index(dataset)
-        return index.append_column(names.COL_FLIP, pa.array(np.zeros(index.num_rows, bool)))
-    layout.require_dataset(dataset)
-    if not Path(split_file).is_file():
-        raise UsageError(f"{split_file}: no such split file; see `paad-data split`")
-    try:
-        table = pq.read_table(split_file)
-    except Exception as err:  # pyarrow raises several unrelated types for damaged files
-        raise DatasetError(f"{split_file}: unreadable split file: {err}") from err
-    if names.COL_FLIP not in table.column_names:
-        raise DatasetError(f"{split_file}: no {names.COL_FLIP} column; not a split file")
-    return table
-
-
 def load_datapoint(dataset: Path, group: Any, shard: str, row: int, *, flip: bool,
                    caption: str) -> Datapoint:
     """One sample of an open shard as a Datapoint (mirrored when ``flip``)."""
@@ -325,7 +307,7 @@ def preview_dataset(
     """Draw ``n`` datapoints of ``dataset`` (or of one split file) as a grid PNG at ``out``."""
     if n < 1:
         raise UsageError(f"--n {n}: draw at least one datapoint")
-    table = _table(Path(dataset), split_file)
+    table = rows_table(Path(dataset), split_file)
     anomalous = table[names.COL_ANOMALOUS].to_numpy(zero_copy_only=False).astype(bool)
     picked = choose_rows(anomalous, n, which, seed)
     where = split_file or dataset

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+from batch_oracle import asof_index, stale_mask, tick_grid  # tests/align is on sys.path
 from hypothesis import given
 from hypothesis import strategies as st
-
-from paad_data.align import asof_index, stale_mask, tick_grid
 
 S = 1_000_000_000
 

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+from batch_oracle import align_batch  # the plain statement of what the aligner computes
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from paad_data.align import ROLES, AlignSettings, StampTracker, StreamingAligner, align_batch
+from paad_data.align import ROLES, AlignSettings, StampTracker, StreamingAligner
 
 S = 1_000_000_000
 MS = 1_000_000
@@ -158,3 +159,45 @@ def test_streaming_matches_batch(rec, reaction_ns) -> None:
     for i, s in enumerate(samples):
         for role in ("camera", "lidar", "plan"):
             assert s.inputs[role] == (role, times[role][batch.chosen[role][i]])
+
+
+def _with_gap(gap_ns: int, quiet: tuple[str, ...] = ROLES) -> list[tuple[int, str, int, object]]:
+    """Every stream for 20 s, then the ``quiet`` ones silent for ``gap_ns`` (the others
+    go on), then all of them for 20 s more: a clock jump, or a stalled driver."""
+    events = []
+    periods = {"camera": 33 * MS, "lidar": 25 * MS, "plan": 100 * MS, "mode": 100 * MS}
+    for role, period in periods.items():
+        if role in quiet:
+            times = [*range(0, 20 * S, period), *range(20 * S + gap_ns, 40 * S + gap_ns, period)]
+        else:
+            times = list(range(0, 40 * S + gap_ns, period))
+        for t in times:
+            payload = bool(t < 30 * S or t > 35 * S) if role == "mode" else (role, t)
+            events.append((t + 3 * MS, role, t, payload))
+    return events
+
+
+def test_a_long_gap_is_counted_like_tick_by_tick() -> None:
+    cfg = AlignSettings(rate_hz=3.0, horizon=10, reaction_ns=0, lag_ns=S,
+                        max_age_ns={"camera": 200 * MS, "lidar": 200 * MS, "plan": 500 * MS,
+                                    "mode": S})
+    for quiet in (ROLES, ("camera",), ("plan", "mode")):
+        events = _with_gap(600 * S, quiet)
+        samples, drops = run_stream(events, cfg)
+        times = {role: sorted(t for _, r, t, _ in events if r == role) for role in ROLES}
+        auto_at = {t: p for _, r, t, p in events if r == "mode"}
+        batch = align_batch(times, [auto_at[t] for t in times["mode"]], cfg)
+        assert [s.tick_ns for s in samples] == batch.ticks_ns.tolist(), quiet
+        assert drops == batch.drops, quiet
+        assert sum(drops.values()) + len(samples) > 3 * 600
+
+
+def test_a_gap_of_months_is_not_walked_tick_by_tick() -> None:
+    import time
+
+    started = time.perf_counter()
+    samples, drops = run_stream(_with_gap(120 * 86_400 * S))
+    assert time.perf_counter() - started < 10.0  # tick by tick: 31 million ticks
+    gap_ticks = 120 * 86_400 * 3
+    assert gap_ticks - 10 <= drops["stale_camera"] <= gap_ticks + 10
+    assert len(samples) > 100

@@ -17,11 +17,11 @@ from typer.testing import CliRunner
 
 from paad_data import names
 from paad_data.errors import DatasetError, UsageError
+from paad_data.interop.exporter import export_paad
+from paad_data.interop.importer import import_paad
 from paad_data.interop.paad_csv import (
     RowError,
-    export_paad,
     format_floats,
-    import_paad,
     parse_floats,
     parse_row,
     reference_path_xy,

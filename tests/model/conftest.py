@@ -1,5 +1,5 @@
-"""A small learnable PAAD dataset, written with zarr and pyarrow as the extractor and the
-splitter write theirs (common.md's format), so the trainer can be tested before they land.
+"""A small learnable PAAD dataset, written with the extractor's own shard writer and index
+builder, so the trainer is tested on shards exactly like extracted ones.
 
 Anomalous samples have a plan bending strongly to one side and LiDAR returns close ahead;
 the first failure step grows with the obstacle's distance. Normal samples drive straight on
@@ -16,12 +16,12 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-import zarr
-from zarr.codecs import BloscCodec
 
 from paad_data import names
 from paad_data.render import render_path_image
-from paad_data.store.layout import index_path, shard_path, split_dir
+from paad_data.store.index import write_index
+from paad_data.store.install import write_shard
+from paad_data.store.layout import index_path, split_dir
 
 TICK_NS = 333_333_333
 DAYS = ("2020-09-01", "2020-09-02", "2020-09-03", "2020-09-04")
@@ -73,39 +73,19 @@ def write_tiny_dataset(
 ) -> TinyDataset:
     """Write one shard per day (``per_day`` samples), the index and a paad-balanced split."""
     rng = np.random.default_rng(seed)
-    index: list[dict[str, object]] = []
     for d, day in enumerate(days):
         data = _samples(rng, per_day, rate)
         shard = f"rec-{day}"
         start_ns = 1_598_918_400_000_000_000 + d * 86_400_000_000_000
         stamps = start_ns + np.arange(per_day, dtype=np.int64) * TICK_NS
-        group = zarr.open_group(str(shard_path(root, shard)), mode="w", zarr_format=3)
         arrays = {k: data[k] for k in names.SHARD_ARRAYS if k in data}
         arrays[names.ARR_STAMP] = stamps
-        for key, value in arrays.items():
-            group.create_array(
-                key, shape=value.shape, dtype=value.dtype,
-                chunks=(chunk, *value.shape[1:]),
-                compressors=BloscCodec(cname="lz4", clevel=5, typesize=value.dtype.itemsize,
-                                       shuffle="shuffle" if value.dtype.itemsize > 1
-                                       else "noshuffle"),
-            )[:] = value
-        group.attrs.update({
+        write_shard(root, shard, arrays, {
             names.ATTR_DAY: day, names.ATTR_START_NS: int(start_ns),
             names.ATTR_N_SAMPLES: per_day, names.ATTR_RECORDING: {"name": shard},
-        })
-        index.extend(
-            {
-                names.COL_SHARD: shard, names.COL_ROW: i, names.COL_STAMP: int(stamps[i]),
-                names.COL_RECORDING: shard, names.COL_DAY: day,
-                names.COL_ANOMALOUS: bool(data["anomalous"][i]),
-                names.COL_FIRST_FAILURE: int(data["first"][i]),
-                names.COL_RECORDING_START: int(start_ns),
-            }
-            for i in range(per_day)
-        )
-    table = _index_table(index)
-    pq.write_table(table, index_path(root))
+        }, chunk_samples=chunk)
+    write_index(root)
+    table = pq.read_table(index_path(root))
     splits = split_dir(root)
     write_split(splits, table, train_days=days[:-test_days], test_days=days[-test_days:])
     return TinyDataset(root, splits)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+
 from paad_data.config import CameraConfig
 from paad_data.render import project_path, render_path_image
 

@@ -11,9 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from paad_data.align import disengagements
 from paad_data.replay.alarms import (
     anomaly_scores,
-    disengagement_times,
     match_alarms,
     raise_alarms,
     score_weights,
@@ -92,7 +92,7 @@ def test_manual_mode_resets_the_count() -> None:
 @given(arrays(np.bool_, st.integers(0, 40), elements=st.booleans()))
 def test_disengagements_are_manual_after_autonomous(auto: np.ndarray) -> None:
     times = np.arange(len(auto), dtype=np.int64) * 100 + 7
-    got = disengagement_times(times, auto).tolist()
+    got = disengagements(times, auto).tolist()
     assert got == [int(times[i]) for i in range(1, len(auto)) if auto[i - 1] and not auto[i]]
 
 

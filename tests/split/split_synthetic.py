@@ -8,20 +8,20 @@ at or before t + j (and at or after t), so labels are monotone along the horizon
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-import zarr
 
 import paad_data
 from paad_data import names
 from paad_data.config import ExtractConfig
 from paad_data.render import render_path_image
-from paad_data.store.layout import index_path, shard_path
+from paad_data.store.index import write_index
+from paad_data.store.install import write_shard
+from paad_data.store.layout import index_path
 
 TICK_NS = 333_333_333  # 3 Hz
 DAY_NS = 86_400 * 1_000_000_000
@@ -56,30 +56,6 @@ def failure_labels(failure: np.ndarray, n: int) -> np.ndarray:
     return ((cum[t + j + 1] - cum[t]) > 0).astype(np.uint8)
 
 
-def write_shard(
-    root: Path, shard: str, arrays: dict[str, np.ndarray], attrs: dict[str, object], chunk: int
-) -> None:
-    group = zarr.open_group(str(shard_path(root, shard)), mode="w", zarr_format=3)
-    for name in names.SHARD_ARRAYS:
-        data = arrays[name]
-        group.create_array(
-            name, shape=data.shape, dtype=data.dtype, chunks=(chunk, *data.shape[1:])
-        )[...] = data
-    group.attrs.update(attrs)
-
-
-def write_index(root: Path, rows: dict[str, list[object]]) -> pa.Table:
-    types = {
-        names.COL_SHARD: pa.string(), names.COL_ROW: pa.int64(), names.COL_STAMP: pa.int64(),
-        names.COL_RECORDING: pa.string(), names.COL_DAY: pa.string(),
-        names.COL_ANOMALOUS: pa.bool_(), names.COL_FIRST_FAILURE: pa.int8(),
-        names.COL_RECORDING_START: pa.int64(),
-    }
-    table = pa.table({c: pa.array(rows[c], types[c]) for c in names.INDEX_COLUMNS})
-    pq.write_table(table, index_path(root))
-    return table
-
-
 def build_dataset(
     root: Path,
     *,
@@ -100,13 +76,6 @@ def build_dataset(
     overrides = overrides or {}
     config = ExtractConfig(days=dict(overrides))
     out = SynthDataset(root=root)
-    rows: dict[str, list[object]] = {c: [] for c in names.INDEX_COLUMNS}
-    (root / names.SHARDS_DIR).mkdir(parents=True, exist_ok=True)
-    (root / names.DATASET_META_FILE).write_text(
-        json.dumps({"format_version": names.DATASET_FORMAT_VERSION,
-                    "paad_data_version": paad_data.__version__}),
-        encoding="utf-8",
-    )
     base = np.datetime64("2021-06-01", "D")
     for day in days:
         offset_days = int((np.datetime64(day, "D") - base).astype(int))
@@ -142,18 +111,10 @@ def build_dataset(
                 names.ATTR_N_SAMPLES: samples,
                 names.ATTR_CONFIG_HASH: config.sha256(),
             }
-            write_shard(root, shard, arrays, attrs, chunk)
-            anomalous = label.any(axis=1)
-            first = np.where(anomalous, label.argmax(axis=1), -1)
-            rows[names.COL_SHARD] += [shard] * samples
-            rows[names.COL_ROW] += list(range(samples))
-            rows[names.COL_STAMP] += arrays[names.ARR_STAMP].tolist()
-            rows[names.COL_RECORDING] += [recording] * samples
-            rows[names.COL_DAY] += [shard_day] * samples
-            rows[names.COL_ANOMALOUS] += anomalous.tolist()
-            rows[names.COL_FIRST_FAILURE] += first.tolist()
-            rows[names.COL_RECORDING_START] += [start_ns] * samples
+            write_shard(root, shard, arrays, attrs, chunk_samples=chunk)
             out.shards.append(shard)
             out.day_of_shard[shard] = shard_day
-    out.index = write_index(root, rows)
+    write_index(root)
+    out.shards.sort()
+    out.index = pq.read_table(index_path(root))
     return out

@@ -98,7 +98,7 @@ def test_estimated_disengagements_from_labels():
 
 
 def test_card_on_an_imported_set_lists_the_published_split(tmp_path):
-    from paad_data.interop.paad_csv import import_paad
+    from paad_data.interop.importer import import_paad
 
     csv_path, images = write_set(tmp_path / "src", make_rows(6))
     import_paad(csv_path, images, tmp_path / "ds", split_name="train")

@@ -14,7 +14,7 @@ from paad_data.cli.main import app
 from typer.testing import CliRunner
 
 from paad_data import names
-from paad_data.errors import UsageError
+from paad_data.errors import SplitError, UsageError
 from paad_data.extract.run import extract
 from paad_data.render.projection import project_path
 from paad_data.store import layout
@@ -101,7 +101,7 @@ def test_choose_rows_picks_distinct_rows_of_the_asked_kind(flags, n, which, seed
 
 @pytest.fixture(scope="module")
 def imported(tmp_path_factory):
-    from paad_data.interop.paad_csv import import_paad
+    from paad_data.interop.importer import import_paad
 
     root = tmp_path_factory.mktemp("imported")
     csv_path, images = write_set(root / "src", make_rows(12))
@@ -134,7 +134,7 @@ def test_preview_grid_size_and_path_pixels_in_the_png(imported, tmp_path):
 def test_preview_errors(imported, tmp_path):
     with pytest.raises(UsageError, match=r"\.png"):
         preview.preview_dataset(imported, tmp_path / "grid.gif")
-    with pytest.raises(UsageError, match="no such split file"):
+    with pytest.raises(SplitError, match="no such split file"):
         preview.preview_dataset(imported, tmp_path / "g.png", split_file=tmp_path / "x.parquet")
 
 

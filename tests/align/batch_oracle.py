@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from paad_data.align.grid import I64, asof_index, grid_start_ns, stale_mask, tick_grid
+from paad_data.align.grid import I64, NS_PER_S, tick_time_ns
 from paad_data.align.labels import (
     censored,
     disengagements,
@@ -17,6 +17,39 @@ from paad_data.align.labels import (
     next_disengagement,
 )
 from paad_data.align.stream import ROLES, AlignSettings
+
+
+def tick_grid(start_ns: int, end_ns: int, rate_hz: float) -> I64:
+    """Every tick time from ``start_ns`` to ``end_ns`` inclusive, ``rate_hz`` apart."""
+    if end_ns < start_ns:
+        return np.zeros(0, dtype=np.int64)
+    n = int((end_ns - start_ns) * rate_hz // NS_PER_S) + 2
+    ticks = np.array([tick_time_ns(start_ns, k, rate_hz) for k in range(n)], dtype=np.int64)
+    return ticks[ticks <= end_ns]
+
+
+def asof_index(times_ns: npt.ArrayLike, ticks_ns: npt.ArrayLike) -> I64:
+    """For each tick, the index of the latest time <= tick in sorted ``times_ns`` (-1: none)."""
+    times = np.asarray(times_ns, dtype=np.int64)
+    ticks = np.asarray(ticks_ns, dtype=np.int64)
+    return (np.searchsorted(times, ticks, side="right") - 1).astype(np.int64)
+
+
+def stale_mask(
+    times_ns: npt.ArrayLike, index: npt.ArrayLike, ticks_ns: npt.ArrayLike, max_age_ns: int
+) -> npt.NDArray[np.bool_]:
+    """True where a tick has no message yet or its latest message is older than max_age."""
+    times = np.asarray(times_ns, dtype=np.int64)
+    idx = np.asarray(index, dtype=np.int64)
+    ticks = np.asarray(ticks_ns, dtype=np.int64)
+    missing = idx < 0
+    age = ticks - times[np.where(missing, 0, idx)] if len(times) else np.zeros_like(ticks)
+    return missing | (age > max_age_ns)
+
+
+def grid_start_ns(first_times_ns: list[int]) -> int:
+    """The first time every stream has a message: the latest of the streams' first times."""
+    return max(first_times_ns)
 
 
 @dataclass(frozen=True)

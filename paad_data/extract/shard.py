@@ -1,0 +1,161 @@
+"""One recording into one shard: the streaming pass, the shard's attributes, its content
+name, and its atomic install (``paad_data.store.install``)."""
+
+from __future__ import annotations
+
+import datetime as dt
+import logging
+import os
+import re
+import shutil
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import paad_data
+from paad_data import names
+from paad_data.config import ExtractConfig
+from paad_data.errors import EmptyRecordingError
+from paad_data.extract.pipeline import Outcome, ProgressFn, RecordingPass
+from paad_data.store import layout
+from paad_data.store.hashing import RecordingHash
+from paad_data.store.install import install_shard
+
+log = logging.getLogger(__name__)
+_NS = 1_000_000_000
+# The helper process costs about 0.3 s to start (Python, numpy, cv2) and saves about a
+# third of the per-sample work: worth it from about a minute of 30 Hz camera recording.
+HELPER_MIN_BYTES = 64 * 1024 * 1024
+
+
+@dataclass(frozen=True)
+class ExtractResult:
+    """One recording's result; ``up_to_date`` when it was already extracted and left alone."""
+
+    recording: Path
+    shard: str
+    n_samples: int
+    drops: dict[str, int] = field(default_factory=dict)
+    skips: dict[str, int] = field(default_factory=dict)
+    up_to_date: bool = False
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the OS tells it)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on every OS
+        return os.cpu_count() or 1
+
+
+def size_mtime(path: Path) -> tuple[int, int]:
+    files = [path] if path.is_file() else [p for p in path.rglob("*") if p.is_file()]
+    stats = [f.stat() for f in files]
+    return sum(s.st_size for s in stats), max((s.st_mtime_ns for s in stats), default=0)
+
+
+def shard_name(path: Path, sha256: str) -> str:
+    """The recording's name plus a short content hash: deterministic, unique per content."""
+    stem = re.sub(r"[^A-Za-z0-9_.-]", "_", path.name).strip(".") or "recording"
+    return f"{stem}-{sha256[:12]}"
+
+
+def recording_day(start_ns: int, name: str, config: ExtractConfig) -> str:
+    """config.days[name] if set, else the UTC calendar date of the recording's start."""
+    if name in config.days:
+        return config.days[name]
+    return dt.datetime.fromtimestamp(start_ns / _NS, tz=dt.UTC).date().isoformat()
+
+
+def extract_recording(
+    path: Path,
+    dataset: Path,
+    config: ExtractConfig,
+    msg_dirs: Sequence[Path] = (),
+    *,
+    progress: ProgressFn | None = None,
+    replaces: str | None = None,
+    helper_process: bool | None = None,
+) -> ExtractResult:
+    """Extract one recording into ``dataset/shards``; ``replaces`` is its old shard, if any.
+
+    ``helper_process``: run the per-sample work in a second process (see
+    ``paad_data.extract.helper``); None: when this process may use two cores or more and
+    the recording is large enough to repay the helper's start (``HELPER_MIN_BYTES``).
+    Callers that already run one recording per core pass False."""
+    path = Path(path)
+    if helper_process is None:
+        helper_process = (os.name == "posix" and usable_cores() >= 2
+                          and size_mtime(path)[0] >= HELPER_MIN_BYTES)
+    shards = layout.shards_dir(dataset)
+    shards.mkdir(parents=True, exist_ok=True)
+    safe = re.sub(r"[^A-Za-z0-9_.-]", "_", path.name)
+    tmp = shards / f"{names.TMP_PREFIX}{safe}{names.SHARD_SUFFIX}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    hasher = RecordingHash(path)
+    # Beside the helper process both cores are busy: the hash takes what they leave idle.
+    hasher.start_background(low_priority=helper_process)
+    runner = RecordingPass(path, config, msg_dirs, progress, helper_process=helper_process)
+    try:
+        out = runner.run(tmp)
+        sha = hasher.hexdigest()
+        _require_samples(path, out)
+        assert runner.writer is not None
+        runner.writer.close(_attrs(path, sha, out, config))
+    except BaseException:
+        hasher.cancel()  # a failed recording is not read on in the background
+        if runner.writer is not None:  # e.g. no samples: its writer thread or process ends
+            runner.writer.abort()
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if out.skips:
+        log.warning("%s: skipped damaged messages: %s (the shard's %s attribute)", path,
+                    ", ".join(f"{k} {v}" for k, v in sorted(out.skips.items())),
+                    names.ATTR_SKIPS)
+    name = shard_name(path, sha)
+    install_shard(dataset, tmp, name, replaces)
+    log.info("%s: %d samples into shard %s", path, out.n_samples, name)
+    return ExtractResult(path, name, out.n_samples, dict(sorted(out.drops.items())),
+                         dict(sorted(out.skips.items())))
+
+
+def _require_samples(path: Path, out: Outcome) -> None:
+    if out.n_samples == 0:
+        raise EmptyRecordingError(_empty_message(path, out))
+
+
+def _empty_message(path: Path, out: Outcome) -> str:
+    drops = ", ".join(f"{k} {v}" for k, v in sorted(out.drops.items())) or "none"
+    skips = ", ".join(f"{k} {v}" for k, v in sorted(out.skips.items())) or "none"
+    if out.n_ticks == 0:
+        silent = ", ".join(f"{r} ({out.topics[r].topic})" for r in out.silent_roles)
+        return (f"{path}: no samples: no usable message on {silent or 'every stream at once'}; "
+                f"skipped messages: {skips}")
+    return (f"{path}: no samples from {out.n_ticks} ticks; dropped: {drops}; skipped "
+            f"messages: {skips}; check the topics' max_age_s and the drive mode's field and "
+            "autonomous_value")
+
+
+def _attrs(path: Path, sha: str, out: Outcome, config: ExtractConfig) -> dict[str, Any]:
+    size, mtime = size_mtime(path)
+    topics: dict[str, Any] = {r: {"topic": t.topic, "type": t.msgtype}
+                              for r, t in out.topics.items()}
+    if config.camera.intrinsics == "camera-info":
+        c = out.camera
+        topics["camera_info"] = {"focal_px": c.focal_px, "cx_px": c.cx_px, "cy_px": c.cy_px}
+    return {
+        names.ATTR_RECORDING: {"path": str(path.resolve()), "name": path.name, "size": size,
+                               "sha256": sha, "mtime_ns": mtime},
+        names.ATTR_DAY: recording_day(out.info.start_ns, path.name, config),
+        names.ATTR_START_NS: out.info.start_ns,
+        names.ATTR_TOPICS: topics,
+        names.ATTR_CONFIG: config.to_dict(),
+        names.ATTR_CONFIG_HASH: config.sha256(),
+        names.ATTR_VERSION: paad_data.__version__,
+        names.ATTR_PATH_DRAWING: names.PATH_DRAWING,
+        names.ATTR_DROPS: dict(sorted(out.drops.items())),
+        names.ATTR_SKIPS: dict(sorted(out.skips.items())),
+        names.ATTR_N_SAMPLES: out.n_samples,
+    }
