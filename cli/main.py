@@ -148,7 +148,7 @@ def run() -> None:
     """Console entry point: run the app, turning library errors into one line."""
     try:
         # Without standalone mode, click returns (not raises) a command's typer.Exit code.
-        code = app(standalone_mode=False)
+        code = app(prog_name="paad-data", standalone_mode=False)
         if isinstance(code, int) and code:
             sys.exit(code)
     except PaadError as err:

@@ -1,0 +1,137 @@
+"""The command line as a new user meets it: usage errors, a failed first extraction, the
+project's dataset folder, and commands whose modules load only when they run."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from paad_data import names
+from paad_data.synth import Knobs, write_recording
+
+
+@dataclass(frozen=True)
+class Result:
+    code: int
+    out: str
+    err: str
+
+
+Cli = Callable[..., Result]
+
+
+@pytest.fixture
+def cli(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> Cli:
+    """``cli("split", ...)``: the console entry point, run in this process."""
+    from paad_data.cli.main import run
+
+    def invoke(*args: object) -> Result:
+        capsys.readouterr()
+        monkeypatch.setattr(sys, "argv", ["paad-data", *map(str, args)])
+        code = 0
+        try:
+            run()
+        except SystemExit as exc:
+            code = int(exc.code or 0)
+        captured = capsys.readouterr()
+        return Result(code, captured.out, captured.err)
+
+    return invoke
+
+
+@pytest.mark.parametrize(("args", "hint"), [
+    (("validate", "--bogus"), "Try 'paad-data validate --help'"),
+    (("split", "--test-count", "abc"), "Try 'paad-data split --help'"),
+    (("bogus-command",), "Try 'paad-data --help'"),
+])
+def test_usage_errors_are_usage_errors(cli: Cli, args: tuple[str, ...], hint: str) -> None:
+    r = cli(*args)
+    assert r.code == 2, r
+    assert hint in r.err
+    assert "internal error" not in r.err and "Traceback" not in r.err
+
+
+def test_a_failed_first_extraction_leaves_no_dataset(cli: Cli, tmp_path: Path) -> None:
+    garbage = tmp_path / "garbage.bag"
+    garbage.write_bytes(b"#ROSBAG V2.0\n" + b"\x00" * 300)
+    r = cli("extract", garbage, "-o", tmp_path / "new_folder")
+    assert r.code != 0 and str(garbage) in r.err
+    assert not (tmp_path / "new_folder").exists()
+    given = tmp_path / "empty_given"
+    given.mkdir()
+    assert cli("extract", garbage, "-o", given).code != 0
+    assert list(given.iterdir()) == []  # the user's folder stays, as it was
+
+
+def _recordings(folder: Path, days: int) -> list[Path]:
+    knobs = Knobs(failure_every_s=6.0, weediness=0.9, draft_camera=True)
+    return [write_recording(folder / f"day{d}.bag", fmt="bag", seed=d, minutes=0.3,
+                            day_index=d, knobs=knobs) for d in range(days)]
+
+
+def test_a_failed_later_extraction_leaves_the_dataset_as_it_was(cli: Cli, tmp_path: Path
+                                                                ) -> None:
+    (good,) = _recordings(tmp_path / "recs", 1)
+    ds = tmp_path / "ds"
+    assert cli("extract", good, "-o", ds).code == 0
+    before = {p.relative_to(ds): p.read_bytes() for p in ds.rglob("*") if p.is_file()}
+    garbage = tmp_path / "garbage.bag"
+    garbage.write_bytes(b"#ROSBAG V2.0\n" + b"\x00" * 300)
+    assert cli("extract", garbage, "-o", ds).code != 0
+    after = {p.relative_to(ds): p.read_bytes() for p in ds.rglob("*") if p.is_file()}
+    assert after == before
+
+
+def test_every_command_finds_the_dataset_of_paad_toml(cli: Cli, tmp_path: Path,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    recordings = _recordings(tmp_path / "recs", 3)
+    project = tmp_path / "project"
+    project.mkdir()
+    (project / names.PROJECT_CONFIG_FILE).write_text('[dataset]\ndir = "field-data"\n')
+    monkeypatch.chdir(project)
+    for args in (("extract", *recordings), ("split", "--by-day"), ("validate",),
+                 ("card",), ("export-paad", "-o", "exported")):
+        r = cli(*args)
+        assert r.code == 0, (args, r)
+    assert not (project / names.DEFAULT_DATASET_DIR).exists()
+    data = project / "field-data"
+    assert (data / names.INDEX_FILE).is_file()
+    assert (data / names.SPLITS_DIR / names.DEFAULT_SPLIT_NAME / "train.parquet").is_file()
+    assert (data / "README.md").is_file()
+    assert any((project / "exported").glob("*.csv"))
+
+
+def _imported_after(*args: str) -> set[str]:
+    code = ("import sys\nfrom paad_data.cli.main import app\n"
+            f"try:\n    app({list(args)!r}, standalone_mode=False)\nexcept SystemExit:\n    pass\n"
+            "print(' '.join(sorted(m for m in sys.modules if m.startswith('paad_data'))))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    return set(out.stdout.split())
+
+
+def test_help_and_version_import_no_command() -> None:
+    for args in (("--version",), ("--help",)):
+        loaded = _imported_after(*args)
+        commands = {m for m in loaded
+                    if m.startswith("paad_data.cli.") and m != "paad_data.cli.main"}
+        assert not commands, (args, commands)
+        assert not any(m.startswith(("paad_data.synth", "paad_data.split", "paad_data.extract"))
+                       for m in loaded)
+    assert "paad_data.cli.split" in _imported_after("split", "--help")
+
+
+def test_every_command_module_is_listed() -> None:
+    import pkgutil
+
+    import paad_data.cli
+    from paad_data.cli.main import COMMANDS
+
+    modules = {m.name for m in pkgutil.iter_modules(paad_data.cli.__path__)
+               if m.name != "main" and not m.name.startswith("_")}
+    assert modules == {module for module, _ in COMMANDS.values()}
