@@ -50,7 +50,12 @@ def test_one_recording_raises_its_own_error(bags: tuple[Path, Path, Path],
     _, bad, _ = bags
     with pytest.raises(EmptyRecordingError, match="wrong_beam_count"):
         extract([bad], tmp_path / "ds", workers=1)
-    assert layout.index_path(tmp_path / "ds").is_file()
+    assert not (tmp_path / "ds").exists()  # a failed first extraction leaves no dataset
+    good, _, _ = bags
+    extract([good], tmp_path / "ds", workers=1)
+    with pytest.raises(EmptyRecordingError, match="wrong_beam_count"):
+        extract([bad], tmp_path / "ds", workers=1)
+    assert layout.index_path(tmp_path / "ds").is_file()  # a later one keeps the dataset
 
 
 def test_cli_exits_incomplete_and_lists_the_failure(
