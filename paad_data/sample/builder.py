@@ -209,6 +209,17 @@ class Job:
     ranges: npt.NDArray[np.float32] | None
 
 
+def read_drive_mode(path: Path, rec: Recording, config: ExtractConfig, topic: str) -> ModeLog:
+    """The drive mode of a whole recording, read as extraction reads it (stamps, field,
+    autonomous value), without the other streams."""
+    info = rec.info.topics.get(topic)
+    reader = MessageReader(path, rec, config,
+                           {"mode": RoleTopic(topic, info.msgtype if info else "")})
+    for raw in rec.raw_messages([topic]):
+        reader.read(raw)
+    return reader.mode
+
+
 def job_of(sample: Sample, config: ExtractConfig, *, portable: bool = False) -> Job:
     """A tick's chosen messages as the sample maker takes them; ``portable``: frames as
     bytes (or ``RawFrame``), to pickle to the helper process."""

@@ -1,4 +1,7 @@
-"""paad_data.split: recording days, train/test/val by day, and class balance."""
+"""Splits by recording day: which day a recording belongs to (``days``), which days go to
+train, test and val (``plan``), the rows of each split and their class balance (``assign``,
+``balance``: the reference's under-sampling of normals and mirrored anomalies, training set
+only), and ``run``, which writes ``DATASET/splits/<name>/``."""
 
 from paad_data.split.balance import Balance, Selection, balance, paad_k
 from paad_data.split.days import day_of, parse_tz, recording_days

@@ -21,11 +21,10 @@ import numpy.typing as npt
 
 from paad_data import names
 from paad_data.align.labels import disengagements
-from paad_data.align.stamps import StampTracker
 from paad_data.config import ExtractConfig, config_to_toml
 from paad_data.errors import PaadError
-from paad_data.recording import header_stamp_ns, open_recording
-from paad_data.sample.decode import field_value
+from paad_data.recording import open_recording
+from paad_data.sample.builder import read_drive_mode
 from paad_data.store import layout
 from paad_data.viz import preview, timeline
 
@@ -97,19 +96,11 @@ def recording_timeline(facts: ShardFacts) -> timeline.TimelineRow | None:
         return None
     try:
         config = ExtractConfig.from_dict(facts.config, source=f"shard {facts.shard}")
-        mode = config.topics.mode
         topic = str(facts.attrs[names.ATTR_TOPICS]["mode"]["topic"])
-        tracker = StampTracker(mode.stamp)
-        times, auto = [], []
         with open_recording(path) as reader:
             start_ns, end_ns = reader.info.start_ns, reader.info.end_ns
-            for message in reader.messages([topic]):
-                t = tracker.time_ns(header_stamp_ns(message.msg), message.log_time_ns)
-                if t is None:
-                    continue
-                times.append(t)
-                auto.append(int(field_value(message.msg, mode.field, topic, path))
-                            == mode.autonomous_value)
+            mode_log = read_drive_mode(path, reader, config, topic)
+        times, auto = mode_log.times, mode_log.auto
     except (PaadError, KeyError, TypeError) as err:
         log.warning("%s: drive mode not re-read from %s (%s)", facts.shard, path, err)
         return None
