@@ -1,16 +1,16 @@
-"""Fixtures: synthetic 10 s recordings (written once per session) and an in-process CLI that
-behaves as the ``paad-data`` console entry point does (``run()``: one error line, exit code)."""
+"""Fixtures: synthetic 10 s recordings (written once per session); the in-process CLI
+(``cli``) is tests/conftest.py's."""
 
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
 
 import pytest
 
 from paad_data.synth import Knobs, write_recording
+from tests.conftest import Cli, CliResult  # noqa: F401 - the fault tests import them here
 
 
 class Synthetic(NamedTuple):
@@ -34,41 +34,6 @@ def synthetic(tmp_path_factory: pytest.TempPathFactory) -> Synthetic:
         write_synthetic(root, 5, "mcap-cdr", "field-cdr.mcap"),
         write_synthetic(root, 5, "ros2", "field_ros2"),
     )
-
-
-class CliResult(NamedTuple):
-    code: int
-    out: str
-    err: str
-
-    def error_line(self) -> str:
-        """The one ``paad-data: error:`` line of stderr (asserting there is exactly one)."""
-        assert "Traceback" not in self.err, self.err
-        lines = [line for line in self.err.splitlines() if line.startswith("paad-data: error:")]
-        assert len(lines) == 1, self.err
-        return lines[0]
-
-
-Cli = Callable[..., CliResult]
-
-
-@pytest.fixture
-def cli(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> Cli:
-    """``cli("extract", ...)``: run the console entry point in this process."""
-    from paad_data.cli.main import run
-
-    def invoke(*args: object) -> CliResult:
-        capsys.readouterr()
-        monkeypatch.setattr(sys, "argv", ["paad-data", *map(str, args)])
-        code = 0
-        try:
-            run()
-        except SystemExit as exc:
-            code = int(exc.code or 0)
-        captured = capsys.readouterr()
-        return CliResult(code, captured.out, captured.err)
-
-    return invoke
 
 
 def extract_command(recordings: list[Path], dataset: Path, *extra: str) -> list[str]:

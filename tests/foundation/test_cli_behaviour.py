@@ -6,42 +6,15 @@ from __future__ import annotations
 import subprocess
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from paad_data import names
 from paad_data.synth import Knobs, write_recording
 
-
-@dataclass(frozen=True)
-class Result:
-    code: int
-    out: str
-    err: str
-
-
-Cli = Callable[..., Result]
-
-
-@pytest.fixture
-def cli(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> Cli:
-    """``cli("split", ...)``: the console entry point, run in this process."""
-    from paad_data.cli.main import run
-
-    def invoke(*args: object) -> Result:
-        capsys.readouterr()
-        monkeypatch.setattr(sys, "argv", ["paad-data", *map(str, args)])
-        code = 0
-        try:
-            run()
-        except SystemExit as exc:
-            code = int(exc.code or 0)
-        captured = capsys.readouterr()
-        return Result(code, captured.out, captured.err)
-
-    return invoke
+Cli = Callable[..., Any]  # the `cli` fixture of tests/conftest.py
 
 
 @pytest.mark.parametrize(("args", "hint"), [
