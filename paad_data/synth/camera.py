@@ -5,13 +5,15 @@ point, ``CameraConfig.height_m`` above the ground, looking along the robot's hea
 ``u = cx - f * left / ahead`` and ``v = cy - f * up / ahead``: the same projection as the
 path image, so the plan drawn on the image lands on the ground the robot will drive over.
 Strokes are drawn far to near with cv2 in a few calls per frame (grouped by line width and
-shade); the soil and canopy textures are drawn once per recording.
+shade); the projections of a block of frames are computed together in numpy, and the soil
+and canopy textures are drawn once per recording.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -31,6 +33,8 @@ _WIDTH_BUCKETS = np.array([1, 2, 3, 5, 8, 12, 18, 27, 40])
 _N_SHADES = 4  # stem, leaf, dark leaf, weed
 _N_NOISE = 8
 _NOISE_OFFSET = 12
+# One cv2.polylines call: colour, line width, the polylines.
+_Group = tuple[tuple[int, int, int], int, list[npt.NDArray[np.int32]]]
 
 
 class CameraRenderer:
@@ -65,17 +69,41 @@ class CameraRenderer:
         occlusions: Sequence[tuple[Occlusion, float]] = (),
     ) -> U8:
         """The BGR frame (H, W, 3) seen from robot pose (x, y, heading)."""
-        img = self._base.copy()
-        cx = x_m + CAMERA_AHEAD_M * math.cos(psi_rad)
-        cy = y_m + CAMERA_AHEAD_M * math.sin(psi_rad)
-        self._walls(img, cx, cy, psi_rad)
-        self._strokes(img, cx, cy, psi_rad)
-        for occ, progress in occlusions:
-            if occ.kind in ("camera", "both"):
-                _lens_leaf(img, occ, progress, self._palette[4])
-        if not self._draft:
-            cv2.add(img, self._noise[frame % _N_NOISE], dst=img)
-        return img
+        return self.render_many(np.array([[x_m, y_m, psi_rad]]), [frame], [occlusions])[0]
+
+    def render_many(
+        self, poses: F64, frames: Sequence[int],
+        occlusions: Sequence[Sequence[tuple[Occlusion, float]]] = (),
+    ) -> list[U8]:
+        """The frames seen from ``poses`` (n, 3: x, y, heading), ``frames`` their indices
+        (they pick the sensor noise), ``occlusions`` one list per frame (or none).
+
+        The projections of every frame are computed together; each frame then costs its
+        cv2 drawing calls only. A frame equals what ``render`` gives for its pose.
+        """
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+        psi = poses[:, 2]
+        cos = np.array([math.cos(p) for p in psi.tolist()])
+        sin = np.array([math.sin(p) for p in psi.tolist()])
+        cx = poses[:, 0] + CAMERA_AHEAD_M * cos
+        cy = poses[:, 1] + CAMERA_AHEAD_M * sin
+        views = _Views(cx, cy, cos, sin)
+        walls = self._wall_polygons(views)
+        strokes = self._stroke_groups(views)
+        out = []
+        for k, frame in enumerate(frames):
+            img = self._base.copy()
+            for poly in walls[k]:
+                cv2.fillConvexPoly(img, poly, self._palette[5])
+            for colour, width, lines in strokes[k]:
+                cv2.polylines(img, lines, False, colour, width, cv2.LINE_8)
+            for occ, progress in occlusions[k] if k < len(occlusions) else ():
+                if occ.kind in ("camera", "both"):
+                    _lens_leaf(img, occ, progress, self._palette[4])
+            if not self._draft:
+                cv2.add(img, self._noise[frame % _N_NOISE], dst=img)
+            out.append(img)
+        return out
 
     def encode(self, img: U8) -> U8:
         """JPEG bytes of a frame, as a uint8 array."""
@@ -84,11 +112,13 @@ class CameraRenderer:
             raise RuntimeError("cv2.imencode failed on a synthetic frame")
         return np.asarray(buf, dtype=np.uint8).reshape(-1)
 
-    def _project(self, pts: F64, cx: float, cy: float, psi: float) -> tuple[F64, F64, F64]:
-        """Camera-frame depth and pixel (u, v) of world points ``(..., 3)``."""
-        c, s = math.cos(psi), math.sin(psi)
-        dx = pts[..., 0] - cx
-        dy = pts[..., 1] - cy
+    def _project(self, pts: F64, views: _Views, which: npt.NDArray[np.intp]
+                 ) -> tuple[F64, F64, F64]:
+        """Camera-frame depth and pixel (u, v) of world points ``pts`` (m, p, 3), point
+        set ``i`` seen from view ``which[i]``."""
+        c, s = views.cos[which, None], views.sin[which, None]
+        dx = pts[..., 0] - views.cx[which, None]
+        dy = pts[..., 1] - views.cy[which, None]
         ahead = c * dx + s * dy
         left = -s * dx + c * dy
         up = pts[..., 2] - self._cam.height_m
@@ -96,38 +126,66 @@ class CameraRenderer:
         f = self._cam.focal_px
         u = self._cam.cx_px - f * left / safe
         v = self._cam.cy_px - f * up / safe
-        return ahead, np.clip(u, -9000, 9000), np.clip(v, -9000, 9000)
+        # np.clip's result, without its Python overhead on small arrays.
+        return ahead, np.minimum(np.maximum(u, -9000), 9000), np.minimum(np.maximum(v, -9000), 9000)
 
-    def _walls(self, img: U8, cx: float, cy: float, psi: float) -> None:
-        """Far rows (and near rows beyond the stroke window) as solid foliage walls."""
-        ahead, u, v = self._project(self._wall_corners + np.array([cx, 0.0, 0.0]), cx, cy, psi)
-        poly = np.stack([u, v], axis=2).round().astype(np.int32)
-        for i in np.flatnonzero((ahead > NEAR_M).all(axis=1)).tolist():
-            cv2.fillConvexPoly(img, poly[i], self._palette[5])
+    def _wall_polygons(self, views: _Views) -> list[list[npt.NDArray[np.int32]]]:
+        """Per view: far rows (and near rows beyond the stroke window) as foliage walls."""
+        n, n_walls = len(views.cx), len(self._wall_corners)
+        which = np.repeat(np.arange(n), n_walls)
+        corners = np.tile(self._wall_corners, (n, 1, 1))
+        corners[..., 0] += views.cx[which, None]
+        ahead, u, v = self._project(corners, views, which)
+        poly = np.stack([u, v], axis=2).round().astype(np.int32).reshape(n, n_walls, 4, 2)
+        shown = (ahead > NEAR_M).all(axis=1).reshape(n, n_walls)
+        return [list(poly[k][shown[k]]) for k in range(n)]
 
-    def _strokes(self, img: U8, cx: float, cy: float, psi: float) -> None:
-        """The plants, far to near, in one cv2.polylines call per (line width, shade)."""
+    def _stroke_groups(self, views: _Views) -> list[list[_Group]]:
+        """Per view: the plants as (colour, line width, polylines), far to near, one group
+        per (line width, shade)."""
         fld = self._field
-        lo, hi = np.searchsorted(fld.base_x, [cx + WINDOW_M[0], cx + WINDOW_M[1]])
-        ahead, u, v = self._project(fld.points[lo:hi], cx, cy, psi)
-        depth = ahead.mean(axis=1)
-        seen = (ahead > NEAR_M).all(axis=1) & (depth <= fld.view_m[lo:hi])
+        n = len(views.cx)
+        lo = np.searchsorted(fld.base_x, views.cx + WINDOW_M[0])
+        hi = np.searchsorted(fld.base_x, views.cx + WINDOW_M[1])
+        sizes = hi - lo
+        which = np.repeat(np.arange(n), sizes)
+        stroke = np.arange(int(sizes.sum())) - np.repeat(np.cumsum(sizes) - sizes - lo, sizes)
+        ahead, u, v = self._project(fld.points[stroke], views, which)
+        depth = np.add.reduce(ahead, axis=1) / 3
+        seen = (ahead > NEAR_M).all(axis=1) & (depth <= fld.view_m[stroke])
         if self._draft:
-            seen &= fld.shade[lo:hi] == 0
-        width_px = self._cam.focal_px * fld.width_m[lo:hi][seen] / depth[seen]
+            seen &= fld.shade[stroke] == 0
+        stroke, which, depth = stroke[seen], which[seen], depth[seen]
+        width_px = self._cam.focal_px * fld.width_m[stroke] / depth
         bucket = np.searchsorted(_WIDTH_BUCKETS, width_px).clip(0, len(_WIDTH_BUCKETS) - 1)
-        key = bucket * _N_SHADES + fld.shade[lo:hi][seen]
-        pts = np.stack([u[seen], v[seen]], axis=2).round().astype(np.int32)
+        n_keys = len(self._colours)
+        key = which * n_keys + bucket * _N_SHADES + fld.shade[stroke]
         order = np.argsort(key, kind="stable")
-        sizes = np.bincount(key, minlength=len(self._colours))
-        bounds = np.concatenate([[0], np.cumsum(sizes)]).tolist()
-        for group in np.flatnonzero(sizes).tolist():
+        pts = np.stack([u[seen], v[seen]], axis=2).round().astype(np.int32)[order]
+        sizes_k = np.bincount(key, minlength=n * n_keys)
+        bounds = np.concatenate([[0], np.cumsum(sizes_k)]).tolist()
+        out: list[list[_Group]] = [[] for _ in range(n)]
+        for slot in np.flatnonzero(sizes_k).tolist():
+            k, group = divmod(slot, n_keys)
             b, shade = divmod(group, _N_SHADES)
-            idx = order[bounds[group] : bounds[group + 1]]
+            lines = pts[bounds[slot] : bounds[slot + 1]]
             # Stems are straight: base and top suffice (half the segments to draw).
-            lines = np.ascontiguousarray(pts[idx][:, ::2]) if shade == 0 else pts[idx]
-            cv2.polylines(img, list(lines), False, self._colours[group],
-                          int(_WIDTH_BUCKETS[b]), cv2.LINE_8)
+            if shade == 0:
+                lines = np.ascontiguousarray(lines[:, ::2])
+            out[k].append((self._colours[group], int(_WIDTH_BUCKETS[b]), list(lines)))
+        return out
+
+
+@dataclass(frozen=True)
+class _Views:
+    """Camera positions ``cx``, ``cy`` (n,) in the world and the cosine and sine of each
+    heading."""
+
+    cx: F64
+    cy: F64
+    cos: F64
+    sin: F64
+
 
 def _wall_corners(field: Field) -> F64:
     """Corners (rows, 4, 3) of each row's foliage wall relative to the camera's X, far first."""

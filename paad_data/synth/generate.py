@@ -22,13 +22,14 @@ import numpy.typing as npt
 from paad_data.errors import UsageError
 from paad_data.synth import messages as m
 from paad_data.synth.camera import CameraRenderer
-from paad_data.synth.lidar import N_BEAMS, cast_scan
+from paad_data.synth.lidar import N_BEAMS, cast_scans
 from paad_data.synth.robot import (
     CAMERA_EVERY,
     LIDAR_EVERY,
     MODE_EVERY,
     PLAN_EVERY,
     SIM_RATE_HZ,
+    Drive,
     Occlusion,
     believed_pose,
     draw_occlusions,
@@ -36,7 +37,7 @@ from paad_data.synth.robot import (
     simulate,
 )
 from paad_data.synth.sidecar import build_truth, truth_path, write_truth
-from paad_data.synth.world import Knobs, build_field, day_style
+from paad_data.synth.world import Field, Knobs, build_field, day_style
 from paad_data.synth.writers import FORMATS, SUFFIXES, open_writer
 
 log = logging.getLogger(__name__)
@@ -45,6 +46,8 @@ I64 = npt.NDArray[np.int64]
 FIRST_DAY = dt.date(2021, 6, 1)
 FIELD_TZ = ZoneInfo("America/Chicago")
 WORKDAY = (dt.time(9, 0), dt.time(17, 0))
+SCAN_BLOCK = 24  # LiDAR scans cast together (0.6 s at 40 Hz: small arrays stay in cache)
+FRAME_BLOCK = 30  # camera frames projected together (1 s at 30 Hz)
 _EVERY = {m.CAMERA: CAMERA_EVERY, m.LIDAR: LIDAR_EVERY, m.PLAN: PLAN_EVERY, m.MODE: MODE_EVERY}
 # Receive latency (log time minus stamp), milliseconds: low/high of a uniform draw.
 _LATENCY_MS = {m.CAMERA: (30.0, 60.0), m.LIDAR: (2.0, 6.0), m.PLAN: (1.0, 4.0), m.MODE: (1.0, 3.0)}
@@ -156,17 +159,17 @@ def _write(
     logs = {role: _receive_times(tick_ns[ticks[role]], role, rng_sensor) for role in m.ROLES}
     order = _merge_order(logs)
     occ_at = _occlusion_lookup(drive.occlusions, n_ticks)
+    scans = _ScanBlocks(field, drive, ticks[m.LIDAR], occ_at, rng_sensor)
+    frames = _FrameBlocks(camera, drive, ticks[m.CAMERA], occ_at)
     with open_writer(path, fmt) as writer:
         for role_i, idx in order:
             role = m.ROLES[role_i]
             k = int(ticks[role][idx])
-            pose = (float(drive.x_m[k]), float(drive.y_m[k]), float(drive.psi_rad[k]))
             payload: object
             if role == m.CAMERA:
-                payload = camera.encode(camera.render(*pose, idx, occ_at(k)))
+                payload = frames.jpeg(idx)
             elif role == m.LIDAR:
-                noise = rng_sensor.normal(0.0, 0.008, N_BEAMS)
-                payload = cast_scan(field, *pose, noise=noise, occlusions=occ_at(k))
+                payload = scans.scan(idx)
             elif role == m.PLAN:
                 payload = plan_xy(*believed_pose(drive, k))
             else:
@@ -180,6 +183,55 @@ def _write(
         mode_log_ns=logs[m.MODE], drive=drive, style=style, knobs=knobs,
         counts={role: len(ticks[role]) for role in m.ROLES},
     )
+
+
+class _ScanBlocks:
+    """The LiDAR scans of a recording, cast ``SCAN_BLOCK`` at a time as the writer asks
+    for them in order. The noise is drawn block by block from the sensor stream, so it is
+    the same sequence of numbers as one draw per scan."""
+
+    def __init__(self, field: Field, drive: Drive, ticks: I64,
+                 occ_at: Callable[[int], list[tuple[Occlusion, float]]],
+                 rng: np.random.Generator) -> None:
+        self._field, self._drive, self._ticks = field, drive, ticks
+        self._occ_at, self._rng = occ_at, rng
+        self._start = 0
+        self._block: npt.NDArray[np.float32] = np.zeros((0, N_BEAMS), np.float32)
+
+    def scan(self, idx: int) -> npt.NDArray[np.float32]:
+        """Scan ``idx`` (asked in increasing order)."""
+        if not self._start <= idx < self._start + len(self._block):
+            self._start = idx
+            k = self._ticks[idx : idx + SCAN_BLOCK]
+            noise = self._rng.normal(0.0, 0.008, (len(k), N_BEAMS))
+            poses = np.stack([self._drive.x_m[k], self._drive.y_m[k], self._drive.psi_rad[k]],
+                             axis=1)
+            self._block = cast_scans(self._field, poses, noise=noise,
+                                     occlusions=[self._occ_at(int(t)) for t in k.tolist()])
+        return np.asarray(self._block[idx - self._start], dtype=np.float32)
+
+
+class _FrameBlocks:
+    """The camera's JPEG frames, rendered ``FRAME_BLOCK`` at a time as the writer asks for
+    them in order (the renderer draws from no random stream: frames are pure)."""
+
+    def __init__(self, camera: CameraRenderer, drive: Drive, ticks: I64,
+                 occ_at: Callable[[int], list[tuple[Occlusion, float]]]) -> None:
+        self._camera, self._drive, self._ticks, self._occ_at = camera, drive, ticks, occ_at
+        self._start = 0
+        self._block: list[npt.NDArray[np.uint8]] = []
+
+    def jpeg(self, idx: int) -> npt.NDArray[np.uint8]:
+        """JPEG bytes of frame ``idx`` (asked in increasing order)."""
+        if not self._start <= idx < self._start + len(self._block):
+            self._start = idx
+            k = self._ticks[idx : idx + FRAME_BLOCK]
+            poses = np.stack([self._drive.x_m[k], self._drive.y_m[k], self._drive.psi_rad[k]],
+                             axis=1)
+            images = self._camera.render_many(
+                poses, range(idx, idx + len(k)), [self._occ_at(int(t)) for t in k.tolist()])
+            self._block = [self._camera.encode(img) for img in images]
+        return self._block[idx - self._start]
 
 
 def _receive_times(stamps: I64, role: str, rng: np.random.Generator) -> I64:

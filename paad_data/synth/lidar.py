@@ -3,7 +3,8 @@
 Each circle the plants leave in the scan plane is turned into the few beams it can hit
 (its bearing +- its angular radius), and each of those beams gets the exact ray-circle
 distance; a beam keeps its nearest hit. Beams that hit nothing within range read +inf
-(REP 117). Ranges run from the right (angle_min = -135 deg) to the left.
+(REP 117). Ranges run from the right (angle_min = -135 deg) to the left. Scans are cast a
+block at a time (``cast_scans``), element for element as one at a time.
 """
 
 from __future__ import annotations
@@ -36,16 +37,40 @@ def cast_scan(
     occlusions: Sequence[tuple[Occlusion, float]] = (),
 ) -> F32:
     """Ranges (1081,) float32 metres from robot pose (x, y, heading); ``noise`` (1081,) in m."""
-    lx = x_m + LIDAR_AHEAD_M * math.cos(psi_rad)
-    ly = y_m + LIDAR_AHEAD_M * math.sin(psi_rad)
-    lo, hi = np.searchsorted(field.circ_x, [lx + WINDOW_M[0], lx + WINDOW_M[1]])
-    dx = field.circ_x[lo:hi] - lx
-    dy = field.circ_y[lo:hi] - ly
-    r = field.circ_r[lo:hi]
+    pose = np.array([[x_m, y_m, psi_rad]])
+    scans = cast_scans(field, pose, noise=noise.reshape(1, N_BEAMS), occlusions=[occlusions])
+    return np.asarray(scans[0], dtype=np.float32)
+
+
+def cast_scans(
+    field: Field, poses: F64, *, noise: F64,
+    occlusions: Sequence[Sequence[tuple[Occlusion, float]]] = (),
+) -> F32:
+    """Ranges (n, 1081) float32 of the scans from ``poses`` (n, 3: x, y, heading), all cast
+    at once; ``noise`` (n, 1081) in m, ``occlusions`` one list per scan (or none).
+
+    Each scan's value equals ``cast_scan``'s for its pose: the arithmetic is the same,
+    element for element, only spread over the scans together.
+    """
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    n = len(poses)
+    psi = poses[:, 2]
+    # math.cos, as for one scan: numpy's vectorised cos may differ in the last bit.
+    lx = poses[:, 0] + LIDAR_AHEAD_M * np.array([math.cos(p) for p in psi.tolist()])
+    ly = poses[:, 1] + LIDAR_AHEAD_M * np.array([math.sin(p) for p in psi.tolist()])
+    lo = np.searchsorted(field.circ_x, lx + WINDOW_M[0])
+    hi = np.searchsorted(field.circ_x, lx + WINDOW_M[1])
+    # Every (scan, circle in its window) pair, scan-major.
+    sizes = hi - lo
+    scan = np.repeat(np.arange(n), sizes)
+    circle = np.arange(int(sizes.sum())) - np.repeat(np.cumsum(sizes) - sizes - lo, sizes)
+    dx = field.circ_x[circle] - lx[scan]
+    dy = field.circ_y[circle] - ly[scan]
+    r = field.circ_r[circle]
     dist = np.hypot(dx, dy)
     ok = dist > r + RANGE_MIN_M
-    dist, r = dist[ok], r[ok]
-    bearing = np.arctan2(dy[ok], dx[ok]) - psi_rad
+    dist, r, scan = dist[ok], r[ok], scan[ok]
+    bearing = np.arctan2(dy[ok], dx[ok]) - psi[scan]
     bearing = (bearing + math.pi) % (2 * math.pi) - math.pi
     half = np.arcsin(r / dist)
     first = np.ceil((bearing - half - ANGLE_MIN) / ANGLE_INC).astype(np.int64)
@@ -53,7 +78,7 @@ def cast_scan(
     first = first.clip(0, N_BEAMS)
     last = last.clip(-1, N_BEAMS - 1)
     count = (last - first + 1).clip(0, None)
-    ranges = np.full(N_BEAMS, np.inf)
+    ranges = np.full(n * N_BEAMS, np.inf)
     total = int(count.sum())
     if total:
         owner = np.repeat(np.arange(len(count)), count)
@@ -64,29 +89,33 @@ def cast_scan(
         along = d * np.cos(delta)
         across2 = (d * np.sin(delta)) ** 2
         hit = along - np.sqrt(np.maximum(r[owner] ** 2 - across2, 0.0))
-        np.minimum.at(ranges, beam, hit)
-    _far_rows(ranges, field, ly, psi_rad)
-    for occ, progress in occlusions:
-        if occ.kind in ("lidar", "both"):
-            _leaf_at_sensor(ranges, occ, progress)
-    hit_any = np.isfinite(ranges)
-    ranges[hit_any] += noise[hit_any]
-    ranges[hit_any] = ranges[hit_any].clip(RANGE_MIN_M, None)
-    ranges[ranges > RANGE_MAX_M] = np.inf
-    return ranges.astype(np.float32)
+        np.minimum.at(ranges, scan[owner] * N_BEAMS + beam, hit)
+    out = ranges.reshape(n, N_BEAMS)
+    _far_rows(out, field, ly, psi)
+    for k, active in enumerate(occlusions):
+        for occ, progress in active:
+            if occ.kind in ("lidar", "both"):
+                _leaf_at_sensor(out[k], occ, progress)
+    hit_any = np.isfinite(out)
+    out[hit_any] += noise[hit_any]
+    out[hit_any] = out[hit_any].clip(RANGE_MIN_M, None)
+    out[out > RANGE_MAX_M] = np.inf
+    return out.astype(np.float32)
 
 
-def _far_rows(ranges: F64, field: Field, ly: float, psi_rad: float) -> None:
-    """Beams that pass between the near plants stop in the dense rows behind them."""
+def _far_rows(ranges: F64, field: Field, ly: F64, psi_rad: F64) -> None:
+    """Beams that pass between the near plants stop in the dense rows behind them
+    (``ranges`` (n, 1081), one scan a row, from ``ly`` and ``psi_rad`` (n,))."""
     n_near = 2 * N_ROWS_EACH_SIDE
     far = field.row_y[n_near:]
     left = float(far[far > 0].min())
     right = float(far[far < 0].max())
-    miss = ~np.isfinite(ranges)
-    sin_phi = np.sin(ANGLES[miss] + psi_rad)
+    scan, beam = np.nonzero(~np.isfinite(ranges))
+    sin_phi = np.sin(ANGLES[beam] + psi_rad[scan])
     sin_phi = np.where(np.abs(sin_phi) < 1e-6, 1e-6, sin_phi)
-    wall = np.where(sin_phi > 0, left - ly, right - ly) / sin_phi
-    ranges[miss] = np.where((wall > 0) & (wall <= RANGE_MAX_M), wall, np.inf)
+    y = ly[scan]
+    wall = np.where(sin_phi > 0, left - y, right - y) / sin_phi
+    ranges[scan, beam] = np.where((wall > 0) & (wall <= RANGE_MAX_M), wall, np.inf)
 
 
 def _leaf_at_sensor(ranges: F64, occ: Occlusion, progress: float) -> None:
