@@ -10,9 +10,12 @@ from __future__ import annotations
 import dataclasses
 import datetime as dt
 import logging
+import multiprocessing
+import os
 import shutil
 import tempfile
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from zoneinfo import ZoneInfo
 
@@ -114,23 +117,76 @@ def write_recording(
 
 def synthesize(
     out_dir: Path, *, days: int, recordings_per_day: int, minutes: float, fmt: str, seed: int,
-    knobs: Knobs | None = None,
+    knobs: Knobs | None = None, workers: int | None = None,
 ) -> list[Path]:
-    """Write ``days`` x ``recordings_per_day`` recordings into ``out_dir``; their paths."""
+    """Write ``days`` x ``recordings_per_day`` recordings into ``out_dir``; their paths.
+
+    Recordings are independent (each a pure function of its seed, day and index), so up to
+    ``workers`` processes write them at once (default: one per CPU core when the total is
+    over a minute of recording, else one); the files do not depend on ``workers``.
+    """
     _check(fmt, minutes)
     if days < 1 or recordings_per_day < 1:
         raise UsageError(f"days={days}, recordings_per_day={recordings_per_day}: both must be >= 1")
-    written = []
+    jobs = []
     for day in range(days):
         for rec in range(recordings_per_day):
             start = start_time_ns(seed, day, rec, recordings_per_day, minutes)
             path = out_dir / recording_name(fmt, start)
-            written.append(write_recording(
-                path, fmt=fmt, seed=seed, minutes=minutes, day_index=day, start_ns=start,
-                recording_index=rec, knobs=knobs,
-            ))
-            log.info("wrote %s", path)
-    return written
+            if path.exists() or truth_path(path).exists():
+                raise UsageError(f"{path}: already exists; remove it or choose another output "
+                                 "folder")
+            jobs.append(_Job(path, fmt, seed, minutes, day, start, rec, knobs))
+    if workers is None:
+        workers = _cores() if len(jobs) * minutes > 1.0 else 1
+    workers = max(1, min(workers, len(jobs)))
+    if workers == 1:
+        written = []
+        for job in jobs:
+            written.append(_write_job(job))
+            log.info("wrote %s", job.path)
+        return written
+    # spawn, not fork: the caller may run threads (progress bars, loaders) a fork would copy.
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(workers, mp_context=context) as pool:
+        futures = [pool.submit(_write_job, job) for job in jobs]
+        try:
+            for job, future in zip(jobs, futures, strict=True):
+                future.result()
+                log.info("wrote %s", job.path)
+        except BaseException:
+            for future in futures:
+                future.cancel()
+            raise
+    return [job.path for job in jobs]
+
+
+@dataclasses.dataclass(frozen=True)
+class _Job:
+    """One recording of ``synthesize`` (picklable, for the worker processes)."""
+
+    path: Path
+    fmt: str
+    seed: int
+    minutes: float
+    day_index: int
+    start_ns: int
+    recording_index: int
+    knobs: Knobs | None
+
+
+def _write_job(job: _Job) -> Path:
+    return write_recording(job.path, fmt=job.fmt, seed=job.seed, minutes=job.minutes,
+                           day_index=job.day_index, start_ns=job.start_ns,
+                           recording_index=job.recording_index, knobs=job.knobs)
+
+
+def _cores() -> int:
+    """CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return os.cpu_count() or 1
 
 
 def _check(fmt: str, minutes: float) -> None:
