@@ -38,13 +38,14 @@ def test_a_block_of_scans_equals_scans_cast_one_by_one() -> None:
     occlusions = [[(leaf, 0.5)] if k % 5 == 0 else [] for k in range(len(poses))]
     block = cast_scans(field, poses, noise=noise, occlusions=occlusions)
     for k, pose in enumerate(poses):
-        one = cast_scan(field, *pose, noise=noise[k], occlusions=occlusions[k])
+        x, y, psi = (float(v) for v in pose)
+        one = cast_scan(field, x, y, psi, noise=noise[k], occlusions=occlusions[k])
         np.testing.assert_array_equal(block[k], one)
 
 
 def test_the_scan_agrees_with_a_brute_force_ray_cast() -> None:
     field, _ = _field()
-    for x, y, psi in _poses(5, seed=3):
+    for x, y, psi in _poses(5, seed=3).tolist():
         ranges = cast_scan(field, x, y, psi, noise=np.zeros(N_BEAMS))
         lx, ly = x + LIDAR_AHEAD_M * math.cos(psi), y + LIDAR_AHEAD_M * math.sin(psi)
         near = (field.circ_x >= lx + WINDOW_M[0]) & (field.circ_x < lx + WINDOW_M[1])
@@ -70,7 +71,8 @@ def test_frames_rendered_in_a_block_equal_frames_rendered_one_by_one() -> None:
     camera = CameraRenderer(field, style, np.random.default_rng(5))
     block = camera.render_many(poses, range(len(poses)), occlusions)
     for k, pose in enumerate(poses):
-        np.testing.assert_array_equal(block[k], camera.render(*pose, k, occlusions[k]))
+        x, y, psi = (float(v) for v in pose)
+        np.testing.assert_array_equal(block[k], camera.render(x, y, psi, k, occlusions[k]))
     assert block[0].std() > 10 and not np.array_equal(block[0], block[1])
 
 
