@@ -8,6 +8,7 @@ import typer
 from paad_data.cli._common import console
 
 from paad_data import names
+from paad_data.viz.plot import FigureFormat
 
 
 def card(
@@ -19,11 +20,16 @@ def card(
     no_reread: bool = typer.Option(
         False, "--no-reread", help="Do not re-read the recordings' drive mode; use the shards."
     ),
+    figure_format: FigureFormat = typer.Option(
+        FigureFormat.PNG, "--figure-format",
+        help="File format of the timeline: png, pdf or svg (the preview is an image: PNG)."
+    ),
 ) -> None:
     """Write DATASET/README.md (sources, config, counts per day) with card/*.png pictures."""
     from paad_data.viz.card import SOURCE_RECORDING, write_card
 
-    result = write_card(dataset, n_preview=n_preview, seed=seed, reread=not no_reread)
+    result = write_card(dataset, n_preview=n_preview, seed=seed, reread=not no_reread,
+                        figure_format=figure_format.value)
     reread = sum(1 for s in result.timeline_sources.values() if s == SOURCE_RECORDING)
     console.print(f"wrote {result.readme} (timeline: {reread} of "
                   f"{len(result.timeline_sources)} recording(s) re-read)",

@@ -10,6 +10,8 @@ import typer
 from paad_data.cli._common import console
 from rich.table import Table
 
+from paad_data.viz.plot import FigureFormat
+
 
 def evaluate(
     checkpoint: Path = typer.Argument(..., help="A checkpoint: RUN_DIR/best.pt or last.pt."),
@@ -24,12 +26,17 @@ def evaluate(
     output: Path | None = typer.Option(
         None, "-o", "--output", help="Report folder (default RUN_DIR/eval-<split name>)."
     ),
+    figure_format: FigureFormat = typer.Option(
+        FigureFormat.PNG, "--figure-format",
+        help="File format of the figures: png, pdf or svg (vector).",
+    ),
 ) -> None:
     """Score SPLIT over every (datapoint, step); write predictions, PR curve, score density."""
     from paad_data.model.evaluate import evaluate as run_evaluate
     from paad_data.model.evaluate import json_safe
 
-    result = run_evaluate(checkpoint, split, dataset=dataset, out_dir=output, device=device)
+    result = run_evaluate(checkpoint, split, dataset=dataset, out_dir=output, device=device,
+                          figure_format=figure_format.value)
     if as_json:
         typer.echo(json.dumps(json_safe(result.to_dict()), indent=2))
         return

@@ -12,6 +12,8 @@ from paad_data.cli._common import console, err_console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from paad_data.viz.plot import FigureFormat
+
 
 def replay(
     recordings: list[Path] = typer.Argument(
@@ -47,6 +49,10 @@ def replay(
     output: Path = typer.Option(
         Path("replay"), "--output", "-o", help="Folder for scores.csv, report.json, timelines/."
     ),
+    figure_format: FigureFormat = typer.Option(
+        FigureFormat.PNG, "--figure-format",
+        help="File format of the figures: png, pdf or svg (vector).",
+    ),
 ) -> None:
     """Replay RECORDINGS through the model of --checkpoint; report detections per recording."""
     from paad_data.config import load_config
@@ -70,7 +76,7 @@ def replay(
 
         result = run_replay(recordings, output, settings, checkpoint=checkpoint, config=config,
                             msg_dirs=msg_dir, device=device, threads=threads,
-                            progress=progress)
+                            progress=progress, figure_format=figure_format.value)
     console.print(_table(result.report))
     timing = result.report["timing"]["per_step_ms"]
     console.print(

@@ -12,6 +12,7 @@ from paad_data.cli._common import console, err_console
 
 from paad_data import names
 from paad_data.errors import UsageError
+from paad_data.viz.plot import FigureFormat
 
 
 def train(
@@ -65,6 +66,10 @@ def train(
     output: Path | None = typer.Option(
         None, "-o", "--output", help="Run folder (default ./runs/<YYYYmmdd-HHMMSS>)."
     ),
+    figure_format: FigureFormat = typer.Option(
+        FigureFormat.PNG, "--figure-format",
+        help="File format of the figures: png, pdf or svg (vector).",
+    ),
 ) -> None:
     """Train PAAD; after each epoch, score the test (or val) split; keep best.pt and last.pt."""
     from paad_data.model.device import place
@@ -115,10 +120,12 @@ def train(
                              "another -o")
     started = time.perf_counter()
     if not main:
-        run_train(config, run_dir, None, resume=resume is not None)
+        run_train(config, run_dir, None, resume=resume is not None,
+                  figure_format=figure_format.value)
         return
     with _EpochBars(config.epochs) as bars:
-        result = run_train(config, run_dir, bars, resume=resume is not None)
+        result = run_train(config, run_dir, bars, resume=resume is not None,
+                           figure_format=figure_format.value)
     console.print(
         f"{result.run_dir}: best {result.history[-1].eval_split} PR-AUC "
         f"{result.best_pr_auc:.4f} (F1 {result.best_f1:.4f}) at epoch {result.best_epoch} of "

@@ -25,9 +25,10 @@ from paad_data.model.data import (
     make_loader,
     read_split,
 )
-from paad_data.model.metrics import average_precision, f1_at, precision_recall_curve, score_density
+from paad_data.model.metrics import average_precision, f1_at, precision_recall_curve
 from paad_data.model.network import PAAD
 from paad_data.viz.figures import pr_curve, score_densities
+from paad_data.viz.plot import with_format
 
 log = logging.getLogger(__name__)
 PREDICTIONS_FILE = "predictions.parquet"
@@ -147,6 +148,7 @@ def json_safe(data: Any) -> Any:
 def evaluate(
     checkpoint: Path, split_file: Path, *, dataset: Path | None = None,
     out_dir: Path | None = None, device: str = "auto", workers: int = 0,
+    figure_format: str = "png",
 ) -> EvalResult:
     """Score ``split_file`` with the checkpoint's model and write the report and pictures
     (default folder: ``RUN_DIR/eval-<split name>/``)."""
@@ -164,13 +166,13 @@ def evaluate(
     table = score_table(rows, probs)
     predictions = write_predictions(out / PREDICTIONS_FILE, rows, probs)
     precision, recall, _ = precision_recall_curve(rows.label, probs)
-    curve = pr_curve({f"{split_file.stem} (AP {table[-1].pr_auc:.3f})": (precision, recall)},
-                     out / PR_CURVE_FILE)
-    grid = np.linspace(0.002, 0.998, 400)
     positive = rows.label.reshape(-1).astype(bool)
     flat = probs.reshape(-1)
-    density = score_densities(grid, score_density(flat[~positive], grid),
-                              score_density(flat[positive], grid), out / DENSITY_FILE)
+    curve = pr_curve({f"{split_file.stem} (AP {table[-1].pr_auc:.3f})": (precision, recall)},
+                     with_format(out / PR_CURVE_FILE, figure_format),
+                     prevalence=float(positive.mean()) if positive.size else None)
+    density = score_densities(flat[~positive], flat[positive],
+                              with_format(out / DENSITY_FILE, figure_format))
     result = EvalResult(table, out, predictions, out / REPORT_FILE, curve, density)
     report = {"checkpoint": str(checkpoint), "split": str(split_file),
               "dataset": str(data_dir), **result.to_dict()}

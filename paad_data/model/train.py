@@ -40,6 +40,7 @@ from paad_data.model.network import PAAD
 from paad_data.model.resnet import ResNet18, load_backbone_weights
 from paad_data.model.train_config import TrainConfig
 from paad_data.viz.figures import learning_curve
+from paad_data.viz.plot import with_format
 
 log = logging.getLogger(__name__)
 CONFIG_FILE = "config.json"
@@ -113,22 +114,23 @@ def _config_from(state: dict[str, Any]) -> TrainConfig:
 
 
 def train(config: TrainConfig, run_dir: Path, progress: Progress | None = None,
-          *, resume: bool = False) -> TrainResult:
+          *, resume: bool = False, figure_format: str = "png") -> TrainResult:
     """Train (or, with ``resume``, continue) the run in ``run_dir``; see the module doc."""
     ranks, device = distributed.start(place(config.device, config.model.backbone).device)
     try:
         return _train(config, run_dir, progress if ranks.is_main else None, resume=resume,
-                      ranks=ranks, device=device)
+                      ranks=ranks, device=device, figure_format=figure_format)
     finally:
         distributed.stop(ranks)
 
 
 def _train(config: TrainConfig, run_dir: Path, progress: Progress | None, *, resume: bool,
-           ranks: distributed.Ranks, device: torch.device) -> TrainResult:
+           ranks: distributed.Ranks, device: torch.device, figure_format: str) -> TrainResult:
     train_rows, eval_name, eval_rows = _read_rows(config)
     model, optimizer = _build(config, device)
     run = _Run(config, run_dir, progress or _Quiet(), device, model, optimizer, eval_name,
-               eval_rows, ranks=ranks, stepper=distributed.wrap(model, ranks, device))
+               eval_rows, ranks=ranks, stepper=distributed.wrap(model, ranks, device),
+               curve_file=with_format(Path(CURVE_FILE), figure_format).name)
     if ranks.is_main:
         run_dir.mkdir(parents=True, exist_ok=True)
     if resume:
@@ -175,7 +177,7 @@ def _train(config: TrainConfig, run_dir: Path, progress: Progress | None, *, res
     best_score, best_epoch, best_f1 = run.best
     return TrainResult(run_dir, config, run.history, best_epoch, best_score, best_f1,
                        run_dir / BEST_FILE, run_dir / LAST_FILE, run_dir / METRICS_FILE,
-                       run_dir / CURVE_FILE)
+                       run_dir / run.curve_file)
 
 
 @dataclass
@@ -197,6 +199,7 @@ class _Run:
     eval_positions: np.ndarray | None = None  # this rank's eval rows, under torchrun
     history: list[EpochRecord] = field(default_factory=list)
     best: tuple[float, int, float] = (-math.inf, 0, math.nan)  # (PR-AUC, epoch, F1)
+    curve_file: str = CURVE_FILE  # learning_curve.png, .pdf or .svg
 
     def epoch(self, epoch: int, loader: Iterable[dict[str, torch.Tensor]], n_train: int
               ) -> None:
@@ -234,7 +237,7 @@ class _Run:
                                    "history": [dataclasses.asdict(r) for r in self.history],
                                    "best": list(self.best)})
             _write_metrics(run_dir / METRICS_FILE, self.history)
-            _plot(run_dir / CURVE_FILE, self.history)
+            _plot(run_dir / self.curve_file, self.history)
         self.shown.epoch_done(record)
         log.debug("epoch %d: loss %.4f, %s PR-AUC %.4f, F1 %.4f", epoch, loss, self.eval_name,
                   pr_auc, f1)
@@ -329,9 +332,6 @@ def _write_metrics(path: Path, history: list[EpochRecord]) -> None:
 
 
 def _plot(path: Path, history: list[EpochRecord]) -> None:
-    split = history[-1].eval_split
-    learning_curve([r.epoch for r in history], {
-        "train BCE": [r.bce for r in history],
-        f"{split} PR-AUC": [r.pr_auc for r in history],
-        f"{split} F1 at 0.5": [r.f1 for r in history],
-    }, path)
+    learning_curve([r.epoch for r in history], [r.loss for r in history],
+                   [r.pr_auc for r in history], path, eval_f1=[r.f1 for r in history],
+                   eval_name=history[-1].eval_split)

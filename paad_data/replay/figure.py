@@ -1,39 +1,38 @@
-"""The timeline picture of one replayed recording: the model's score against the threshold,
-its alarms, the baseline's alarms, the disengagements, and the manual periods shaded."""
+"""The timeline figure of one replayed recording: the model's score against the threshold,
+the manual periods shaded, and below it a strip of events: the disengagements (filled when
+an alarm caught them, hollow when missed), the model's alarms (crosses when false) and the
+LiDAR baseline's."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 
 from paad_data.replay.report import LIDAR, MODEL, RecordingResult, ReplaySettings
-from paad_data.viz.plot import LinePlot
+from paad_data.viz import plot
 from paad_data.viz.timeline import mode_spans
 
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from paad_data.replay.alarms import Matching
+
 _NS = 1_000_000_000
-# BGR, as cv2 draws (the Okabe-Ito colours of viz.plot's palette).
-_MANUAL = (0, 159, 230)  # orange
-_SCORE = (178, 114, 0)  # blue
-_THRESHOLD = (110, 110, 110)
-_ALARM = (0, 0, 0)
-_LIDAR_ALARM = (167, 121, 204)  # reddish purple
-_DISENGAGE = (0, 0, 213)  # red
-_Y_TOP = 1.6  # headroom above the scores (at most 1) for the legend
+MANUAL_COLOUR = plot.ORANGE
+SCORE_COLOUR = plot.BLUE
+DISENGAGE_COLOUR = plot.VERMILION
+ALARM_COLOUR = plot.BLACK
+LIDAR_COLOUR = plot.PURPLE
+# Rows of the event strip, top to bottom.
+EVENT_ROWS = {"disengagement": 2.0, MODEL: 1.0, LIDAR: 0.0}
 
 
-def _verticals(times_s: npt.NDArray[np.float64], lo: float, hi: float
-               ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-    """One vertical segment per time, NaN-separated (NaN breaks a LinePlot line)."""
-    x = np.repeat(times_s, 3)
-    y = np.tile([lo, hi, np.nan], len(times_s))
-    x[2::3] = np.nan
-    return x, y
-
-
-def timeline_plot(result: RecordingResult, settings: ReplaySettings) -> LinePlot:
-    """The plot; ``.save(path)`` writes the PNG."""
+def timeline_figure(result: RecordingResult, settings: ReplaySettings) -> Figure:
+    """The figure of ``result`` (score on [0, 1] above, events below, shared time axis)."""
     t = result.trace
     model = result.detections[MODEL]
     m = model.matching
@@ -43,31 +42,73 @@ def timeline_plot(result: RecordingResult, settings: ReplaySettings) -> LinePlot
         b = result.detections[LIDAR].matching
         title += f" (LiDAR baseline {b.n_detected}/{b.n_disengagements}, {b.n_false} false)"
     duration_s = max((t.end_ns - t.start_ns) / _NS, 1e-3)
-    plot = LinePlot(title, "seconds from the recording's start", "anomaly score",
-                    size=(1280, 480), xlim=(0.0, duration_s), ylim=(0.0, _Y_TOP))
 
     def rel(times_ns: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
         return (np.asarray(times_ns, dtype=np.int64) - t.start_ns) / _NS
 
-    spans = [s for s in mode_spans(t.mode_ns, t.mode_auto, t.end_ns) if s.kind == "manual"]
-    if spans:
-        edges = np.array([[s.start_ns, s.start_ns, s.end_ns, s.end_ns] for s in spans])
-        x = np.concatenate([np.append(rel(e), np.nan) for e in edges])
-        y = np.tile([0.0, _Y_TOP, _Y_TOP, 0.0, np.nan], len(spans))
-        plot.line(x, y, "manual", colour=_MANUAL, thickness=1, fill=True)
-    plot.line(rel(t.tick_ns), model.scores, "PAAD score", colour=_SCORE)
-    plot.line([0.0, duration_s], [settings.threshold] * 2, f"threshold {settings.threshold:g}",
-              colour=_THRESHOLD, thickness=1)
+    with plot.styled():
+        fig = plot.new_figure(12.0, 4.2)
+        score_ax, events = fig.subplots(2, 1, sharex=True, height_ratios=(3.0, 1.0))
+        for i, span in enumerate(s for s in mode_spans(t.mode_ns, t.mode_auto, t.end_ns)
+                                 if s.kind == "manual"):
+            for ax in (score_ax, events):
+                ax.axvspan((span.start_ns - t.start_ns) / _NS, (span.end_ns - t.start_ns) / _NS,
+                           color=MANUAL_COLOUR, alpha=0.22, linewidth=0,
+                           label="manual" if i == 0 and ax is score_ax else None)
+        score_ax.plot(rel(t.tick_ns), model.scores, color=SCORE_COLOUR, linewidth=1.2,
+                      label=f"PAAD score (gamma {settings.gamma:g})")
+        score_ax.axhline(settings.threshold, color=plot.GREY, linestyle="--", linewidth=1.0,
+                         label=f"threshold {settings.threshold:g}")
+        for d in rel(t.disengagements_ns):
+            score_ax.axvline(d, color=DISENGAGE_COLOUR, linewidth=1.0, alpha=0.8)
+        score_ax.set_ylim(-0.02, 1.03)  # the score is bounded by 1: no more headroom
+        score_ax.set_yticks([0.0, 0.25, 0.5, 0.75, 1.0])
+        score_ax.set_ylabel("anomaly score")
+        score_ax.set_title(title, loc="left")
+        score_ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0))
+        _events(events, rel(t.disengagements_ns), m, rel(t.tick_ns[model.alarms]), result)
+        events.set_xlim(0.0, duration_s)
+        events.set_xlabel("seconds from the recording's start")
+    return fig
+
+
+def _events(ax: Axes, disengagements_s: npt.NDArray[np.float64], m: Matching,
+            alarms_s: npt.NDArray[np.float64], result: RecordingResult) -> None:
+    """The event strip: one row per kind of event."""
+    y = EVENT_ROWS
+    caught = m.detected.astype(bool)
+    ax.plot(disengagements_s[caught], np.full(int(caught.sum()), y["disengagement"]),
+            linestyle="none", marker="v", markersize=8, color=DISENGAGE_COLOUR,
+            label="disengagement, detected")
+    ax.plot(disengagements_s[~caught], np.full(int((~caught).sum()), y["disengagement"]),
+            linestyle="none", marker="v", markersize=8, markerfacecolor="white",
+            color=DISENGAGE_COLOUR, label="disengagement, missed")
+    false = m.false_alarm.astype(bool)
+    ax.plot(alarms_s[~false], np.full(int((~false).sum()), y[MODEL]), linestyle="none",
+            marker="|", markersize=10, markeredgewidth=1.5, color=ALARM_COLOUR,
+            label="PAAD alarm")
+    ax.plot(alarms_s[false], np.full(int(false.sum()), y[MODEL]), linestyle="none",
+            marker="x", markersize=6, color=ALARM_COLOUR, label="PAAD alarm, false")
+    rows = ["disengagement", MODEL]
     if LIDAR in result.detections:
         lidar = result.detections[LIDAR]
-        plot.line(*_verticals(rel(t.tick_ns[lidar.alarms]), 0.0, 0.45), "LiDAR baseline alarm",
-                  colour=_LIDAR_ALARM, thickness=2)
-    plot.line(*_verticals(rel(t.tick_ns[model.alarms]), 0.0, 1.0), "PAAD alarm",
-              colour=_ALARM, thickness=1)
-    plot.line(*_verticals(rel(t.disengagements_ns), 0.0, _Y_TOP), "disengagement",
-              colour=_DISENGAGE, thickness=3)
-    return plot
+        at = (result.trace.tick_ns[lidar.alarms] - result.trace.start_ns) / _NS
+        lf = lidar.matching.false_alarm.astype(bool)
+        ax.plot(at[~lf], np.full(int((~lf).sum()), y[LIDAR]), linestyle="none", marker="|",
+                markersize=10, markeredgewidth=1.5, color=LIDAR_COLOUR,
+                label="LiDAR baseline alarm")
+        ax.plot(at[lf], np.full(int(lf.sum()), y[LIDAR]), linestyle="none", marker="x",
+                markersize=6, color=LIDAR_COLOUR, label="LiDAR baseline alarm, false")
+        rows.append(LIDAR)
+    labels = {"disengagement": "disengagements", MODEL: "PAAD alarms",
+              LIDAR: "LiDAR alarms"}
+    ax.set_yticks([y[r] for r in rows], [labels[r] for r in rows])
+    ax.set_ylim(min(y[r] for r in rows) - 0.6, y["disengagement"] + 0.6)
+    ax.grid(axis="y", visible=False)
+    ax.tick_params(axis="y", length=0)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.25))
 
 
 def save_timeline(path: Path, result: RecordingResult, settings: ReplaySettings) -> Path:
-    return timeline_plot(result, settings).save(path)
+    """Write ``timeline_figure`` to ``path`` (.png, .pdf or .svg)."""
+    return plot.save_figure(timeline_figure(result, settings), path)

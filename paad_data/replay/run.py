@@ -83,6 +83,7 @@ def replay(
     horizon: int = names.HORIZON, config: ExtractConfig | None = None,
     msg_dirs: Sequence[Path] = (), device: str = "cpu", threads: int | None = 1,
     pacer: Pacer | None = None, progress: ProgressFn | None = None,
+    figure_format: str = "png",
 ) -> ReplayResult:
     """Replay ``recordings`` through the model of ``checkpoint`` (or ``predictor``, whose
     outputs have ``horizon`` steps) and write the outputs into ``out_dir``.
@@ -123,7 +124,7 @@ def replay(
     scores_csv = write_scores(out_dir / names.REPLAY_SCORES_FILE, results)
     timeline_dir = out_dir / names.REPLAY_TIMELINE_DIR
     timeline_dir.mkdir(exist_ok=True)
-    timelines = [save_timeline(timeline_dir / f"{r.trace.name}.png", r, settings)
+    timelines = [save_timeline(timeline_dir / f"{r.trace.name}.{figure_format}", r, settings)
                  for r in results]
     report = report_dict(results, settings, checkpoint, total)
     report["outputs"] = {"scores": scores_csv.name,

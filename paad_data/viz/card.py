@@ -27,7 +27,7 @@ from paad_data.dataset import layout
 from paad_data.dataset.decode import field_value
 from paad_data.errors import PaadError
 from paad_data.recording import header_stamp_ns, open_recording
-from paad_data.viz import preview, timeline
+from paad_data.viz import plot, preview, timeline
 
 log = logging.getLogger(__name__)
 _NS = 1_000_000_000
@@ -221,7 +221,7 @@ def _config_section(shards: list[ShardFacts]) -> list[str]:
 
 
 def card_markdown(dataset: Path, shards: list[ShardFacts], sources: dict[str, str],
-                  *, has_preview: bool) -> str:
+                  *, has_preview: bool, timeline_file: str = names.CARD_TIMELINE) -> str:
     """The card's text (pure, given what was read)."""
     meta = layout.read_dataset_meta(dataset)
     n = sum(len(f.stamps_ns) for f in shards)
@@ -253,7 +253,8 @@ def card_markdown(dataset: Path, shards: list[ShardFacts], sources: dict[str, st
     lines += ["", "## Topics", "", *_topics_section(shards), "## Extraction config", "",
               *_config_section(shards), "## Splits", "", *_splits_section(dataset),
               "## Timeline", "",
-              f"![autonomous and manual periods]({names.CARD_DIR}/{names.CARD_TIMELINE})", "",
+              _figure_link("autonomous and manual periods", f"{names.CARD_DIR}/{timeline_file}"),
+              "",
               "Green: autonomous; orange: manual; red marks: disengagements; ticks under each "
               "bar: the datapoints kept (red: anomalous). Blue bars: runs of datapoints, where "
               "the drive mode was not re-read.", ""]
@@ -272,9 +273,17 @@ def card_markdown(dataset: Path, shards: list[ShardFacts], sources: dict[str, st
     return "\n".join(lines)
 
 
+def _figure_link(alt: str, target: str) -> str:
+    """An image in Markdown; a PDF, which Markdown viewers do not show inline, as a link."""
+    if target.endswith(".pdf"):
+        return f"[{alt} (PDF)]({target})"
+    return f"![{alt}]({target})"
+
+
 def write_card(dataset: Path, *, n_preview: int = 8, seed: int = 0,
-               reread: bool = True) -> CardResult:
-    """Write DATASET/README.md with DATASET/card/timeline.png and preview.png."""
+               reread: bool = True, figure_format: str = "png") -> CardResult:
+    """Write DATASET/README.md with DATASET/card/timeline.png (or .pdf, .svg: the
+    ``figure_format``) and preview.png (an image: always PNG)."""
     dataset = Path(dataset)
     shards = read_shards(dataset)
     folder = dataset / names.CARD_DIR
@@ -284,17 +293,19 @@ def write_card(dataset: Path, *, n_preview: int = 8, seed: int = 0,
         row = recording_timeline(f) if reread else None
         sources[f.shard] = SOURCE_RECORDING if row is not None else SOURCE_SHARD
         rows.append(row if row is not None else shard_timeline(f))
-    timeline_png = folder / names.CARD_TIMELINE
-    preview.write_png(timeline_png, timeline.render_timeline(
-        rows, title=f"{dataset.resolve().name}: drive mode and datapoints per recording"))
+    timeline_file = plot.with_format(folder / names.CARD_TIMELINE, figure_format)
+    timeline.save_timeline(
+        rows, timeline_file,
+        title=f"{dataset.resolve().name}: drive mode and datapoints per recording")
     preview_png: Path | None = None
     if n_preview > 0 and shards:
         preview_png = folder / names.CARD_PREVIEW
         preview.preview_dataset(dataset, preview_png, n=n_preview, which=preview.Which.MIXED,
                                 seed=seed, cols=2, scale=0.75)
-    text = card_markdown(dataset, shards, sources, has_preview=preview_png is not None)
+    text = card_markdown(dataset, shards, sources, has_preview=preview_png is not None,
+                         timeline_file=timeline_file.name)
     readme = dataset / names.CARD_FILE
     tmp = readme.with_name(f"{names.TMP_PREFIX}{readme.name}")
     tmp.write_text(text, encoding="utf-8")
     tmp.replace(readme)
-    return CardResult(readme, timeline_png, preview_png, sources)
+    return CardResult(readme, timeline_file, preview_png, sources)

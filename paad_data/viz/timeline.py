@@ -1,39 +1,39 @@
 """A timeline picture: per recording, its autonomous and manual periods, its disengagements,
 and the datapoints kept (normal and anomalous). Reusable for replay (detections as marks).
 
-Pure: the periods come in as arrays, the picture goes out as an RGB array.
+The periods come in as arrays (``mode_spans``, ``sampled_spans`` and
+``estimated_disengagements`` are pure); the figure is drawn with matplotlib.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
 
-import cv2
 import numpy as np
 import numpy.typing as npt
 
-from paad_data.viz.plot import nice_ticks
+from paad_data.viz import plot
 
-U8 = npt.NDArray[np.uint8]
-RGB = tuple[int, int, int]
+if TYPE_CHECKING:
+    from matplotlib.artist import Artist
+    from matplotlib.figure import Figure
+
 _NS = 1_000_000_000
 
-# Kinds of spans and marks, and how each is drawn (RGB).
-COLOURS: dict[str, RGB] = {
-    "autonomous": (90, 180, 90),
-    "manual": (240, 150, 40),
-    "unknown": (205, 205, 205),
-    "sampled": (160, 190, 235),
-    "disengagement": (210, 20, 20),
-    "normal": (120, 160, 220),
-    "anomalous": (210, 20, 20),
+# Kinds of spans and marks, and how each is drawn.
+COLOURS: dict[str, str] = {
+    "autonomous": plot.GREEN,
+    "manual": plot.ORANGE,
+    "unknown": "#D0D0D0",
+    "sampled": plot.SKY,
+    "disengagement": plot.VERMILION,
+    "normal": plot.BLUE,
+    "anomalous": plot.VERMILION,
 }
-NAME_PX = 230
-ROW_PX = 46
-BAR_PX = 16
-_INK: RGB = (40, 40, 40)
-_FONT = cv2.FONT_HERSHEY_SIMPLEX
+BAR_H = 0.36  # bar height, in rows
 
 
 @dataclass(frozen=True)
@@ -100,67 +100,71 @@ def estimated_disengagements(stamps_ns: npt.ArrayLike, labels: npt.ArrayLike,
     return out
 
 
-def render_timeline(rows: Sequence[TimelineRow], *, width: int = 1100, title: str = "") -> U8:
-    """One row per recording on a shared time axis (seconds from each recording's start)."""
-    top = 34 if title else 12
-    height = top + ROW_PX * max(len(rows), 1) + 64
-    img = np.full((height, width, 3), 255, dtype=np.uint8)
-    x0, x1 = NAME_PX, width - 20
+def timeline_figure(rows: Sequence[TimelineRow], *, title: str = "") -> Figure:
+    """One bar per recording on a shared time axis (seconds from each recording's start):
+    its drive-mode spans, its disengagements (red marks) and, under the bar, a tick per
+    datapoint kept (red and longer: anomalous)."""
+    import matplotlib.patches as mpatches
+    from matplotlib.lines import Line2D
+
     longest = max((r.end_ns - r.start_ns for r in rows), default=_NS) / _NS
     span_s = max(longest, 1.0)
+    with plot.styled():
+        fig = plot.new_figure(11.0, 1.3 + 0.62 * max(len(rows), 1))
+        ax = fig.subplots()
+        for k, row in enumerate(rows):
+            y = -float(k)  # first recording on top
 
-    def px(t_ns: int, row: TimelineRow) -> int:
-        return round(x0 + (t_ns - row.start_ns) / _NS / span_s * (x1 - x0))
+            def rel(t_ns: int, row: TimelineRow = row) -> float:
+                return (t_ns - row.start_ns) / _NS
 
-    axis_y = top + ROW_PX * len(rows) + 4
-    for tick in nice_ticks(0.0, span_s, 8):
-        u = round(x0 + tick / span_s * (x1 - x0))
-        cv2.line(img, (u, top), (u, axis_y), (232, 232, 232), 1)
-        cv2.putText(img, f"{tick:g}", (u - 8, axis_y + 16), _FONT, 0.4, _INK, 1, cv2.LINE_AA)
-    cv2.putText(img, "seconds from the recording's start", (x0, axis_y + 34), _FONT, 0.42,
-                _INK, 1, cv2.LINE_AA)
-    for k, row in enumerate(rows):
-        y = top + k * ROW_PX
-        _draw_row(img, row, y, px)
-    _legend(img, height - 14)
-    if title:
-        cv2.putText(img, title, (10, 22), _FONT, 0.55, _INK, 1, cv2.LINE_AA)
-    return img
+            ax.broken_barh([(0.0, rel(row.end_ns))], (y - BAR_H / 2, BAR_H),
+                           facecolors=COLOURS["unknown"], linewidth=0)
+            for kind in ("autonomous", "manual", "sampled"):
+                spans = [(rel(s.start_ns), rel(s.end_ns) - rel(s.start_ns))
+                         for s in row.spans if s.kind == kind]
+                if spans:
+                    ax.broken_barh(spans, (y - BAR_H / 2, BAR_H), facecolors=COLOURS[kind],
+                                   linewidth=0)
+            t = (row.samples_ns - row.start_ns) / _NS
+            bad = row.anomalous.astype(bool)
+            base = y - BAR_H / 2 - 0.04
+            ax.vlines(t[~bad], base - 0.08, base, colors=COLOURS["normal"], linewidth=0.5)
+            ax.vlines(t[bad], base - 0.16, base, colors=COLOURS["anomalous"], linewidth=0.6)
+            marks = [rel(t_ns) for t_ns, _ in row.marks]
+            ax.vlines(marks, y - BAR_H / 2, y + BAR_H / 2 + 0.06,
+                      colors=COLOURS["disengagement"], linewidth=1.6)
+            ax.plot(marks, [y + BAR_H / 2 + 0.12] * len(marks), linestyle="none", marker="v",
+                    markersize=6, color=COLOURS["disengagement"])
+        ax.set_yticks([-float(k) for k in range(len(rows))],
+                      [_row_label(r) for r in rows], fontsize=8)
+        ax.set_ylim(-len(rows) + 0.45, 0.55)
+        ax.set_xlim(0.0, span_s)
+        ax.set_xlabel("seconds from the recording's start")
+        ax.grid(axis="y", visible=False)
+        ax.spines["left"].set_visible(False)
+        ax.tick_params(axis="y", length=0)
+        if title:
+            ax.set_title(title, loc="left")
+        handles: list[Artist] = [mpatches.Patch(color=COLOURS[k], label=text) for k, text in (
+            ("autonomous", "autonomous"), ("manual", "manual"), ("unknown", "not known"),
+            ("sampled", "run of datapoints (mode not known)"))]
+        handles += [
+            Line2D([], [], color=COLOURS["disengagement"], marker="v", linewidth=1.6,
+                   label="disengagement"),
+            Line2D([], [], color=COLOURS["normal"], linewidth=1.0, label="datapoint"),
+            Line2D([], [], color=COLOURS["anomalous"], linewidth=1.0,
+                   label="anomalous datapoint"),
+        ]
+        fig.legend(handles=handles, loc="outside lower center", ncols=len(handles))
+    return fig
 
 
-def _draw_row(img: U8, row: TimelineRow, y: int, to_px: Callable[[int, TimelineRow], int]
-              ) -> None:
-    name = row.name if len(row.name) <= 30 else row.name[:27] + "..."
-    cv2.putText(img, name, (8, y + 14), _FONT, 0.42, _INK, 1, cv2.LINE_AA)
-    if row.note:
-        cv2.putText(img, row.note, (8, y + 30), _FONT, 0.36, (110, 110, 110), 1, cv2.LINE_AA)
-    bar = (y + 2, y + 2 + BAR_PX)
-    cv2.rectangle(img, (to_px(row.start_ns, row), bar[0]), (to_px(row.end_ns, row), bar[1]),
-                  COLOURS["unknown"], -1)
-    for span in row.spans:
-        a = to_px(span.start_ns, row)
-        b = max(to_px(span.end_ns, row) - 1, a)
-        cv2.rectangle(img, (a, bar[0]), (b, bar[1]), COLOURS.get(span.kind, COLOURS["unknown"]), -1)
-    tick_y = y + 6 + BAR_PX
-    for t, bad in zip(row.samples_ns.tolist(), row.anomalous.tolist(), strict=True):
-        u = to_px(int(t), row)
-        colour = COLOURS["anomalous" if bad else "normal"]
-        cv2.line(img, (u, tick_y), (u, tick_y + (10 if bad else 6)), colour, 1)
-    for t, kind in row.marks:
-        u = to_px(t, row)
-        colour = COLOURS.get(kind, _INK)
-        cv2.line(img, (u, y), (u, y + BAR_PX + 4), colour, 2)
-        tri = np.array([[u, y + 1], [u - 5, y - 7], [u + 5, y - 7]], dtype=np.int32)
-        cv2.fillPoly(img, [tri], colour, cv2.LINE_AA)
+def save_timeline(rows: Sequence[TimelineRow], path: Path, *, title: str = "") -> Path:
+    """Write ``timeline_figure`` to ``path`` (.png, .pdf or .svg)."""
+    return plot.save_figure(timeline_figure(rows, title=title), path)
 
 
-def _legend(img: U8, y: int) -> None:
-    x = 10
-    items = [("autonomous", "autonomous"), ("manual", "manual"), ("unknown", "not known"),
-             ("sampled", "run of datapoints (mode not known)"),
-             ("disengagement", "disengagement"), ("normal", "datapoint"),
-             ("anomalous", "anomalous datapoint")]
-    for kind, text in items:
-        cv2.rectangle(img, (x, y - 9), (x + 14, y + 1), COLOURS[kind], -1)
-        cv2.putText(img, text, (x + 19, y), _FONT, 0.4, _INK, 1, cv2.LINE_AA)
-        x += 28 + cv2.getTextSize(text, _FONT, 0.4, 1)[0][0]
+def _row_label(row: TimelineRow) -> str:
+    name = row.name if len(row.name) <= 32 else row.name[:29] + "..."
+    return f"{name}\n{row.note}" if row.note else name

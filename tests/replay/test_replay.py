@@ -4,6 +4,8 @@ outputs are known per step: the steps, alarms, disengagements and counts, exactl
 from __future__ import annotations
 
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,6 +24,9 @@ from paad_data.replay.stream import (
     StreamSettings,
     stream_recording,
 )
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "viz"))
+from figure_files import FORMATS, check_figure_file
 
 STEP_NS = 100_000_000
 N_STEPS = 202  # the last message is received at 20.0017 s: steps 0 .. 20.1 s
@@ -128,24 +133,43 @@ def test_report_matches_a_recount_of_scores_csv(replayed) -> None:
     assert report["outputs"]["timelines"] == ["timelines/known.bag.png"]
 
 
-def test_timeline_png_shows_the_events(replayed) -> None:
-    import cv2
+def test_timeline_figure_shows_the_events(replayed) -> None:
+    from matplotlib.figure import Figure
+
+    from paad_data.replay.figure import timeline_figure
 
     _, result = replayed
-    img = cv2.imread(str(result.timelines[0]))
-    assert img.shape == (480, 1280, 3)
-    duration_s = 20.0017
-    left, right = 72, 1280 - 18
+    check_figure_file(result.timelines[0])
+    fig = timeline_figure(result.results[0], ReplaySettings(baseline="lidar"))
+    assert isinstance(fig, Figure)
+    score_ax, events = fig.axes
+    assert score_ax.get_ylim() == (-0.02, 1.03)  # a score bounded by 1, no more headroom
+    assert events.get_xlim() == pytest.approx((0.0, 20.0017), abs=1e-3)
+    verticals = [line.get_xdata()[0] for line in score_ax.lines
+                 if len(line.get_xdata()) == 2 and line.get_xdata()[0] == line.get_xdata()[1]]
+    assert sorted(round(float(x), 1) for x in verticals) == [6.0, 14.0]  # disengagements
+    manual = [p.get_x() for p in score_ax.patches]  # the manual periods, shaded
+    assert sorted(round(float(x), 1) for x in manual) == [6.0, 14.0]
 
-    def column(t_s: float) -> np.ndarray:
-        return img[:, round(left + t_s / duration_s * (right - left))]
+    def marks(label: str) -> list[float]:
+        (line,) = [ln for ln in events.lines if ln.get_label() == label]
+        return [round(float(x), 1) for x in line.get_xdata()]
 
-    red = (0, 0, 213)
-    assert (column(6.0) == red).all(axis=1).sum() > 100  # the disengagement line
-    assert (column(3.0) == red).all(axis=1).sum() == 0
-    manual_shade = column(7.0)[200]  # inside the first manual period
-    assert tuple(manual_shade) != (255, 255, 255)
-    assert tuple(column(12.0)[200]) == (255, 255, 255)
+    assert marks("disengagement, detected") == [6.0]
+    assert marks("disengagement, missed") == [14.0]
+    assert marks("PAAD alarm") == [4.7]
+    assert marks("PAAD alarm, false") == [0.7, 16.7]
+    assert marks("LiDAR baseline alarm") == [10.3]
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_timelines_in_every_format(known_bag, tmp_path, fmt) -> None:
+    result = replay([known_bag], tmp_path, ReplaySettings(), predictor=Stub(),
+                    figure_format=fmt)
+    assert [p.name for p in result.timelines] == [f"known.bag.{fmt}"]
+    check_figure_file(result.timelines[0])
+    report = json.loads(result.report_json.read_text())
+    assert report["outputs"]["timelines"] == [f"timelines/known.bag.{fmt}"]
 
 
 def test_batches_give_the_step_by_step_results(tmp_path) -> None:

@@ -18,6 +18,7 @@ from paad_data.viz.card import (
     SOURCE_RECORDING,
     SOURCE_SHARD,
     read_shards,
+    recording_timeline,
     shard_timeline,
     write_card,
 )
@@ -37,10 +38,25 @@ def bag_dataset(tmp_path):
     return path, tmp_path / "ds"
 
 
-def _red_columns(img: np.ndarray, rows: slice) -> np.ndarray:
-    band = img[rows].astype(int)
-    red = (band[:, :, 0] > 180) & (band[:, :, 1] < 60) & (band[:, :, 2] < 60)
-    return np.flatnonzero(red.any(axis=0))
+def _marks_s(fig) -> list[float]:
+    """Where the figure's disengagement marks (red triangles) sit, in seconds."""
+    ax = fig.axes[0]
+    return [float(x) for line in ax.lines if line.get_marker() == "v"
+            for x in line.get_xdata()]
+
+
+def _span_colours(fig) -> set[str]:
+    """The colours of the drive-mode bars drawn (matplotlib's hex, lower case)."""
+    from matplotlib.colors import to_hex
+
+    return {to_hex(c).lower() for coll in fig.axes[0].collections
+            if type(coll).__name__ == "PolyCollection" for c in coll.get_facecolors()}
+
+
+def _png(path: Path) -> np.ndarray:
+    img = cv2.imread(str(path))
+    assert img is not None and img.ndim == 3 and img.std() > 5
+    return img
 
 
 def test_card_lists_sources_and_draws_the_disengagement(bag_dataset):
@@ -56,16 +72,15 @@ def test_card_lists_sources_and_draws_the_disengagement(bag_dataset):
     assert "[topics.camera]" in text  # the extraction config
     assert f"]({names.CARD_DIR}/{names.CARD_TIMELINE})" in text
     assert f"]({names.CARD_DIR}/{names.CARD_PREVIEW})" in text
-    img = cv2.cvtColor(cv2.imread(str(result.timeline)), cv2.COLOR_BGR2RGB)
-    top = 34
-    assert img.shape == (top + timeline.ROW_PX + 64, 1100, 3)
-    # The disengagement mark sits at 6 s on an axis of the recording's length (about 12 s).
-    cols = _red_columns(img, slice(top - 8, top + 2))
-    assert cols.size
-    expected = timeline.NAME_PX + DISENGAGE_S / 12.0 * (1100 - 20 - timeline.NAME_PX)
-    assert abs(cols.mean() - expected) < 8
-    manual = (np.abs(img[top + 8].astype(int) - timeline.COLOURS["manual"]).max(axis=1) < 10)
-    assert manual.any()
+    assert result.timeline == dataset / names.CARD_DIR / names.CARD_TIMELINE
+    _png(result.timeline)
+    # The disengagement mark sits at 6 s from the start; the manual period is drawn.
+    row = recording_timeline(read_shards(dataset)[0])
+    assert row is not None
+    fig = timeline.timeline_figure([row])
+    assert [round(t, 1) for t in _marks_s(fig)] == [DISENGAGE_S]
+    assert timeline.COLOURS["manual"].lower() in _span_colours(fig)
+    assert fig.axes[0].get_xlim()[1] == pytest.approx(12.0, abs=0.01)  # the recording
     preview_png = cv2.imread(str(result.preview))
     assert preview_png is not None and preview_png.shape[0] > 200
 
@@ -78,13 +93,14 @@ def test_card_without_the_recording_draws_what_the_shard_knows(bag_dataset, tmp_
     assert result.preview is None
     text = result.readme.read_text()
     assert "from the shard alone" in text and "## Preview" not in text
-    img = cv2.cvtColor(cv2.imread(str(result.timeline)), cv2.COLOR_BGR2RGB)
-    top = 34
-    cols = _red_columns(img, slice(top - 8, top + 2))
-    row = shard_timeline(read_shards(dataset)[0])  # the axis ends where the shard's data ends
-    span_s = (row.end_ns - row.start_ns) / 1e9
-    expected = timeline.NAME_PX + DISENGAGE_S / span_s * (1100 - 20 - timeline.NAME_PX)
-    assert cols.size and abs(cols.mean() - expected) < 8  # estimated from the labels
+    _png(result.timeline)
+    row = shard_timeline(read_shards(dataset)[0])
+    fig = timeline.timeline_figure([row])
+    # Estimated from the labels, to within a tick (1/3 s).
+    (mark,) = _marks_s(fig)
+    assert abs(mark - DISENGAGE_S) <= 0.34
+    assert timeline.COLOURS["sampled"].lower() in _span_colours(fig)
+    assert timeline.COLOURS["manual"].lower() not in _span_colours(fig)
 
 
 def test_estimated_disengagements_from_labels():
@@ -119,6 +135,18 @@ def test_card_renders_on_the_synthetic_set(tmp_path):
     text = result.readme.read_text()
     for rec in recordings:
         assert rec.name in text
-    img = cv2.imread(str(result.timeline))
-    assert img.shape == (34 + 2 * timeline.ROW_PX + 64, 1100, 3)
+    _png(result.timeline)
     assert cv2.imread(str(result.preview)) is not None
+
+
+@pytest.mark.parametrize("fmt", ["pdf", "svg"])
+def test_card_writes_the_timeline_in_the_format_asked(bag_dataset, fmt):
+    _, dataset = bag_dataset
+    runner = CliRunner()
+    result = runner.invoke(app, ["card", str(dataset), "--n", "0", "--figure-format", fmt])
+    assert result.exit_code == 0, result.output
+    figure = dataset / names.CARD_DIR / f"timeline.{fmt}"
+    assert figure.stat().st_size > 1000
+    text = (dataset / names.CARD_FILE).read_text()
+    assert f"({names.CARD_DIR}/timeline.{fmt})" in text
+    assert ("![" in text.split("## Timeline")[1].splitlines()[2]) == (fmt == "svg")
