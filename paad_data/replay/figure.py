@@ -36,11 +36,11 @@ def timeline_figure(result: RecordingResult, settings: ReplaySettings) -> Figure
     t = result.trace
     model = result.detections[MODEL]
     m = model.matching
-    title = (f"{t.name}: {m.n_detected}/{m.n_disengagements} disengagements detected, "
-             f"{m.n_false} false detections")
+    title = (f"{t.name}: {m.n_detected} of {m.n_disengagements} disengagements detected, "
+             f"{m.n_false} false detection{'' if m.n_false == 1 else 's'}")
     if LIDAR in result.detections:
         b = result.detections[LIDAR].matching
-        title += f" (LiDAR baseline {b.n_detected}/{b.n_disengagements}, {b.n_false} false)"
+        title += f" (LiDAR baseline: {b.n_detected} of {b.n_disengagements}, {b.n_false} false)"
     duration_s = max((t.end_ns - t.start_ns) / _NS, 1e-3)
 
     def rel(times_ns: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:

@@ -68,8 +68,9 @@ def learning_curve_figure(
         if hi - lo < 1:  # one epoch: a point in the middle, not a singular axis
             bottom.set_xlim(lo - 0.5, hi + 0.5)
             bottom.set_xticks(x)
-        else:
-            bottom.set_xlim(lo, hi)
+        else:  # room for the markers at the ends
+            pad = max(0.2, 0.02 * (hi - lo))
+            bottom.set_xlim(lo - pad, hi + pad)
     return fig
 
 

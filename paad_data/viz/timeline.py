@@ -136,16 +136,19 @@ def timeline_figure(rows: Sequence[TimelineRow], *, title: str = "") -> Figure:
                       colors=COLOURS["disengagement"], linewidth=1.6)
             ax.plot(marks, [y + BAR_H / 2 + 0.12] * len(marks), linestyle="none", marker="v",
                     markersize=6, color=COLOURS["disengagement"])
+        notes = {r.note for r in rows}
+        shared = notes.pop() if len(notes) == 1 else ""  # said once, in the title
         ax.set_yticks([-float(k) for k in range(len(rows))],
-                      [_row_label(r) for r in rows], fontsize=8)
+                      [_row_label(r, shared) for r in rows], fontsize=8)
         ax.set_ylim(-len(rows) + 0.45, 0.55)
         ax.set_xlim(0.0, span_s)
         ax.set_xlabel("seconds from the recording's start")
         ax.grid(axis="y", visible=False)
         ax.spines["left"].set_visible(False)
         ax.tick_params(axis="y", length=0)
-        if title:
-            ax.set_title(title, loc="left")
+        if title or shared:
+            ax.set_title(f"{title} ({shared})" if title and shared else title or shared,
+                         loc="left")
         handles: list[Artist] = [mpatches.Patch(color=COLOURS[k], label=text) for k, text in (
             ("autonomous", "autonomous"), ("manual", "manual"), ("unknown", "not known"),
             ("sampled", "run of datapoints (mode not known)"))]
@@ -165,6 +168,6 @@ def save_timeline(rows: Sequence[TimelineRow], path: Path, *, title: str = "") -
     return plot.save_figure(timeline_figure(rows, title=title), path)
 
 
-def _row_label(row: TimelineRow) -> str:
+def _row_label(row: TimelineRow, shared_note: str = "") -> str:
     name = row.name if len(row.name) <= 32 else row.name[:29] + "..."
-    return f"{name}\n{row.note}" if row.note else name
+    return f"{name}\n{row.note}" if row.note and row.note != shared_note else name
