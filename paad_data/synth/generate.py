@@ -14,6 +14,7 @@ import multiprocessing
 import os
 import shutil
 import tempfile
+import threading
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -146,8 +147,7 @@ def synthesize(
             written.append(_write_job(job))
             log.info("wrote %s", job.path)
         return written
-    # spawn, not fork: the caller may run threads (progress bars, loaders) a fork would copy.
-    context = multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context(_start_method())
     with ProcessPoolExecutor(workers, mp_context=context) as pool:
         futures = [pool.submit(_write_job, job) for job in jobs]
         try:
@@ -179,6 +179,15 @@ def _write_job(job: _Job) -> Path:
     return write_recording(job.path, fmt=job.fmt, seed=job.seed, minutes=job.minutes,
                            day_index=job.day_index, start_ns=job.start_ns,
                            recording_index=job.recording_index, knobs=job.knobs)
+
+
+def _start_method() -> str:
+    """fork when this process runs one thread: the workers start at once and a caller's
+    script needs no ``if __name__ == "__main__"`` guard; spawn otherwise, as a fork copies
+    other threads' locks (a progress bar's, a loader's) in whatever state they are."""
+    if threading.active_count() == 1 and "fork" in multiprocessing.get_all_start_methods():
+        return "fork"
+    return "spawn"
 
 
 def _cores() -> int:

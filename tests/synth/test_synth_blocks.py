@@ -8,8 +8,9 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 
-from paad_data.synth import Knobs, synthesize
+from paad_data.synth import Knobs, generate, synthesize
 from paad_data.synth.camera import CameraRenderer
 from paad_data.synth.lidar import ANGLES, LIDAR_AHEAD_M, N_BEAMS, WINDOW_M, cast_scan, cast_scans
 from paad_data.synth.robot import Occlusion
@@ -76,7 +77,11 @@ def test_frames_rendered_in_a_block_equal_frames_rendered_one_by_one() -> None:
     assert block[0].std() > 10 and not np.array_equal(block[0], block[1])
 
 
-def test_processes_write_the_same_recordings_as_one(tmp_path: Path) -> None:
+@pytest.mark.parametrize("start", ["fork", "spawn"])
+def test_processes_write_the_same_recordings_as_one(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, start: str
+) -> None:
+    monkeypatch.setattr(generate, "_start_method", lambda: start)
     knobs = Knobs(draft_camera=True)
     one = synthesize(tmp_path / "one", days=2, recordings_per_day=1, minutes=0.1, fmt="bag",
                      seed=4, knobs=knobs, workers=1)
