@@ -27,11 +27,13 @@ def inspect_recording(
     duration = info.duration_s
     topics = [
         {"topic": t.name, "type": t.msgtype, "count": t.count,
-         "rate_hz": round(t.count / duration, 2) if duration > 0 else None}
+         "rate_hz": round(t.count / duration, 2) if duration > 0 else None,
+         "message_encoding": t.message_encoding, "schema_encoding": t.schema_encoding}
         for t in info.topics.values()
     ]
     summary: dict[str, Any] = {
-        "path": str(path), "format": info.format, "messages": info.message_count,
+        "path": str(path), "format": info.format, "profile": info.profile,
+        "messages": info.message_count,
         "duration_s": round(duration, 3), "start_ns": info.start_ns,
         "start_day": recording_day(info.start_ns, path.name, config) if info.message_count
         else None,

@@ -15,11 +15,20 @@ from typing import Any, NamedTuple, Protocol
 
 @dataclass(frozen=True)
 class TopicInfo:
-    """One topic of a recording. ``msgtype`` is normalised as ``pkg/msg/Name``."""
+    """One topic of a recording. ``msgtype`` is normalised as ``pkg/msg/Name`` for ROS
+    types; other schemas' names (protobuf, JSON schema) are kept as the file states them,
+    and a topic without a schema has ``""``.
+
+    ``message_encoding`` and ``schema_encoding`` are as the recording states them (MCAP's
+    names: "ros1", "cdr", "protobuf", "json"; "ros1msg", "ros2msg", "ros2idl",
+    "protobuf", "jsonschema", "" for none); only ros1 and cdr messages can be decoded.
+    """
 
     name: str
     msgtype: str
     count: int
+    message_encoding: str = ""
+    schema_encoding: str = ""
 
 
 @dataclass(frozen=True)
@@ -27,13 +36,18 @@ class RecordingInfo:
     """Summary of a recording, known after opening it (from its index or metadata)."""
 
     path: Path
-    format: str  # "ros1", "ros2-sqlite3", "ros2-mcap", "mcap-ros1", "mcap-ros2"
+    # "ros1", "ros2-sqlite3", "ros2-mcap", "mcap-ros1", "mcap-ros2", or "mcap" for an MCAP
+    # holding no ROS data (no ros1/cdr channel and no ros1/ros2 profile).
+    format: str
     topics: dict[str, TopicInfo]
     start_ns: int  # first message's receive time
     end_ns: int  # last message's receive time
     message_count: int
     # Problems found while opening that did not stop it (e.g. "truncated: lost ~12 %").
     warnings: tuple[str, ...] = field(default=())
+    # The MCAP header's profile as the file states it ("ros1", "ros2", "", ...; several
+    # files' distinct profiles joined by ","); "" for ROS1 bags and sqlite3 storage.
+    profile: str = ""
 
     @property
     def duration_s(self) -> float:

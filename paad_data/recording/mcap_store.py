@@ -20,23 +20,42 @@ import lz4.frame  # type: ignore[import-untyped]
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
-from mcap.records import Channel, Chunk, Message, Schema
+from mcap.records import Channel, Chunk, ChunkIndex, Message, Schema
 from mcap.summary import Summary
 
 from paad_data.errors import TruncatedRecordingError
 from paad_data.recording.base import RawMessage
 from paad_data.recording.merge import merge_chunks
 from paad_data.recording.reader import RecordingReader, TopicSpec, describe
-from paad_data.recording.types import ENC_CDR, ENC_ROS1, Definition, normalize_msgtype
+from paad_data.recording.types import (
+    ENC_CDR,
+    ENC_ROS1,
+    ROS_SCHEMA_ENCODINGS,
+    Definition,
+    normalize_msgtype,
+)
 
 log = logging.getLogger(__name__)
 
 MAGIC = b"\x89MCAP0\r\n"
-OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_DATA_END, OP_FOOTER = 3, 4, 5, 6, 0x0F, 2
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
+OP_MESSAGE_INDEX, OP_DATA_END = 7, 0x0F
 _PREFIX = struct.Struct("<BQ")
+_INDEX_HEAD = struct.Struct("<BQHI")  # message index: prefix, channel id, records length
+_FOOTER = struct.Struct("<BQQQI")  # prefix, summary start, summary offset start, crc
 _MSG_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _MAX_CHUNK = 1 << 31  # a (decompressed) chunk larger than this is damage, not data
 _SEGMENT_MSGS = 2000  # loose top-level messages are read in groups of this many
+
+
+def _format_name(profiles: set[str], encodings: set[str]) -> str:
+    """``mcap-ros1`` or ``mcap-ros2`` for ROS data (by the profile, else the message
+    encodings), ``mcap`` for a file that holds no ROS data and has no ROS profile."""
+    if "ros1" in profiles or (ENC_ROS1 in encodings and ENC_CDR not in encodings):
+        return "mcap-ros1"
+    if "ros2" in profiles or ENC_CDR in encodings:
+        return "mcap-ros2"
+    return "mcap"
 
 
 class _NoIndexError(ValueError):
@@ -62,6 +81,7 @@ class _FileIndex:
     start_ns: int
     end_ns: int
     profile: str
+    indexed: bool = False  # read through the summary's chunk index (else scanned)
 
 
 def _records(buf: bytes) -> Iterator[tuple[int, bytes]]:
@@ -157,27 +177,74 @@ def check_summary(summary: Summary, size: int) -> None:
     """Raise ValueError where a summary disagrees with itself or with the file's size.
 
     Counts and chunk indexes are what reading trusts; a flipped byte in them would make
-    the reader yield other counts than it listed, so such a summary is not used.
+    the reader yield other counts than it listed, so such a summary is not used. The
+    summary need not repeat the Channel and Schema records, nor hold Statistics (the
+    specification makes every summary group optional): what it lacks is read from the
+    chunks it indexes, and the channels are checked once they are known
+    (``check_channels``).
     """
     stats = summary.statistics
-    if stats is None:
-        raise ValueError("no statistics")
-    if sum(stats.channel_message_counts.values()) != stats.message_count:
-        raise ValueError("per-channel message counts do not add up to the message count")
-    if not stats.channel_message_counts.keys() <= summary.channels.keys():
-        raise ValueError("message counts name channels the summary does not hold")
-    if stats.chunk_count != len(summary.chunk_indexes):
-        raise ValueError(f"{stats.chunk_count} chunks counted but "
-                         f"{len(summary.chunk_indexes)} indexed")
+    if stats is not None:
+        if sum(stats.channel_message_counts.values()) != stats.message_count \
+                and stats.channel_message_counts:
+            raise ValueError("per-channel message counts do not add up to the message count")
+        if stats.chunk_count != len(summary.chunk_indexes):
+            raise ValueError(f"{stats.chunk_count} chunks counted but "
+                             f"{len(summary.chunk_indexes)} indexed")
     for ci in summary.chunk_indexes:
-        if ci.chunk_start_offset + ci.chunk_length > size:
-            raise ValueError("chunk index points past the end of the file")
-        if not ci.message_index_offsets.keys() <= summary.channels.keys():
-            raise ValueError("chunk index names channels the summary does not hold")
+        end = ci.chunk_start_offset + ci.chunk_length
+        if end > size or ci.chunk_start_offset < len(MAGIC):
+            raise ValueError("chunk index points outside the file")
+        if end + ci.message_index_length > size or any(
+                not end <= off <= size - _INDEX_HEAD.size
+                for off in ci.message_index_offsets.values()):
+            raise ValueError("chunk index points to message indexes outside the file")
         holds_messages = ci.message_end_time or ci.message_index_offsets
-        if holds_messages and not (stats.message_start_time <= ci.message_start_time
-                                   <= ci.message_end_time <= stats.message_end_time):
+        if holds_messages and ci.message_start_time > ci.message_end_time:
+            raise ValueError("chunk index times are reversed")
+        if stats is not None and holds_messages and stats.message_count and not (
+                stats.message_start_time <= ci.message_start_time
+                <= ci.message_end_time <= stats.message_end_time):
             raise ValueError("chunk index times lie outside the recording's")
+
+
+def _keep_definition(ix: _FileIndex, rec: object) -> None:
+    """Keep a Schema or Channel record (the first of an id wins, as in the summary)."""
+    if isinstance(rec, Schema):
+        ix.schemas.setdefault(rec.id, rec)
+    elif isinstance(rec, Channel):
+        ix.channels.setdefault(rec.id, rec)
+
+
+def check_channels(counts: dict[int, int], chunk_indexes: Sequence[ChunkIndex],
+                   channels: dict[int, Channel]) -> None:
+    """Raise ValueError where the counts or chunk indexes name a channel the file lacks."""
+    if not {c for c, n in counts.items() if n} <= channels.keys():
+        raise ValueError("message counts name channels the file does not hold")
+    for ci in chunk_indexes:
+        if not ci.message_index_offsets.keys() <= channels.keys():
+            raise ValueError("chunk index names channels the file does not hold")
+
+
+def _read_at(src: BinaryIO, offset: int, length: int) -> bytes:
+    src.seek(offset)
+    data = src.read(length)
+    if len(data) < length:
+        raise ValueError(f"record at byte {offset} is cut off")
+    return data
+
+
+def _index_counts(src: BinaryIO, ci: ChunkIndex) -> dict[int, int]:
+    """Per-channel message counts of one chunk from its message index records (their
+    headers only: each entry is 16 bytes)."""
+    counts: dict[int, int] = {}
+    for cid, off in ci.message_index_offsets.items():
+        op, _, channel_id, records_len = _INDEX_HEAD.unpack(
+            _read_at(src, off, _INDEX_HEAD.size))
+        if op != OP_MESSAGE_INDEX or channel_id != cid or records_len % 16:
+            raise ValueError(f"no message index of channel {cid} at byte {off}")
+        counts[cid] = records_len // 16
+    return counts
 
 
 class McapStore(RecordingReader):
@@ -191,11 +258,14 @@ class McapStore(RecordingReader):
         self._topic_of: dict[tuple[int, int], str] = {}
         indexes = [self._index_file(i, f) for i, f in enumerate(self._files)]
         self._build_specs(indexes)
-        profiles = {ix.profile for ix in indexes}
+        # The files' header profiles as they state them ("ros1", "ros2", "" or any other).
+        self.profile = ",".join(dict.fromkeys(ix.profile for ix in indexes))
+        # The files read by a linear scan: no chunk index, or a damaged summary.
+        self.scanned = [f.name for f, ix in zip(self._files, indexes, strict=True)
+                        if not ix.indexed]
         if format_name is None:
-            encodings = {s.encoding for s in self._specs.values()}
-            ros1 = "ros1" in profiles or (ENC_ROS1 in encodings and ENC_CDR not in encodings)
-            format_name = "mcap-ros1" if ros1 else "mcap-ros2"
+            format_name = _format_name({ix.profile for ix in indexes},
+                                       {s.encoding for s in self._specs.values()})
         self.format_name = format_name
 
     # -- opening ------------------------------------------------------------------------
@@ -219,21 +289,90 @@ class McapStore(RecordingReader):
         reader = make_reader(src)
         profile = reader.get_header().profile
         summary = reader.get_summary()
-        if summary is None or not summary.chunk_indexes or summary.statistics is None:
-            raise _NoIndexError("no summary with chunk indexes and statistics")
+        if summary is None or not summary.chunk_indexes:
+            raise _NoIndexError("no summary with chunk indexes")
+        size = src.seek(0, io.SEEK_END)
+        check_summary(summary, size)
+        chunks = sorted(summary.chunk_indexes, key=lambda ci: ci.chunk_start_offset)
+        ix = _FileIndex(dict(summary.channels), dict(summary.schemas), {}, 0, 0, profile,
+                        indexed=True)
         stats = summary.statistics
-        if stats.message_count and not stats.channel_message_counts:
-            raise _NoIndexError("no per-channel message counts in the summary")
-        check_summary(summary, src.seek(0, io.SEEK_END))
+        if stats is not None and (stats.channel_message_counts or not stats.message_count):
+            ix.counts = dict(stats.channel_message_counts)
+            ix.start_ns, ix.end_ns = stats.message_start_time, stats.message_end_time
+        else:  # no per-channel counts: the message indexes (or the chunks) have them
+            self._count_chunks(src, chunks, ix)
+        self._find_definitions(src, size, chunks, ix,
+                               stats.channel_count if stats is not None else 0)
+        check_channels(ix.counts, chunks, ix.channels)
         # Only a summary that passed every check adds segments: a damaged one must leave
         # nothing behind for the scan that replaces it.
         self._segments.extend(
             Segment(idx, ci.chunk_start_offset, ci.chunk_length, ci.message_start_time,
                     frozenset(ci.message_index_offsets) or None)
-            for ci in summary.chunk_indexes)
-        return _FileIndex(dict(summary.channels), dict(summary.schemas),
-                          dict(stats.channel_message_counts), stats.message_start_time,
-                          stats.message_end_time, profile)
+            for ci in chunks)
+        return ix
+
+    @staticmethod
+    def _count_chunks(src: BinaryIO, chunks: Sequence[ChunkIndex], ix: _FileIndex) -> None:
+        """Per-channel counts and the time range from the chunk indexes: each chunk's
+        message index records, or, for a chunk written without them, its records."""
+        start_ns, end_ns = 2**63 - 1, 0
+        for ci in chunks:
+            if ci.message_index_offsets:
+                counts = _index_counts(src, ci)
+            else:
+                counts = {}
+                body = _read_at(src, ci.chunk_start_offset, ci.chunk_length)[_PREFIX.size :]
+                for rec in _chunk_records(body):
+                    if isinstance(rec, Message):
+                        counts[rec.channel_id] = counts.get(rec.channel_id, 0) + 1
+                    else:
+                        _keep_definition(ix, rec)
+            for cid, n in counts.items():
+                ix.counts[cid] = ix.counts.get(cid, 0) + n
+            if sum(counts.values()):
+                start_ns = min(start_ns, ci.message_start_time)
+                end_ns = max(end_ns, ci.message_end_time)
+        if sum(ix.counts.values()):
+            ix.start_ns, ix.end_ns = start_ns, end_ns
+
+    @staticmethod
+    def _find_definitions(src: BinaryIO, size: int, chunks: Sequence[ChunkIndex],
+                          ix: _FileIndex, n_channels: int) -> None:
+        """The Channel and Schema records that the summary does not repeat, from the data
+        section: its top-level records are walked by their headers, and only chunks are
+        read (decompressed) until nothing is missing. Definitions precede their first use,
+        so that is usually the first chunk."""
+
+        def missing() -> bool:
+            wanted = {c for c, n in ix.counts.items() if n}
+            wanted.update(c for ci in chunks for c in ci.message_index_offsets)
+            return (not wanted <= ix.channels.keys() or len(ix.channels) < n_channels
+                    or any(ch.schema_id and ch.schema_id not in ix.schemas
+                           for ch in ix.channels.values()))
+
+        if not missing():
+            return
+        _, _, summary_start, _, _ = _FOOTER.unpack(
+            _read_at(src, size - len(MAGIC) - _FOOTER.size, _FOOTER.size))
+        end = summary_start or size
+        pos = len(MAGIC)
+        while pos + _PREFIX.size <= end:
+            op, length = _PREFIX.unpack(_read_at(src, pos, _PREFIX.size))
+            if op in (OP_DATA_END, OP_FOOTER):
+                return
+            if pos + _PREFIX.size + length > end:
+                raise ValueError(f"a record at byte {pos} runs past the data section")
+            if op in (OP_SCHEMA, OP_CHANNEL, OP_CHUNK):
+                if length > _MAX_CHUNK:
+                    raise ValueError(f"a record at byte {pos} claims {length} bytes")
+                body = _read_at(src, pos + _PREFIX.size, length)
+                for rec in _messages_in(op, body):
+                    _keep_definition(ix, rec)
+                if not missing():
+                    return
+            pos += _PREFIX.size + length
 
     def _index_by_scan(self, idx: int, file: Path, src: BinaryIO, damaged: str) -> _FileIndex:
         size = file.stat().st_size
@@ -245,11 +384,8 @@ class McapStore(RecordingReader):
             times: list[int] = []
             chans: set[int] = set()
             for rec in records:
-                if isinstance(rec, Schema):
-                    ix.schemas.setdefault(rec.id, rec)
-                elif isinstance(rec, Channel):
-                    ix.channels.setdefault(rec.id, rec)
-                elif isinstance(rec, Message):
+                _keep_definition(ix, rec)
+                if isinstance(rec, Message):
                     ix.counts[rec.channel_id] = ix.counts.get(rec.channel_id, 0) + 1
                     times.append(rec.log_time)
                     chans.add(rec.channel_id)
@@ -304,14 +440,19 @@ class McapStore(RecordingReader):
                 counts[chan.topic] = counts.get(chan.topic, 0) + ix.counts.get(cid, 0)
                 if chan.topic in self._specs:
                     continue
-                schema = ix.schemas.get(chan.schema_id)
-                text = schema.data.decode("utf-8", "replace") if schema else ""
-                fmt = "idl" if schema is not None and schema.encoding == "ros2idl" else "msg"
+                schema = ix.schemas.get(chan.schema_id) if chan.schema_id else None
                 name = schema.name if schema is not None else ""
+                schema_encoding = schema.encoding if schema is not None else ""
+                # ROS type names are normalised as pkg/msg/Name; others (protobuf's
+                # "foxglove.Log", a JSON schema's title) are kept as the file states them.
+                ros = chan.message_encoding in (ENC_ROS1, ENC_CDR) \
+                    or schema_encoding in ROS_SCHEMA_ENCODINGS
+                text = schema.data.decode("utf-8", "replace") if schema and ros else ""
+                fmt = "idl" if schema_encoding == "ros2idl" else "msg"
                 self._specs[chan.topic] = TopicSpec(
-                    msgtype=normalize_msgtype(name) if name else "",
+                    msgtype=normalize_msgtype(name) if name and ros else name,
                     msg_count=0, definition=Definition(text, fmt) if text else None,
-                    encoding=chan.message_encoding,
+                    encoding=chan.message_encoding, schema_encoding=schema_encoding,
                 )
         for topic, n in counts.items():
             self._specs[topic] = self._specs[topic]._replace(msg_count=n)

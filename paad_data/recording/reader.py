@@ -16,7 +16,13 @@ from typing import Any, NamedTuple
 
 from paad_data.errors import PaadError, RecordingError, TopicError
 from paad_data.recording.base import Message, RawMessage, RecordingInfo, TopicInfo
-from paad_data.recording.types import ENC_ROS1, Definition, TypeResolver
+from paad_data.recording.types import (
+    ENC_CDR,
+    ENC_ROS1,
+    ROS_SCHEMA_ENCODINGS,
+    Definition,
+    TypeResolver,
+)
 
 log = logging.getLogger(__name__)
 
@@ -35,13 +41,15 @@ class TopicSpec(NamedTuple):
     msgtype: str
     msg_count: int
     definition: Definition | None
-    encoding: str  # ENC_ROS1 or ENC_CDR; anything else cannot be decoded
+    encoding: str  # the message encoding: ENC_ROS1 or ENC_CDR can be decoded, no other
+    schema_encoding: str = ""  # how the definition is written ("ros2msg", ...), "" if none
 
 
 class RecordingReader:
     """Base of the back ends: implements the ``Recording`` protocol over ``_raw``."""
 
     format_name = ""
+    profile = ""  # an MCAP header's profile; "" for other formats
     encoding = ENC_ROS1
 
     def __init__(self, path: Path, msg_dirs: Sequence[Path] = ()) -> None:
@@ -79,7 +87,9 @@ class RecordingReader:
     @property
     def info(self) -> RecordingInfo:
         topics = {
-            name: TopicInfo(name=name, msgtype=spec.msgtype, count=spec.msg_count)
+            name: TopicInfo(name=name, msgtype=spec.msgtype, count=spec.msg_count,
+                            message_encoding=spec.encoding,
+                            schema_encoding=spec.schema_encoding)
             for name, spec in sorted(self._specs.items())
         }
         count = sum(t.count for t in topics.values())
@@ -89,6 +99,7 @@ class RecordingReader:
             end_ns=end, message_count=count, warnings=tuple(self._warnings) + tuple(
                 f"undecodable: skipped {n} damaged messages on {topic}"
                 for topic, n in sorted(self._skipped.items()) if n),
+            profile=self.profile,
         )
 
     def __enter__(self) -> RecordingReader:
@@ -169,11 +180,7 @@ class RecordingReader:
 
     def _store_for(self, topic: str) -> Any:
         spec = self._specs[topic]
-        if spec.encoding not in ("ros1", "cdr"):
-            raise RecordingError(
-                f"{self.path}: topic {topic}: serialization format {spec.encoding!r} "
-                f"cannot be decoded (only ros1 and cdr are supported)"
-            )
+        check_decodable(self.path, topic, spec)
         if self._resolver is None:
             self._resolver = TypeResolver(self.path, spec.encoding, self._msg_dirs)
         return self._resolver.typestore(spec.msgtype, topic, spec.definition)
@@ -218,6 +225,23 @@ class RecordingReader:
                 self.warn(f"topic {topic}: the recording lists {expected} messages but "
                           f"{n} were read; counts now show what was read")
                 self._specs[topic] = self._specs[topic]._replace(msg_count=n)
+
+
+def check_decodable(path: Path, topic: str, spec: TopicSpec) -> None:
+    """Raise RecordingError, naming the encoding, where ``topic`` cannot be decoded: its
+    messages are not ROS1 or CDR, its schema is no ROS definition, or it has no type."""
+    if spec.encoding not in (ENC_ROS1, ENC_CDR):
+        raise RecordingError(
+            f"{path}: topic {topic}: message encoding {spec.encoding!r} cannot be decoded "
+            f"(only ros1 and cdr are supported)")
+    if spec.schema_encoding not in ("", "unknown", *ROS_SCHEMA_ENCODINGS):
+        raise RecordingError(
+            f"{path}: topic {topic}: schema encoding {spec.schema_encoding!r} cannot be "
+            f"decoded (only {', '.join(ROS_SCHEMA_ENCODINGS)} definitions are supported)")
+    if not spec.msgtype:
+        raise RecordingError(
+            f"{path}: topic {topic}: its {spec.encoding} messages have no schema (schema "
+            f"id 0), so their type is unknown and they cannot be decoded")
 
 
 def _shape(fielddefs: Any, typename: str) -> list[tuple[str, str]]:

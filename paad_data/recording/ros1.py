@@ -71,6 +71,7 @@ class Ros1Bag(RecordingReader):
             self._specs[name] = TopicSpec(
                 msgtype=msgtype, msg_count=info.msgcount,
                 definition=Definition(text) if text else None, encoding=ENC_ROS1,
+                schema_encoding="ros1msg",
             )
         for ci in reader.chunk_infos:
             if sum(ci.connection_counts.values()):
@@ -131,6 +132,7 @@ class Ros1Bag(RecordingReader):
                 msgtype=normalize_msgtype(conns[0].msgtype),
                 msg_count=sum(counts.get(c.conn_id, 0) for c in conns),
                 definition=Definition(text) if text else None, encoding=ENC_ROS1,
+                schema_encoding="ros1msg",
             )
         used = [c for c in self._chunks if c.counts]
         self._start_ns = min((c.start_ns for c in used), default=0)

@@ -91,9 +91,12 @@ class SqliteStore(RecordingReader):
             msgtype = normalize_msgtype(typ)
             ids[int(tid)] = name
             old = self._specs.get(name)
+            definition = defs.get(msgtype)
             self._specs[name] = TopicSpec(
                 msgtype=msgtype, msg_count=(old.msg_count if old else 0) + counts.get(tid, 0),
-                definition=defs.get(msgtype), encoding=fmt,
+                definition=definition, encoding=fmt,
+                schema_encoding="" if definition is None else
+                "ros2idl" if definition.fmt == "idl" else "ros2msg",
             )
         return ids
 

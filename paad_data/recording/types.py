@@ -24,6 +24,8 @@ log = logging.getLogger(__name__)
 # ROS1 and CDR serialisations; each picks the matching built-in store of standard types.
 ENC_ROS1 = "ros1"
 ENC_CDR = "cdr"
+# Schema encodings of ROS message definitions (MCAP's well-known names).
+ROS_SCHEMA_ENCODINGS = ("ros1msg", "ros2msg", "ros2idl")
 _IDL_SEP = "=" * 80 + "\n"
 _KINDS = ("msg", "srv", "action")
 
