@@ -202,7 +202,7 @@ def check_summary(summary: Summary, size: int) -> None:
         holds_messages = ci.message_end_time or ci.message_index_offsets
         if holds_messages and ci.message_start_time > ci.message_end_time:
             raise ValueError("chunk index times are reversed")
-        if stats is not None and holds_messages and stats.message_count and not (
+        if stats is not None and holds_messages and not (
                 stats.message_start_time <= ci.message_start_time
                 <= ci.message_end_time <= stats.message_end_time):
             raise ValueError("chunk index times lie outside the recording's")
@@ -345,9 +345,10 @@ class McapStore(RecordingReader):
         read (decompressed) until nothing is missing. Definitions precede their first use,
         so that is usually the first chunk."""
 
+        wanted = {c for c, n in ix.counts.items() if n}
+        wanted.update(c for ci in chunks for c in ci.message_index_offsets)
+
         def missing() -> bool:
-            wanted = {c for c, n in ix.counts.items() if n}
-            wanted.update(c for ci in chunks for c in ci.message_index_offsets)
             return (not wanted <= ix.channels.keys() or len(ix.channels) < n_channels
                     or any(ch.schema_id and ch.schema_id not in ix.schemas
                            for ch in ix.channels.values()))

@@ -340,3 +340,24 @@ def test_counts_naming_an_absent_channel_are_damage(tmp_path: Path) -> None:
         assert any("summary section is cut off or damaged" in x for x in info.warnings)
         assert info.message_count == len(_ITEMS)
         assert rec.scanned == [path.name]  # type: ignore[attr-defined]
+
+
+def test_extraction_refuses_an_undecodable_camera(tmp_path: Path) -> None:
+    """The camera topic holds protobuf messages: extraction (and inspect's forecast of
+    it) fails with one line naming the topic and the encoding, never a traceback."""
+    spec = _ros_spec()
+    spec.channels = [(c, s, t, "protobuf" if t == w.CAMERA else e)
+                     for c, s, t, e in spec.channels]
+    path = tmp_path / "proto_camera.mcap"
+    path.write_bytes(mb.build(spec))
+    runner = CliRunner()
+    result = runner.invoke(app, ["inspect", "--json", str(path)])
+    assert result.exit_code == 0, result.output
+    (report,) = json.loads(result.stdout)
+    assert report["extract"]["ok"] is False
+    assert f"topic {w.CAMERA}: message encoding 'protobuf'" in report["extract"]["error"]
+    result = runner.invoke(app, ["extract", str(path), "-o", str(tmp_path / "ds")])
+    # The CLI's entry point prints this error as its one line (paad_data.cli.main.run).
+    assert isinstance(result.exception, RecordingError), result.output
+    text = str(result.exception)
+    assert "message encoding 'protobuf'" in text and w.CAMERA in text and "\n" not in text
