@@ -157,6 +157,30 @@ def test_profile_is_the_headers(tmp_path: Path, profile: str) -> None:
         assert rec.info.format == ("mcap-ros1" if profile == "ros1" else "mcap-ros2")
 
 
+def test_inspect_json_on_writer_layouts(tmp_path: Path) -> None:
+    """``inspect --json`` over a folder of writer layouts: per-topic counts and types,
+    the profile, the encodings, no warning."""
+    folder = tmp_path / "layouts"
+    folder.mkdir()
+    combos = list(itertools.product([True, False], repeat=4))
+    for k, (chunked, stats, channels, schemas) in enumerate(combos):
+        _writer_file(folder / f"f{k:02d}.mcap", chunked=chunked, stats=stats,
+                     channels=channels, schemas=schemas, extras=True, offsets=k % 2 == 0,
+                     index=IndexType.ALL if k % 3 else IndexType.CHUNK)
+    result = CliRunner().invoke(app, ["inspect", "--json", str(folder)])
+    assert result.exit_code == 0, result.output
+    reports = json.loads(result.stdout)
+    assert len(reports) == len(combos)
+    want = {t: {"type": m, "count": n, "message_encoding": "cdr",
+                "schema_encoding": "ros2msg"} for t, (m, n) in _expected(_ITEMS).items()}
+    for report in reports:
+        assert (report["format"], report["profile"], report["warnings"]) == \
+            ("mcap-ros2", "ros2", []), report["path"]
+        got = {t["topic"]: {k: t[k] for k in ("type", "count", "message_encoding",
+                                              "schema_encoding")} for t in report["topics"]}
+        assert got == want, report["path"]
+
+
 # -- byte-built variants ----------------------------------------------------------------
 def _ros_spec(**kw: Any) -> mb.Spec:
     """The standard content as a byte-built Spec: one schema and channel per topic."""
