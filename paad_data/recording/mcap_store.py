@@ -1,7 +1,10 @@
 """MCAP files (standalone, or the storage files of a ROS2 bag folder).
 
 Reads chunks by their summary index when it is intact, else by a linear scan that stops at
-the first incomplete record (a truncated file). Messages are decoded with rosbags, which
+the first incomplete record (a truncated file). A summary may be minimal (every summary
+group is optional): Channel and Schema records it does not repeat are found in the data
+section, per-channel counts it lacks in the message indexes or the chunks; that is still
+a read through the index, and no damage. Messages are decoded with rosbags, which
 gives numpy arrays; ROS1-encoded MCAP (which rosbags' AnyReader refuses) is decoded with
 ``deserialize_ros1`` from the schema text the file carries.
 """
@@ -38,7 +41,7 @@ from paad_data.recording.types import (
 log = logging.getLogger(__name__)
 
 MAGIC = b"\x89MCAP0\r\n"
-OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
+OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 2, 3, 4, 5, 6
 OP_MESSAGE_INDEX, OP_DATA_END = 7, 0x0F
 _PREFIX = struct.Struct("<BQ")
 _INDEX_HEAD = struct.Struct("<BQHI")  # message index: prefix, channel id, records length
