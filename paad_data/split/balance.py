@@ -6,7 +6,6 @@ with what loss weight. No files, clocks or global random state.
 
 from __future__ import annotations
 
-import hashlib
 import logging
 from dataclasses import dataclass
 from enum import StrEnum
@@ -44,32 +43,34 @@ def untouched(n_rows: int) -> Selection:
     )
 
 
+def reference_k(n_normal: int, n_anomalous: int) -> int:
+    """The reference loader's keep period as it computes it: round(normals / (2 x
+    anomalous)) - 1, with Python's ``round``. It is 0 or less when there are fewer than
+    about three normals per anomaly: the reference then divides by zero (at 0), or keeps
+    every normal (below 0, where Python's ``count % k`` is always 0)."""
+    return round(n_normal / (2 * n_anomalous)) - 1
+
+
 def paad_k(n_normal: int, n_anomalous: int) -> int:
-    """The normal keep period k = round(normals / (2 x anomalous)), at least 1."""
+    """The keep period used: the reference's k, or 1 (every normal) where the reference's k
+    is 0 or less or there is no anomaly."""
     if n_anomalous <= 0:
         return 1
-    return max(1, round(n_normal / (2 * n_anomalous)))
-
-
-def recording_offset(recording: str, seed: int, k: int) -> int:
-    """Where a recording's every-k-th normal starts: fixed by the seed and the recording's
-    name alone, so a recording keeps the same normals whichever days share its split."""
-    if k <= 1:
-        return 0
-    digest = hashlib.sha256(f"{seed}\0{recording}".encode()).digest()
-    return int.from_bytes(digest[:8], "big") % k
+    return max(1, reference_k(n_normal, n_anomalous))
 
 
 def balance(
-    recording: npt.NDArray[np.str_] | npt.NDArray[np.object_],
+    recording: npt.NDArray[np.str_] | npt.NDArray[np.object_],  # noqa: ARG001
     anomalous: npt.NDArray[np.bool_],
     mode: Balance,
-    seed: int = 0,
+    seed: int = 0,  # noqa: ARG001
 ) -> Selection:
-    """Balance one training split whose rows are given in sample order within each recording.
+    """Balance one training split whose rows are given in sample order.
 
-    ``paad``: each anomalous row twice (as is, then mirrored) and, per recording, the normal
-    rows at positions offset, offset + k, ... of that recording's normals.
+    ``paad``, as the reference loader does it: each anomalous row twice (as is, then
+    mirrored) and the normal rows 0, k, 2k, ... of the split's normals in row order, with
+    k = round(normals / (2 x anomalous)) - 1 (``paad_k``). The reference has no seed and counts
+    across recordings: ``recording`` and ``seed`` change nothing (the callers pass them).
     """
     anomalous = np.asarray(anomalous, dtype=bool)
     n = len(anomalous)
@@ -90,11 +91,14 @@ def balance(
         log.warning("training split has no anomalous datapoint: normals kept, nothing mirrored")
         return untouched(n)
     k = paad_k(n_norm, n_anom)
+    if reference_k(n_norm, n_anom) < 1:
+        log.warning("training split: %d normal and %d anomalous datapoints give the reference's "
+                    "k = round(%d / %d) - 1 = %d; every normal is kept (k = 1)", n_norm, n_anom,
+                    n_norm, 2 * n_anom, reference_k(n_norm, n_anom))
+    # The reference counts the normals as it reads the rows and keeps those whose count so
+    # far is a multiple of k: normals 0, k, 2k, ... of the split, in row order.
     keep = anomalous.copy()
-    recs = np.asarray(recording).astype(str)
-    for name in np.unique(recs[~anomalous]).tolist():
-        normals = np.flatnonzero((recs == name) & ~anomalous)
-        keep[normals[recording_offset(name, seed, k) :: k]] = True
+    keep[np.flatnonzero(~anomalous)[::k]] = True
     kept = np.flatnonzero(keep)
     mirrors = np.flatnonzero(anomalous)
     rows = np.concatenate([kept, mirrors]).astype(np.int64)

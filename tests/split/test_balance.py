@@ -57,13 +57,12 @@ def test_splits_are_day_disjoint_and_test_untouched(
 
 
 def check_ratio_rule(members: np.ndarray, rec: np.ndarray, anomalous: np.ndarray, sel) -> None:
-    """Every anomaly once as is and once mirrored; per recording, every k-th normal."""
+    """The reference's rule: every anomaly once as is and once mirrored; the normals 0, k,
+    2k, ... of the split in row order, k = round(normals / (2 x anomalous)) - 1, at least 1."""
     n_anom = int(anomalous[members].sum())
     n_norm = len(members) - n_anom
-    k = paad_k(n_norm, n_anom) if n_anom else 1
-    assert sel.k == k
-    if n_anom:
-        assert k == max(1, round(n_norm / (2 * n_anom)))
+    k = max(1, round(n_norm / (2 * n_anom)) - 1) if n_anom else 1
+    assert sel.k == k == paad_k(n_norm, n_anom)
     flipped = sel.rows[sel.flip]
     plain = sel.rows[~sel.flip]
     assert anomalous[flipped].all()
@@ -71,19 +70,15 @@ def check_ratio_rule(members: np.ndarray, rec: np.ndarray, anomalous: np.ndarray
     anom_members = members[anomalous[members]]
     assert np.array_equal(np.sort(flipped), anom_members if n_anom else flipped)
     assert set(anom_members.tolist()) <= set(plain.tolist())
-    kept_normals = plain[~anomalous[plain]]
-    for name in np.unique(rec[members]).tolist():
-        normals = members[(rec[members] == name) & ~anomalous[members]]
-        kept = kept_normals[rec[kept_normals] == name]
-        assert len(normals) // k <= len(kept) <= -(-len(normals) // k)
-        positions = np.flatnonzero(np.isin(normals, kept))
-        assert (np.diff(positions) == k).all()  # equally spaced, k apart
+    normals = members[~anomalous[members]]
+    expected = normals[::k] if n_anom else normals
+    assert np.array_equal(np.sort(plain[~anomalous[plain]]), expected)
 
 
 @given(
     st.lists(st.booleans(), min_size=1, max_size=300), st.integers(0, 50), st.integers(0, 50)
 )
-def test_paad_balance_is_deterministic_for_a_seed(
+def test_paad_balance_is_deterministic_and_ignores_the_seed(
     labels: list[bool], seed_a: int, seed_b: int
 ) -> None:
     anomalous = np.asarray(labels)
@@ -92,8 +87,8 @@ def test_paad_balance_is_deterministic_for_a_seed(
     two = balance(rec, anomalous, Balance.PAAD, seed_a)
     assert np.array_equal(one.rows, two.rows)
     assert np.array_equal(one.flip, two.flip)
-    other = balance(rec, anomalous, Balance.PAAD, seed_b)
-    assert len(other.rows) - len(one.rows) in range(-3, 4)  # offsets move at most 1 per recording
+    other = balance(rec, anomalous, Balance.PAAD, seed_b)  # the reference has no seed here
+    assert np.array_equal(one.rows, other.rows) and np.array_equal(one.flip, other.flip)
 
 
 @given(st.lists(st.booleans(), min_size=2, max_size=300))
@@ -118,10 +113,38 @@ def test_none_keeps_every_row_once() -> None:
 
 
 def test_paad_worked_example() -> None:
-    # 2 anomalies, 40 normals: k = round(40 / 4) = 10, so 4 normals, 2 anomalies, 2 mirrors.
+    # 2 anomalies, 40 normals: k = round(40 / 4) - 1 = 9, so normals 0, 9, 18, 27, 36 of the
+    # 40 (rows 0, 9, 19, 28, 38), 2 anomalies and their 2 mirrors.
     anomalous = np.zeros(42, bool)
     anomalous[[10, 30]] = True
     sel = balance(np.asarray(["r"] * 42), anomalous, Balance.PAAD, seed=3)
-    assert sel.k == 10
-    assert len(sel.rows) == 8
+    assert sel.k == 9
+    assert len(sel.rows) == 9
     assert sel.rows[sel.flip].tolist() == [10, 30]
+    assert sel.rows[~sel.flip].tolist() == [0, 9, 10, 19, 28, 30, 38]
+
+
+def test_paper_counts_give_the_reference_9923_rows() -> None:
+    # The paper's training set: 29,292 datapoints, 2,258 anomalous, over five days; synthetic
+    # index rows with the anomalies spread through five recordings.
+    n, n_anom = 29_292, 2_258
+    anomalous = np.zeros(n, bool)
+    anomalous[np.random.default_rng(0).choice(n, n_anom, replace=False)] = True
+    rec = np.repeat([f"day{d}" for d in range(5)], -(-n // 5))[:n]
+    sel = balance(rec, anomalous, Balance.PAAD)
+    assert sel.k == 5  # round(27,034 / 4,516) - 1
+    normals = int((~anomalous[sel.rows]).sum())
+    assert normals == 5_407  # ceil(27,034 / 5)
+    assert int(sel.flip.sum()) == n_anom and int(anomalous[sel.rows].sum()) == 2 * n_anom
+    assert len(sel.rows) == 9_923
+
+
+def test_k_zero_keeps_every_normal_and_says_so(caplog) -> None:
+    # 5 normals, 2 anomalies: round(5 / 4) - 1 = 0, where the reference divides by zero.
+    anomalous = np.asarray([False, True, False, False, True, False, False])
+    with caplog.at_level("WARNING"):
+        sel = balance(np.asarray(["r"] * 7), anomalous, Balance.PAAD)
+    assert sel.k == 1
+    assert sel.rows[~sel.flip].tolist() == list(range(7))
+    assert sel.rows[sel.flip].tolist() == [1, 4]
+    assert "k = round(5 / 4) - 1 = 0" in caplog.text and "every normal is kept" in caplog.text
