@@ -41,11 +41,13 @@ class BasicBlock(nn.Module):
 
 
 class ResNet18(nn.Module):
-    """The ResNet-18 trunk; ``fc`` exists only so that whole state dicts load strictly."""
+    """The ResNet-18 trunk. With ``classifier`` (the variants), ``avgpool`` and ``fc`` exist
+    only so that whole torchvision state dicts load strictly; the paad architecture's trunk
+    has neither, as the reference's ``features.0`` (conv1 .. layer4) has not."""
 
     out_channels = 512
 
-    def __init__(self) -> None:
+    def __init__(self, classifier: bool = True) -> None:
         super().__init__()
         self.conv1 = nn.Conv2d(3, 64, 7, stride=2, padding=3, bias=False)
         self.bn1 = nn.BatchNorm2d(64)
@@ -55,8 +57,9 @@ class ResNet18(nn.Module):
         self.layer2 = nn.Sequential(BasicBlock(64, 128, 2), BasicBlock(128, 128))
         self.layer3 = nn.Sequential(BasicBlock(128, 256, 2), BasicBlock(256, 256))
         self.layer4 = nn.Sequential(BasicBlock(256, 512, 2), BasicBlock(512, 512))
-        self.avgpool = nn.AdaptiveAvgPool2d(1)
-        self.fc = nn.Linear(512, 1000)
+        if classifier:
+            self.avgpool = nn.AdaptiveAvgPool2d(1)
+            self.fc = nn.Linear(512, 1000)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """The feature map before the average pool: (B, 512, H/32, W/32)."""
@@ -84,11 +87,35 @@ class TinyCNN(nn.Module):
 
 
 _PREFIXES = ("module.", "backbone.", "resnet.", "model.", "features.", "image_cnn.backbone.")
+# The reference wraps the trunk as nn.Sequential(*resnet18.children()[:-2]): its children
+# by position (2 and 3 are the ReLU and the max pool, without parameters).
+TRUNK_INDEX = {"conv1": 0, "bn1": 1, "layer1": 4, "layer2": 5, "layer3": 6, "layer4": 7}
+# Where the trunk sits in the authors' files: the row-following checkpoint, the trained PAAD.
+AUTHOR_TRUNK_PREFIXES = ("features.", "image_model.features.0.")
+
+
+def trunk_from_author_layout(state: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor] | None:
+    """The trunk of an authors' state dict under torchvision's names, or None if ``state``
+    holds no trunk in the authors' Sequential numbering."""
+    by_index = {str(i): name for name, i in TRUNK_INDEX.items()}
+    for prefix in AUTHOR_TRUNK_PREFIXES:
+        if f"{prefix}4.0.conv1.weight" not in state:
+            continue
+        out: dict[str, torch.Tensor] = {}
+        for key, value in state.items():
+            if not key.startswith(prefix):
+                continue
+            index, _, rest = key[len(prefix):].partition(".")
+            if index in by_index:
+                out[f"{by_index[index]}.{rest}"] = value
+        return out
+    return None
 
 
 def load_backbone_weights(backbone: ResNet18, path: Path) -> None:
-    """Load a ResNet-18 state dict (torchvision names; an optional wrapper prefix and a
-    classifier of any size are allowed) into ``backbone``; every trunk tensor must match."""
+    """Load a ResNet-18 trunk into ``backbone``: a torchvision state dict (an optional
+    wrapper prefix and a classifier of any size are allowed) or the trunk of the authors'
+    row-following checkpoint or trained PAAD; every trunk tensor must match."""
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
     except FileNotFoundError:
@@ -99,12 +126,14 @@ def load_backbone_weights(backbone: ResNet18, path: Path) -> None:
         data = data["state_dict"]
     if not isinstance(data, Mapping):
         raise TrainingError(f"{path}: holds a {type(data).__name__}, not a state dict")
-    state: dict[str, torch.Tensor] = {}
-    for key, value in data.items():
-        name = str(key)
-        for prefix in _PREFIXES:
-            name = name.removeprefix(prefix)
-        state[name] = value
+    state = trunk_from_author_layout({str(k): v for k, v in data.items()})
+    if state is None:
+        state = {}
+        for key, value in data.items():
+            name = str(key)
+            for prefix in _PREFIXES:
+                name = name.removeprefix(prefix)
+            state[name] = value
     own = {k: v for k, v in backbone.state_dict().items() if not k.startswith("fc.")}
     missing = [k for k in own if k not in state]
     wrong = [k for k in own if k in state and tuple(state[k].shape) != tuple(own[k].shape)]

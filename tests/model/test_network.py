@@ -1,4 +1,5 @@
-"""PAAD's shapes, each ablation training for one step, and ResNet-18 on a CPU."""
+"""PAAD's shapes, each ablation training for one step, the frozen part and its BatchNorm,
+and ResNet-18 on a CPU."""
 
 from __future__ import annotations
 
@@ -51,13 +52,14 @@ def test_path_cnn_flattens_to_640() -> None:
 
 
 @pytest.mark.parametrize("config", [
-    ModelConfig(),
-    ModelConfig(modalities=("camera",)),
+    ModelConfig(freeze_backbone=True),
+    ModelConfig(arch="tiny"),
+    ModelConfig(arch="tiny", modalities=("camera",)),
     ModelConfig(modalities=("lidar",)),
-    ModelConfig(fusion="mlp"),
-    ModelConfig(recon=False),
-    ModelConfig(path_view="bev"),
-], ids=["paad", "camera", "lidar", "mlp", "no-recon", "bev"])
+    ModelConfig(arch="tiny", fusion="mlp"),
+    ModelConfig(arch="tiny", recon=False),
+    ModelConfig(arch="tiny", path_view="bev"),
+], ids=["paad-frozen", "tiny", "camera", "lidar", "mlp", "no-recon", "bev"])
 def test_each_ablation_trains_one_step(config: ModelConfig) -> None:
     model, recon = _one_step(config)
     assert (model.image_cnn is None) == ("camera" not in config.modalities)
@@ -67,15 +69,37 @@ def test_each_ablation_trains_one_step(config: ModelConfig) -> None:
     assert width == 64 * (1 + len(config.modalities))
 
 
-def test_frozen_backbone_does_not_move() -> None:
-    model, _ = _one_step(ModelConfig(freeze_backbone=True))
+@pytest.mark.parametrize("arch", ["paad", "tiny"])
+@pytest.mark.parametrize("bn_frozen", [False, True])
+def test_frozen_part_gets_no_gradient_and_its_batchnorm_as_asked(arch: str,
+                                                                  bn_frozen: bool) -> None:
+    """The reference switches requires_grad off only: the frozen trunk stays in train mode
+    and its BatchNorm running statistics keep updating; ``bn_frozen`` keeps them fixed."""
+    config = ModelConfig(arch=arch, freeze_backbone=True, bn_frozen=bn_frozen)  # type: ignore[arg-type]
+    model, _ = _one_step(config)
     assert model.image_cnn is not None
-    assert not any(p.requires_grad for p in model.image_cnn.backbone.parameters())
-    assert not model.image_cnn.backbone.training
+    fixed = model.fixed()
+    assert fixed == ([model.image_cnn.backbone, model.image_cnn.conv] if arch == "paad"
+                     else [model.image_cnn.backbone])
+    for part in fixed:
+        assert not any(p.requires_grad for p in part.parameters())
+        assert part.training != bn_frozen
+    torch.manual_seed(0)
+    start = PAAD(config)  # the weights _one_step started from
+    trunk = model.image_cnn.backbone
+    assert all(torch.equal(a, b) for a, b in zip(trunk.parameters(),
+                                                 start.image_cnn.backbone.parameters(),
+                                                 strict=True))
+    stats = [(n, b) for n, b in trunk.named_buffers() if n.endswith("running_mean")]
+    before = dict(start.image_cnn.backbone.named_buffers())
+    moved = not all(torch.equal(b, before[n]) for n, b in stats)
+    assert stats and moved != bn_frozen
+    trained = [n for n, p in model.named_parameters() if p.requires_grad]
+    assert trained and all(not n.startswith("image_cnn.backbone.") for n in trained)
 
 
 def test_resnet18_forward_and_backward_on_cpu() -> None:
-    model = PAAD(ModelConfig(backbone="resnet18")).train()
+    model = PAAD(ModelConfig(arch="resnet18-1x1")).train()
     batch = _batch(2)
     inputs = prepare(batch, torch.device("cpu"))
     out = model(inputs)
@@ -97,6 +121,9 @@ def test_predict_gives_probabilities_and_ignores_dropout() -> None:
     assert model.training  # predict leaves the mode as it found it
 
 
-def test_bad_modalities_are_a_usage_error() -> None:
-    with pytest.raises(UsageError, match="--modalities"):
+def test_bad_modalities_and_archs_are_usage_errors_without_flag_names() -> None:
+    with pytest.raises(UsageError, match="modalities radar: give camera") as err:
         ModelConfig(modalities=("radar",))
+    assert "--" not in str(err.value)  # the library says what is wrong; the CLI names flags
+    with pytest.raises(UsageError, match="architecture 'resnet50'"):
+        ModelConfig(arch="resnet50")  # type: ignore[arg-type]
