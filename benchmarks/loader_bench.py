@@ -210,7 +210,7 @@ def time_train_epoch(dataset: Path, split: Path, run: Path) -> None:
 
     table = pq.read_table(split)
     pq.write_table(table.slice(0, 64), split.with_name("test.parquet"))
-    config = TrainConfig(dataset=dataset, split=split.parent, model=ModelConfig(backbone="tiny"),
+    config = TrainConfig(dataset=dataset, split=split.parent, model=ModelConfig(arch="tiny"),
                          epochs=1, device="cpu", workers=1)
     record = train(config, run).history[-1]
     print(f"tiny PAAD, one CPU epoch of {table.num_rows} train rows: {record.train_s:.1f} s "

@@ -12,12 +12,18 @@ from rich.table import Table
 
 
 def evaluate(
-    checkpoint: Path = typer.Argument(..., help="A checkpoint: RUN_DIR/best.pt or last.pt."),
+    checkpoint: Path = typer.Argument(
+        ..., help="A checkpoint: RUN_DIR/best.pt or last.pt, or the authors' trained PAAD file."
+    ),
     split: Path = typer.Option(
         ..., "--split", help="Split file to score, e.g. DATASET/splits/default/test.parquet."
     ),
     dataset: Path | None = typer.Option(
-        None, "--dataset", help="Dataset folder (default: the one the run trained on)."
+        None, "--dataset", help="Dataset folder (default: the one the run trained on; for "
+        "the authors' file, the one holding the split file)."
+    ),
+    arch: str | None = typer.Option(
+        None, "--arch", help="The checkpoint's architecture (checked; the authors' file: paad)."
     ),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda."),
@@ -29,7 +35,8 @@ def evaluate(
     from paad_data.model.evaluate import evaluate as run_evaluate
     from paad_data.model.evaluate import json_safe
 
-    result = run_evaluate(checkpoint, split, dataset=dataset, out_dir=output, device=device)
+    result = run_evaluate(checkpoint, split, dataset=dataset, out_dir=output, device=device,
+                          arch=arch)
     if as_json:
         typer.echo(json.dumps(json_safe(result.to_dict()), indent=2))
         return

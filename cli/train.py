@@ -22,17 +22,30 @@ def train(
         None, "--split", help="Split folder with train.parquet and test.parquet "
         "(default DATASET/splits/default)."
     ),
-    epochs: int | None = typer.Option(None, "--epochs", min=1, help="Epochs (default 20)."),
+    arch: str = typer.Option(
+        "paad", "--arch", help="paad (the authors' network), resnet18-1x1 or tiny (CPU variant)."
+    ),
+    recipe: str | None = typer.Option(
+        None, "--recipe", help="paper or scratch (default: paper for --arch paad, else scratch)."
+    ),
+    epochs: int | None = typer.Option(None, "--epochs", min=1, help="Epochs (paper: 50)."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda."),
     seed: int = typer.Option(0, "--seed", help="Seed of weights, order, dropout and jitter."),
-    backbone: str | None = typer.Option(
-        None, "--backbone", help="resnet18 or tiny (default: resnet18 on a GPU, tiny on CPU)."
+    init_from: Path | None = typer.Option(
+        None, "--init-from", help="Start from the authors' row-following checkpoint, their "
+        "trained PAAD state dict, or a paad-data checkpoint."
     ),
     backbone_weights: Path | None = typer.Option(
-        None, "--backbone-weights", help="ResNet-18 state dict (torchvision names) to start from."
+        None, "--backbone-weights", help="A ResNet-18 trunk to start from (torchvision names, "
+        "or the trunk of an authors' file)."
     ),
-    freeze_backbone: bool = typer.Option(
-        False, "--freeze-backbone", help="Keep the image backbone's weights fixed (the paper)."
+    freeze: bool | None = typer.Option(
+        None, "--freeze/--unfreeze", help="Keep the trunk (and paad's conv) fixed "
+        "(default: the recipe's; paper: frozen)."
+    ),
+    bn_frozen: bool | None = typer.Option(
+        None, "--bn-frozen/--bn-train", help="Frozen part's BatchNorm on its running statistics, "
+        "or updating them as the reference does (default)."
     ),
     modalities: str = typer.Option(
         "camera,lidar", "--modalities",
@@ -43,10 +56,17 @@ def train(
         False, "--no-recon", help="Drop the LiDAR reconstruction and KL terms (ablation)."
     ),
     path_view: str = typer.Option("camera", "--path-view", help="camera or bev (ablation)."),
-    batch_size: int = typer.Option(16, "--batch-size", min=1, help="Batch size."),
-    lr: float = typer.Option(5e-4, "--lr", min=0.0, help="Adam learning rate."),
+    batch_size: int | None = typer.Option(None, "--batch-size", min=1, help="Batch size (16)."),
+    lr: float | None = typer.Option(None, "--lr", min=0.0, help="Adam learning rate (5e-4)."),
+    weight_decay: float | None = typer.Option(
+        None, "--weight-decay", min=0.0, help="Adam weight decay (1.5e-4)."
+    ),
     alpha: float | None = typer.Option(
-        None, "--alpha", min=0.0, help="Weight of the BCE term against the VAE terms (100)."
+        None, "--alpha", min=0.0, help="Weight of the BCE summed over the steps (paper: 0.01 x "
+        "batches per epoch; scratch: 10)."
+    ),
+    amp: bool = typer.Option(
+        False, "--amp", help="bf16 mixed precision in training on CUDA (evaluation stays float32)."
     ),
     no_jitter: bool = typer.Option(
         False, "--no-jitter", help="No colour jitter on training images."
@@ -61,19 +81,19 @@ def train(
     resume: Path | None = typer.Option(
         None, "--resume", help="Continue the run in this folder (to --epochs, if given)."
     ),
-    shuffle_labels: bool = typer.Option(False, "--shuffle-labels", hidden=True),
     output: Path | None = typer.Option(
         None, "-o", "--output", help="Run folder (default ./runs/<YYYYmmdd-HHMMSS>)."
     ),
 ) -> None:
     """Train PAAD; after each epoch, score the test (or val) split; keep best.pt and last.pt."""
+    import dataclasses
+
     from paad_data.model.device import place
     from paad_data.model.distributed import ranks_from_env
-    from paad_data.model.loss import DEFAULT_ALPHA
-    from paad_data.model.network import ModelConfig
+    from paad_data.model.network import ARCHS, MODALITIES, ModelConfig
     from paad_data.model.train import default_run_dir, resume_config
     from paad_data.model.train import train as run_train
-    from paad_data.model.train_config import DEFAULT_EPOCHS, TrainConfig
+    from paad_data.model.train_config import RECIPES, TrainConfig, default_recipe
 
     main = ranks_from_env(os.environ).is_main  # under torchrun, rank 0 alone prints
     if resume is not None:
@@ -83,32 +103,47 @@ def train(
             console.print(f"resuming {run_dir} at epoch {_done(run_dir) + 1} of "
                           f"{config.epochs}", highlight=False)
     else:
-        placement = place(device, backbone)
-        if placement.note and main:
-            err_console.print(f"paad-data: {placement.note}", highlight=False)
+        if arch not in ARCHS:
+            raise UsageError(f"--arch {arch}: use {', '.join(ARCHS)}")
+        recipe = recipe or default_recipe(arch)
+        if recipe not in RECIPES:
+            raise UsageError(f"--recipe {recipe}: use {' or '.join(RECIPES)}")
+        placement = place(device, "tiny" if arch == "tiny" else "resnet18")
         if fusion not in ("attention", "mlp"):
             raise UsageError(f"--fusion {fusion}: use attention or mlp")
         if path_view not in ("camera", "bev"):
             raise UsageError(f"--path-view {path_view}: use camera or bev")
         if loader not in ("auto", "threads", "processes"):
             raise UsageError(f"--loader {loader}: use auto, threads or processes")
-        model = ModelConfig(
-            backbone=placement.backbone,
-            modalities=tuple(m.strip() for m in modalities.split(",") if m.strip()),
-            fusion=fusion,  # type: ignore[arg-type]
-            recon=not no_recon, path_view=path_view,  # type: ignore[arg-type]
-            freeze_backbone=freeze_backbone,
-        )
+        mods = tuple(m.strip() for m in modalities.split(",") if m.strip())
+        if not mods or set(mods) - set(MODALITIES) or len(set(mods)) != len(mods):
+            raise UsageError(f"--modalities {modalities}: give camera, lidar or camera,lidar "
+                             "(the path is always used)")
         data_dir = dataset if dataset is not None else _default_dataset()
-        config = TrainConfig(
-            dataset=data_dir.resolve(),
+        config = TrainConfig.from_recipe(
+            recipe, dataset=data_dir.resolve(),
             split=(split if split is not None else
                    data_dir / names.SPLITS_DIR / names.DEFAULT_SPLIT_NAME).resolve(),
-            model=model, epochs=epochs or DEFAULT_EPOCHS, device=device, seed=seed,
-            backbone_weights=backbone_weights, batch_size=batch_size, lr=lr,
-            alpha=DEFAULT_ALPHA if alpha is None else alpha, workers=workers,
-            jitter=not no_jitter, shuffle_labels=shuffle_labels, loader=loader,
+            model=ModelConfig(arch=arch, modalities=mods,  # type: ignore[arg-type]
+                              fusion=fusion,  # type: ignore[arg-type]
+                              recon=not no_recon, path_view=path_view),  # type: ignore[arg-type]
+            device=device, seed=seed, backbone_weights=backbone_weights, init_from=init_from,
+            amp=amp, workers=workers, jitter=not no_jitter, loader=loader,
         )
+        given: dict[str, Any] = {"epochs": epochs, "batch_size": batch_size, "lr": lr,
+                                 "weight_decay": weight_decay, "alpha": alpha}
+        config = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
+        frozen: dict[str, Any] = {"freeze_backbone": freeze, "bn_frozen": bn_frozen}
+        config = dataclasses.replace(config, model=dataclasses.replace(
+            config.model, **{k: v for k, v in frozen.items() if v is not None}))
+        if main:
+            err_console.print(f"paad-data: {_describe(config)}", highlight=False,
+                              soft_wrap=True)
+            if placement.device.type == "cpu" and arch != "tiny" and "camera" in mods:
+                err_console.print(
+                    f"paad-data: no GPU in use: the {arch} architecture's ResNet-18 runs on "
+                    "the CPU (an epoch of a real dataset takes hours; --arch tiny trains the "
+                    "small CPU variant)", highlight=False, soft_wrap=True)
         run_dir = output if output is not None else default_run_dir()
         if (run_dir / "last.pt").exists():
             raise UsageError(f"{run_dir}: already holds a run; use --resume {run_dir} or "
@@ -126,6 +161,21 @@ def train(
         f"best.pt, last.pt, metrics.csv, {result.curve.name}",
         highlight=False, soft_wrap=True,
     )
+
+
+def _describe(config: Any) -> str:
+    """One line: the architecture and the recipe's settings as resolved."""
+    model = config.model
+    alpha = ("0.01 x batches per epoch" if config.alpha is None else f"{config.alpha:g}")
+    if not model.freeze_backbone or "camera" not in model.modalities:
+        frozen = "nothing frozen"
+    else:
+        part = "trunk and conv" if model.arch == "paad" else "trunk"
+        frozen = f"{part} frozen (BatchNorm {'fixed' if model.bn_frozen else 'updating'})"
+    return (f"arch {model.arch}, recipe {config.recipe}: {config.epochs} epochs, batch "
+            f"{config.batch_size}, Adam {config.lr:g} (weight decay {config.weight_decay:g}), "
+            f"alpha {alpha} on the summed step BCE, {frozen}"
+            f"{', bf16 training' if config.amp else ''}")
 
 
 def _default_dataset() -> Path:

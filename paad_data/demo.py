@@ -90,7 +90,8 @@ def run_demo(workdir: Path, settings: DemoSettings | None = None,
 
     t0 = time.perf_counter()
     trained = _train(dataset, split.folder, run_dir, settings)
-    report("train", f"{settings.epochs} epoch(s), tiny backbone on CPU, best test PR-AUC "
+    report("train", f"{settings.epochs} epoch(s) of the tiny CPU architecture (--arch tiny "
+           "--recipe scratch, not the paper's ResNet-18, to stay fast), best test PR-AUC "
            f"{trained.best_pr_auc:.3f} (F1 {trained.best_f1:.3f}) at epoch "
            f"{trained.best_epoch} in {time.perf_counter() - t0:.1f} s -> {run_dir}")
 
@@ -121,8 +122,11 @@ def _train(dataset: Path, split_dir: Path, run_dir: Path, settings: DemoSettings
     from paad_data.model.train import train
     from paad_data.model.train_config import TrainConfig
 
-    config = TrainConfig(dataset=dataset, split=split_dir, model=ModelConfig(backbone="tiny"),
-                         epochs=settings.epochs, device="cpu", seed=settings.seed)
+    # The tiny architecture keeps the demo fast on a CPU; the paper's network is the
+    # default of ``paad-data train`` (--arch paad --recipe paper).
+    config = TrainConfig.from_recipe("scratch", dataset=dataset, split=split_dir,
+                                     model=ModelConfig(arch="tiny"), epochs=settings.epochs,
+                                     device="cpu", seed=settings.seed)
     return train(config, run_dir)
 
 

@@ -68,7 +68,7 @@ def main() -> int:
             split = args.split or dataset / names.SPLITS_DIR / names.DEFAULT_SPLIT_NAME
         config = TrainConfig(
             dataset=dataset, split=split, device="cuda", epochs=args.epochs,
-            model=ModelConfig(backbone="resnet18", freeze_backbone=args.freeze_backbone),
+            model=ModelConfig(arch="paad", freeze_backbone=args.freeze_backbone),
             batch_size=args.batch_size, workers=args.workers,
         )
         result = train(config, tmp / "run")

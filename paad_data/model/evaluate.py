@@ -16,7 +16,7 @@ import torch
 from paad_data import names
 from paad_data.errors import TrainingError
 from paad_data.model.augment import prepare
-from paad_data.model.checkpoint import load_checkpoint
+from paad_data.model.checkpoint import NO_DATASET, load_checkpoint
 from paad_data.model.data import (
     KEY_INDEX,
     ChunkStream,
@@ -39,16 +39,16 @@ OVERALL = "overall"
 
 def predict_rows(
     model: PAAD, stream: ChunkStream, device: torch.device, *, workers: int = 0,
-    amp: bool = False,
 ) -> npt.NDArray[np.float32]:
-    """Failure probabilities (M, T) for every row of the stream's split, in split order."""
+    """Failure probabilities (M, T) for every row of the stream's split, in split order,
+    computed in float32 on every device (bf16 would round the scores to about 2,400
+    distinct values and move the average precision)."""
     out = np.full((len(stream.rows), model.config.horizon), np.nan, dtype=np.float32)
     model.eval()
     loader = make_loader(stream, workers=workers, pin_memory=device.type == "cuda")
     with torch.inference_mode():
         for batch in loader:
-            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=amp):
-                logits = model(prepare(batch, device)).logits
+            logits = model(prepare(batch, device)).logits
             out[batch[KEY_INDEX].numpy()] = torch.sigmoid(logits.float()).cpu().numpy()
     if np.isnan(out).any():
         raise TrainingError(f"{stream.rows.path}: {int(np.isnan(out).any(1).sum())} rows got "
@@ -133,6 +133,16 @@ def read_predictions(path: Path) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.
     return labels.astype(np.uint8), scores.astype(np.float32)
 
 
+def _dataset_of_split(split_file: Path, checkpoint: Path) -> Path:
+    """The dataset folder a split file lies in (DATASET/splits/NAME/FILE)."""
+    folder = split_file.resolve().parent.parent.parent
+    if split_file.resolve().parent.parent.name == names.SPLITS_DIR and \
+            (folder / names.DATASET_META_FILE).is_file():
+        return folder
+    raise TrainingError(f"{checkpoint} records no dataset and {split_file} is not in a "
+                        "dataset's splits folder: give the dataset folder")
+
+
 def json_safe(data: Any) -> Any:
     """NaN (a day without failures has no PR-AUC) becomes null, so the JSON is valid."""
     if isinstance(data, dict):
@@ -147,18 +157,25 @@ def json_safe(data: Any) -> Any:
 def evaluate(
     checkpoint: Path, split_file: Path, *, dataset: Path | None = None,
     out_dir: Path | None = None, device: str = "auto", workers: int = 0,
+    arch: str | None = None,
 ) -> EvalResult:
     """Score ``split_file`` with the checkpoint's model and write the report and pictures
-    (default folder: ``RUN_DIR/eval-<split name>/``)."""
+    (default folder: ``RUN_DIR/eval-<split name>/``).
+
+    ``checkpoint`` may be the authors' trained PAAD file; its dataset is then ``dataset``,
+    or the one the split file lies in (``DATASET/splits/NAME/FILE``). ``arch``, if given,
+    must be the checkpoint's architecture."""
     dev = torch.device("cuda" if device in ("auto", "cuda") and torch.cuda.is_available()
                        else "cpu")
-    model, config = load_checkpoint(checkpoint, dev)
+    model, config = load_checkpoint(checkpoint, dev, arch=arch)
     data_dir = dataset if dataset is not None else config.dataset
+    if data_dir == NO_DATASET:
+        data_dir = _dataset_of_split(split_file, checkpoint)
     rows = read_split(data_dir, split_file)
     stream = ChunkStream(data_dir, rows, fields_for(config.model.modalities,
                                                     config.model.path_view),
                          batch_size=64, shuffle=False)
-    probs = predict_rows(model, stream, dev, workers=workers, amp=dev.type == "cuda")
+    probs = predict_rows(model, stream, dev, workers=workers)  # float32
     out = out_dir if out_dir is not None else checkpoint.parent / f"eval-{split_file.stem}"
     out.mkdir(parents=True, exist_ok=True)
     table = score_table(rows, probs)

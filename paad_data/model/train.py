@@ -23,7 +23,7 @@ from paad_data import names
 from paad_data.errors import TrainingError
 from paad_data.model import distributed
 from paad_data.model.augment import Jitter, prepare
-from paad_data.model.checkpoint import read_checkpoint, save_checkpoint
+from paad_data.model.checkpoint import init_weights, read_checkpoint, save_checkpoint
 from paad_data.model.data import (
     KEY_WEIGHT,
     ChunkStream,
@@ -34,7 +34,7 @@ from paad_data.model.data import (
 )
 from paad_data.model.device import default_workers, place
 from paad_data.model.evaluate import predict_rows
-from paad_data.model.loss import paad_loss
+from paad_data.model.loss import paad_loss, reference_alpha
 from paad_data.model.metrics import average_precision, f1_at
 from paad_data.model.network import PAAD
 from paad_data.model.resnet import ResNet18, load_backbone_weights
@@ -115,7 +115,8 @@ def _config_from(state: dict[str, Any]) -> TrainConfig:
 def train(config: TrainConfig, run_dir: Path, progress: Progress | None = None,
           *, resume: bool = False) -> TrainResult:
     """Train (or, with ``resume``, continue) the run in ``run_dir``; see the module doc."""
-    ranks, device = distributed.start(place(config.device, config.model.backbone).device)
+    trunk = "tiny" if config.model.arch == "tiny" else "resnet18"  # named: no note from place
+    ranks, device = distributed.start(place(config.device, trunk).device)
     try:
         return _train(config, run_dir, progress if ranks.is_main else None, resume=resume,
                       ranks=ranks, device=device)
@@ -126,6 +127,9 @@ def train(config: TrainConfig, run_dir: Path, progress: Progress | None = None,
 def _train(config: TrainConfig, run_dir: Path, progress: Progress | None, *, resume: bool,
            ranks: distributed.Ranks, device: torch.device) -> TrainResult:
     train_rows, eval_name, eval_rows = _read_rows(config)
+    if config.alpha is None:  # the reference's 0.01 x batches per training epoch
+        config = dataclasses.replace(
+            config, alpha=reference_alpha(len(train_rows), config.batch_size))
     model, optimizer = _build(config, device)
     run = _Run(config, run_dir, progress or _Quiet(), device, model, optimizer, eval_name,
                eval_rows, ranks=ranks, stepper=distributed.wrap(model, ranks, device))
@@ -160,9 +164,10 @@ def _train(config: TrainConfig, run_dir: Path, progress: Progress | None, *, res
         # The workers have cores of their own: more threads here than cores left makes
         # torch's thread pool spin against them (10x slower steps were measured).
         torch.set_num_threads(max(1, distributed.cores_per_rank() - workers))
-    log.info("training on %s (%s backbone, %d loader %s, %d torch threads): %d train rows, "
-             "%d %s rows", device, config.model.backbone, workers, kind,
-             torch.get_num_threads(), len(train_rows), len(eval_rows), eval_name)
+    log.info("training on %s (arch %s, recipe %s, alpha %g on the %s of the step BCEs, "
+             "%d loader %s, %d torch threads): %d train rows, %d %s rows", device,
+             config.model.arch, config.recipe, config.alpha, config.bce_reduction, workers,
+             kind, torch.get_num_threads(), len(train_rows), len(eval_rows), eval_name)
     loader = make_loader(stream, workers=workers, pin_memory=device.type == "cuda", kind=kind)
     try:
         for epoch in range(len(run.history) + 1, config.epochs + 1):
@@ -208,8 +213,7 @@ class _Run:
             self.stepper or self.model, self.optimizer, loader, config, device=self.device,
             epoch=epoch, shown=self.shown, jitter=self.jitter, ranks=self.ranks)
         self.shown.start(self.eval_name, epoch, len(self.eval_rows))
-        probs = predict_rows(self.model, self.eval_stream, self.device,
-                             amp=self.device.type == "cuda")
+        probs = predict_rows(self.model, self.eval_stream, self.device)  # float32
         if self.eval_positions is not None:  # every rank scored its share: the whole split
             probs = distributed.gather_rows(probs, self.eval_positions, len(self.eval_rows),
                                             self.ranks)
@@ -241,28 +245,29 @@ class _Run:
 
 
 def _read_rows(config: TrainConfig) -> tuple[SplitRows, str, SplitRows]:
-    """The training rows (labels shuffled for the control run) and the rows scored after
-    each epoch: val where the split has it, else test."""
+    """The training rows and the rows scored after each epoch: val where the split has it,
+    else test (the reference keeps the checkpoint with the best test average precision)."""
     split = config.split
     train_rows = read_split(config.dataset, split / f"{names.SPLIT_TRAIN}.parquet")
     eval_name = names.SPLIT_VAL if (split / f"{names.SPLIT_VAL}.parquet").is_file() \
         else names.SPLIT_TEST
     eval_rows = read_split(config.dataset, split / f"{eval_name}.parquet")
-    if config.shuffle_labels:
-        perm = np.random.default_rng([config.seed, 7]).permutation(len(train_rows))
-        train_rows = train_rows.with_labels(train_rows.label[perm])
     return train_rows, eval_name, eval_rows
 
 
 def _build(config: TrainConfig, device: torch.device) -> tuple[PAAD, torch.optim.Adam]:
-    """The seeded model (with backbone weights loaded) on ``device``, and its optimiser."""
+    """The seeded model (with its starting weights loaded) on ``device``, and its optimiser
+    over the parameters that are not frozen."""
     torch.manual_seed(config.seed)
     model = PAAD(config.model)
     if config.backbone_weights is not None:
         if model.image_cnn is None or not isinstance(model.image_cnn.backbone, ResNet18):
-            raise TrainingError(f"--backbone-weights {config.backbone_weights}: only the "
-                                "resnet18 backbone with the camera modality takes weights")
+            raise TrainingError(f"{config.backbone_weights}: backbone weights need a ResNet-18 "
+                                "trunk (arch paad or resnet18-1x1) and the camera modality")
         load_backbone_weights(model.image_cnn.backbone, config.backbone_weights)
+    if config.init_from is not None:
+        what = init_weights(model, config.init_from)
+        log.info("starting from %s (%s)", config.init_from, what)
     model.to(device)
     if device.type == "cuda":
         model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
@@ -283,7 +288,8 @@ def _train_epoch(
     torch.manual_seed(seed)
     gen = torch.Generator(device=device)
     gen.manual_seed(seed)
-    cuda = device.type == "cuda"
+    amp = device.type == "cuda" and config.amp  # mixed precision only when asked
+    alpha = config.alpha if config.alpha is not None else 0.0  # resolved in _train
     model.train()
     sums = torch.zeros(4, device=device)
     seen = 0
@@ -293,9 +299,10 @@ def _train_epoch(
             inputs = prepare(batch, device, jitter, gen)
             labels = batch[names.ARR_LABEL].to(device, non_blocking=True)
             weight = batch[KEY_WEIGHT].to(device, non_blocking=True)
-            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=cuda):
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=amp):
                 out = model(inputs)
-            parts = paad_loss(out, labels, weight, inputs.lidar, config.alpha)
+            parts = paad_loss(out, labels, weight, inputs.lidar, alpha,
+                              bce_reduction=config.bce_reduction)
             optimizer.zero_grad(set_to_none=True)
             parts.total.backward()  # type: ignore[no-untyped-call]
             optimizer.step()
@@ -309,7 +316,8 @@ def _train_epoch(
     sums, seen = totals[:4], round(float(totals[4]))
     loss, bce, recon, kl = (sums / max(seen, 1)).tolist()
     if not math.isfinite(loss):
-        raise TrainingError(f"epoch {epoch}: the loss is {loss}; lower --lr or --alpha")
+        raise TrainingError(f"epoch {epoch}: the loss is {loss}; lower the learning rate or "
+                            "alpha")
     return loss, bce, recon, kl, seconds, seen
 
 

@@ -70,12 +70,29 @@ def write_tiny_dataset(
     chunk: int = 32,
     seed: int = 0,
     test_days: int = 1,
+    shuffle_train_labels: bool = False,
 ) -> TinyDataset:
-    """Write one shard per day (``per_day`` samples), the index and a paad-balanced split."""
+    """Write one shard per day (``per_day`` samples), the index and a paad-balanced split.
+
+    ``shuffle_train_labels``: the control, a dataset without signal on the training days:
+    their label rows (and so which samples are anomalous, and mirrored by the split) are
+    permuted across every training sample before anything is written; the test days keep
+    their true labels.
+    """
     rng = np.random.default_rng(seed)
     index: list[dict[str, object]] = []
+    per_day_data = [_samples(rng, per_day, rate) for _ in days]
+    if shuffle_train_labels:
+        train = per_day_data[: len(days) - test_days]
+        pooled = {k: np.concatenate([d[k] for d in train]) for k in
+                  (names.ARR_LABEL, "anomalous", "first")}
+        perm = np.random.default_rng([seed, 7]).permutation(len(pooled["anomalous"]))
+        for i, data in enumerate(train):
+            part = perm[i * per_day : (i + 1) * per_day]
+            for key, values in pooled.items():
+                data[key] = values[part]
     for d, day in enumerate(days):
-        data = _samples(rng, per_day, rate)
+        data = per_day_data[d]
         shard = f"rec-{day}"
         start_ns = 1_598_918_400_000_000_000 + d * 86_400_000_000_000
         stamps = start_ns + np.arange(per_day, dtype=np.int64) * TICK_NS
@@ -150,3 +167,10 @@ def write_split(
 def tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> TinyDataset:
     """Four days of 70 samples, chunks of 32 (so the last chunk of a shard is partial)."""
     return write_tiny_dataset(tmp_path_factory.mktemp("tiny") / "dataset")
+
+
+@pytest.fixture(scope="session")
+def shuffled_tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> TinyDataset:
+    """``tiny_dataset`` with its training labels shuffled before the split: the control."""
+    return write_tiny_dataset(tmp_path_factory.mktemp("tiny-shuffled") / "dataset",
+                              shuffle_train_labels=True)

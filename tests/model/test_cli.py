@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 from paad_data.cli import main
+
+from paad_data.model.data import read_split
 
 
 @dataclass
@@ -42,9 +45,16 @@ def test_train_then_evaluate(cli, tiny_dataset, tmp_path) -> None:
     out = cli("train", "--dataset", str(tiny_dataset.root), "--epochs", "1", "--workers", "1",
                "--modalities", "lidar", "-o", str(run), cwd=tmp_path)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert "falling back to the tiny image backbone" in out.stderr
-    assert "--backbone resnet18" in out.stderr
+    assert "arch paad, recipe paper: 1 epochs, batch 16" in out.stderr
+    assert "no GPU in use" not in out.stderr  # LiDAR only: no ResNet-18 to warn about
     assert "best test PR-AUC" in out.stdout
+    config = json.loads((run / "config.json").read_text())
+    n_train = len(read_split(tiny_dataset.root, tiny_dataset.splits / "train.parquet"))
+    assert config["recipe"] == "paper" and config["model"]["arch"] == "paad"
+    assert config["alpha"] == pytest.approx(0.01 * math.ceil(n_train / 16))
+    assert (config["lr"], config["weight_decay"], config["batch_size"]) == (5e-4, 1.5e-4, 16)
+    assert config["bce_reduction"] == "sum" and config["amp"] is False
+    assert config["model"]["freeze_backbone"] is True and config["model"]["bn_frozen"] is False
     assert (run / "best.pt").is_file() and (run / "learning_curve.png").is_file()
 
     again = cli("train", "--dataset", str(tiny_dataset.root), "-o", str(run), cwd=tmp_path)
@@ -78,3 +88,66 @@ def test_defaults_and_errors_are_one_line(cli, tiny_dataset, tmp_path) -> None:
     assert fusion.returncode == 2 and "--fusion sum" in fusion.stderr
     loader = cli("train", "--loader", "fibres", cwd=tmp_path)
     assert loader.returncode == 2 and "--loader fibres" in loader.stderr
+
+
+@pytest.fixture
+def captured(monkeypatch):
+    """The TrainConfig that ``paad-data train`` resolves, without training."""
+    import paad_data.model.train as train_module
+
+    seen = {}
+
+    def fake(config, run_dir, progress=None, *, resume=False):
+        seen["config"] = config
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(train_module, "train", fake)
+    return seen
+
+
+def test_train_with_no_options_is_the_paper(cli, captured, tiny_dataset, tmp_path) -> None:
+    (tmp_path / "dataset").symlink_to(tiny_dataset.root)
+    out = cli("train", "--device", "cpu", cwd=tmp_path)
+    assert out.returncode == 130
+    config = captured["config"]
+    assert (config.recipe, config.model.arch, config.epochs) == ("paper", "paad", 50)
+    assert (config.lr, config.weight_decay, config.batch_size) == (5e-4, 1.5e-4, 16)
+    assert config.alpha is None  # 0.01 x batches per epoch, resolved when training starts
+    assert config.model.freeze_backbone and not config.model.bn_frozen and not config.amp
+    assert config.model.modalities == ("camera", "lidar") and config.model.fusion == "attention"
+    assert "arch paad, recipe paper: 50 epochs" in out.stderr
+    assert "trunk and conv frozen (BatchNorm updating)" in out.stderr
+    assert "no GPU in use" in out.stderr and "--arch tiny" in out.stderr
+
+
+def test_flags_override_the_recipe(cli, captured, tiny_dataset, tmp_path) -> None:
+    (tmp_path / "dataset").symlink_to(tiny_dataset.root)
+    out = cli("train", "--unfreeze", "--epochs", "3", "--alpha", "2", "--lr", "1e-3",
+              "--weight-decay", "0", "--batch-size", "8", "--amp", cwd=tmp_path)
+    assert out.returncode == 130
+    config = captured["config"]
+    assert (config.recipe, config.epochs, config.alpha, config.lr) == ("paper", 3, 2.0, 1e-3)
+    assert (config.weight_decay, config.batch_size, config.amp) == (0.0, 8, True)
+    assert not config.model.freeze_backbone
+    tiny = cli("train", "--arch", "tiny", cwd=tmp_path)
+    config = captured["config"]
+    assert (config.recipe, config.model.arch, config.epochs, config.alpha) == \
+        ("scratch", "tiny", 20, 10.0)
+    assert not config.model.freeze_backbone and "no GPU in use" not in tiny.stderr
+    frozen = cli("train", "--arch", "paad", "--recipe", "scratch", "--freeze", "--bn-frozen",
+                 cwd=tmp_path)
+    assert frozen.returncode == 130
+    config = captured["config"]
+    assert config.model.freeze_backbone and config.model.bn_frozen and config.epochs == 20
+    assert "BatchNorm fixed" in frozen.stderr
+
+
+def test_flag_names_come_from_the_cli(cli, tiny_dataset, tmp_path) -> None:
+    (tmp_path / "dataset").symlink_to(tiny_dataset.root)
+    for args, text in ((("--modalities", "radar"), "--modalities radar"),
+                       (("--arch", "resnet50"), "--arch resnet50"),
+                       (("--recipe", "fast"), "--recipe fast")):
+        out = cli("train", *args, cwd=tmp_path)
+        assert out.returncode == 2 and text in out.stderr, out.stderr
+    gone = cli("train", "--shuffle-labels", cwd=tmp_path)
+    assert gone.returncode != 0 and "No such option: --shuffle-labels" in gone.stderr

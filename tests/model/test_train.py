@@ -21,8 +21,11 @@ from paad_data.model.train_config import TrainConfig
 
 
 def _config(ds, **kw) -> TrainConfig:
-    base = TrainConfig(dataset=ds.root, split=ds.splits, model=ModelConfig(backbone="tiny"),
-                       epochs=1, device="cpu", workers=1, seed=0)
+    """The tiny CPU variant with its recipe (scratch: nothing frozen, alpha 10 on the summed
+    step BCE), one epoch unless told."""
+    base = TrainConfig.from_recipe("scratch", dataset=ds.root, split=ds.splits,
+                                   model=ModelConfig(arch="tiny"), epochs=1, device="cpu",
+                                   workers=1, seed=0)
     return dataclasses.replace(base, **kw)
 
 
@@ -31,10 +34,15 @@ def learned(tiny_dataset, tmp_path_factory):
     return train(_config(tiny_dataset, epochs=3), tmp_path_factory.mktemp("learned") / "run")
 
 
-def test_the_model_learns_and_shuffled_labels_do_not(tiny_dataset, learned, tmp_path) -> None:
+def test_the_model_learns_and_shuffled_labels_do_not(tiny_dataset, shuffled_tiny_dataset,
+                                                     learned, tmp_path) -> None:
     rows = read_split(tiny_dataset.root, tiny_dataset.splits / "test.parquet")
     base_rate = float(rows.label.mean())
-    control = train(_config(tiny_dataset, epochs=3, shuffle_labels=True), tmp_path / "control")
+    # The control: the same samples, their training labels shuffled before the split.
+    shuffled = shuffled_tiny_dataset
+    assert np.array_equal(read_split(shuffled.root, shuffled.splits / "test.parquet").label,
+                          rows.label)
+    control = train(_config(shuffled, epochs=3), tmp_path / "control")
     assert learned.best_pr_auc >= 0.85
     assert control.best_pr_auc < 0.5
     assert control.best_pr_auc < base_rate + 0.25
@@ -50,7 +58,9 @@ def test_run_folder_holds_what_the_issue_lists(learned) -> None:
     assert [int(r["epoch"]) for r in lines] == [1, 2, 3]
     best = max(lines, key=lambda r: float(r["pr_auc"]))
     assert float(best["pr_auc"]) == pytest.approx(learned.best_pr_auc)
-    assert json.loads((run / "config.json").read_text())["model"]["backbone"] == "tiny"
+    config = json.loads((run / "config.json").read_text())
+    assert config["model"]["arch"] == "tiny" and config["recipe"] == "scratch"
+    assert config["alpha"] == 10.0 and config["bce_reduction"] == "sum"
 
 
 def test_fixed_seeds_give_the_same_metrics_twice(tiny_dataset, tmp_path) -> None:

@@ -157,7 +157,7 @@ def test_batches_give_the_step_by_step_results(tmp_path) -> None:
     from paad_data.model.network import PAAD, ModelConfig
 
     torch.manual_seed(0)
-    model = PAAD(ModelConfig(backbone="tiny")).eval()
+    model = PAAD(ModelConfig(arch="tiny")).eval()
     short = write_bag(tmp_path / "short.bag", Spec(duration_s=2.5, manual=[(1.0, 1.5)]))
 
     def run(batch_size: int):

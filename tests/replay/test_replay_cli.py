@@ -22,7 +22,7 @@ def checkpoint(tmp_path_factory) -> Path:
     torch.manual_seed(1)
     root = tmp_path_factory.mktemp("run")
     config = TrainConfig(dataset=root / "gone", split=root / "gone" / "splits",
-                         model=ModelConfig(backbone="tiny"))
+                         model=ModelConfig(arch="tiny"))
     return save_checkpoint(root / "best.pt", PAAD(config.model), config, epoch=1, metrics={})
 
 

@@ -46,7 +46,8 @@ def test_two_gloo_ranks_train_one_epoch_and_write_one_run(local_dataset, split,
     run = tmp_path / "runs" / "run"
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2",
            "--master-addr", "127.0.0.1", "--master-port", str(free_port()),
-           "-m", "paad_data", "train", "--dataset", str(local_dataset), "--split", str(split),
+           "-m", "paad_data", "train", "--arch", "tiny", "--dataset", str(local_dataset),
+           "--split", str(split),
            "--epochs", "1", "--device", "cpu", "--workers", "0", "-o", str(run)]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=240, env=env,
@@ -54,8 +55,8 @@ def test_two_gloo_ranks_train_one_epoch_and_write_one_run(local_dataset, split,
     assert done.returncode == 0, done.stderr[-3000:]
     assert "rank 0 of 2 (gloo on cpu)" in done.stderr
     assert "rank 1 of 2 (gloo on cpu)" in done.stderr
-    # Rank 0 alone prints: the note on the backbone chosen for the CPU, the summary.
-    assert done.stderr.count("falling back to the tiny image backbone") == 1
+    # Rank 0 alone prints: the line on the architecture and recipe, the summary.
+    assert done.stderr.count("arch tiny, recipe scratch") == 1
     assert done.stdout.count("best test PR-AUC") == 1, done.stdout
     assert sorted(p.name for p in run.iterdir()) == RUN_FILES
     assert [p.name for p in run.parent.iterdir()] == ["run"]

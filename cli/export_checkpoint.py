@@ -1,0 +1,34 @@
+"""``paad-data export-checkpoint``: a trained model in the authors' checkpoint layout, so
+their test script and ROS node load it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from paad_data.cli._common import console
+
+from paad_data.errors import UsageError
+
+
+def export_checkpoint(
+    checkpoint: Path = typer.Argument(..., help="A paad-data checkpoint: RUN_DIR/best.pt."),
+    layout: str = typer.Option(
+        "reference", "--layout", help="reference: the authors' trained PAAD state dict."
+    ),
+    output: Path = typer.Option(..., "-o", "--output", help="File to write, e.g. paad.pth."),
+) -> None:
+    """Write CHECKPOINT's weights in the authors' layout (the paad architecture only)."""
+    from paad_data.model.checkpoint import export_checkpoint as run_export
+    from paad_data.model.layouts import REFERENCE_TENSORS
+
+    if layout != "reference":
+        raise UsageError(f"--layout {layout}: only reference can be written")
+    path = run_export(checkpoint, output, layout)
+    console.print(f"wrote {path}: {REFERENCE_TENSORS} tensors in the authors' trained-PAAD "
+                  "layout (load with model.load_state_dict(torch.load(path)))",
+                  highlight=False, soft_wrap=True)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("export-checkpoint")(export_checkpoint)
