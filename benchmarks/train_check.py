@@ -1,7 +1,10 @@
 """Issue 6's learning check: does PAAD learn the synthetic field, and only from real labels?
 
-Synthesises 7 days (5 train / 2 test by day), extracts, splits with paad balance, trains the
-tiny backbone on the CPU; then the control, the same run with the training labels shuffled:
+Synthesises 7 days (5 train / 2 test by day), extracts, splits with paad balance, trains on
+the CPU (default: the paper's architecture and recipe, ``--arch paad --recipe paper``; the
+trunk and ``conv`` start from random weights and stay frozen unless ``--unfreeze``; ``--arch
+tiny`` for the small CPU variant); then the control, the same run with the training labels
+shuffled:
 a copy of the dataset (hard links, except the labels) whose label rows are permuted across
 every sample of the training days, split again with paad balance (so the balancing picks
 its rows by the shuffled labels, as it would from a dataset without signal) and trained the
@@ -11,12 +14,14 @@ every k-th normal), so the choice of rows carries label information by itself.
 Prints the base rates (per step, and of a scorer that knows only the step index: labels
 are monotone in the horizon, so later steps are more often failures), PR-AUC, F1, times.
 
-    python benchmarks/train_check.py --work /tmp/train-check --epochs 12
+    python benchmarks/train_check.py --work /tmp/train-check               # paper, 50 epochs
+    python benchmarks/train_check.py --work /tmp/train-check --arch tiny --epochs 12
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import shutil
@@ -30,7 +35,7 @@ from paad_data.dataset.extract import extract
 from paad_data.model.metrics import average_precision
 from paad_data.model.network import ModelConfig
 from paad_data.model.train import train
-from paad_data.model.train_config import TrainConfig
+from paad_data.model.train_config import RECIPES, TrainConfig, default_recipe
 from paad_data.split.run import SplitRequest, split_dataset
 from paad_data.synth import synthesize
 
@@ -40,9 +45,15 @@ def main() -> None:
     parser.add_argument("--work", type=Path, default=Path("/tmp/train-check"))
     parser.add_argument("--days", type=int, default=7)
     parser.add_argument("--minutes", type=float, default=3.0)
-    parser.add_argument("--epochs", type=int, default=12)
+    parser.add_argument("--arch", default="paad", choices=("paad", "resnet18-1x1", "tiny"))
+    parser.add_argument("--recipe", default=None, choices=tuple(RECIPES),
+                        help="default: paper for paad, scratch for the variants")
+    parser.add_argument("--unfreeze", action="store_true", help="train the trunk and conv too")
+    parser.add_argument("--epochs", type=int, default=None, help="default: the recipe's")
+    parser.add_argument("--no-control", action="store_true", help="skip the shuffled run")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
+    recipe = args.recipe or default_recipe(args.arch)
 
     rec = args.work / "recordings"
     dataset = args.work / "dataset"
@@ -63,18 +74,26 @@ def main() -> None:
           f"test {len(test_anom)}, anomalous {test_anom.mean():.3f}")
 
     test_days = sorted(set(test.column("day").to_pylist()))
-    shuffled = shuffled_dataset(dataset, args.work / "dataset-shuffled", test_days, args.seed)
-    control = split_dataset(shuffled, SplitRequest(test_days=tuple(test_days)))
-    control_test = pq.read_table(control.folder / "test.parquet")
-    assert control_test.column("anomalous").to_pylist() == test_anom.tolist(), \
-        "the control's test split must keep the true labels"
-    results = {}
-    runs = (("real", dataset, split.folder), ("shuffled", shuffled, control.folder))
+    runs = [("real", dataset, split.folder)]
+    if not args.no_control:
+        shuffled = shuffled_dataset(dataset, args.work / "dataset-shuffled", test_days,
+                                    args.seed)
+        control = split_dataset(shuffled, SplitRequest(test_days=tuple(test_days)))
+        control_test = pq.read_table(control.folder / "test.parquet")
+        assert control_test.column("anomalous").to_pylist() == test_anom.tolist(), \
+            "the control's test split must keep the true labels"
+        runs.append(("shuffled", shuffled, control.folder))
+    results: dict[str, dict[str, object]] = {}
     for name, data, folder in runs:
-        epochs = args.epochs
-        config = TrainConfig(dataset=data, split=folder,
-                             model=ModelConfig(backbone="tiny"), epochs=epochs,
-                             device="cpu", seed=args.seed)
+        config = TrainConfig.from_recipe(recipe, dataset=data, split=folder,
+                                         model=ModelConfig(arch=args.arch), device="cpu",
+                                         seed=args.seed)
+        if args.unfreeze:
+            config = dataclasses.replace(config, model=dataclasses.replace(
+                config.model, freeze_backbone=False))
+        if args.epochs is not None:
+            config = dataclasses.replace(config, epochs=args.epochs)
+        epochs = config.epochs
         t0 = time.perf_counter()
         result = train(config, args.work / f"run-{name}")
         seconds = time.perf_counter() - t0
@@ -82,7 +101,11 @@ def main() -> None:
         results[name] = {"best_pr_auc": result.best_pr_auc, "best_f1": result.best_f1,
                          "best_epoch": result.best_epoch, "last_pr_auc": last.pr_auc,
                          "seconds": round(seconds, 1)}
-        print(f"{name}: best PR-AUC {result.best_pr_auc:.4f} (F1 {result.best_f1:.4f}) at "
+        per_epoch = [round(r.pr_auc, 4) for r in result.history]
+        results[name]["pr_auc_by_epoch"] = per_epoch
+        frozen = "frozen" if config.model.freeze_backbone else "unfrozen"
+        print(f"{name} ({args.arch}, recipe {recipe}, alpha {result.config.alpha:g}, "
+              f"{frozen}): best PR-AUC {result.best_pr_auc:.4f} (F1 {result.best_f1:.4f}) at "
               f"epoch {result.best_epoch}/{epochs}, last {last.pr_auc:.4f}, "
               f"{seconds:.0f} s")
     step_rate, prior_ap = _base_rates(dataset, split.folder / "test.parquet")
