@@ -423,3 +423,19 @@ def test_evaluate_and_replay_take_the_authors_file(reference_file, tiny_dataset,
     code, _, err = _cli(monkeypatch, capsys, "evaluate", str(path), "--split",
                         str(tmp_path / "elsewhere.parquet"))
     assert code != 0 and "records no dataset" in err
+
+
+def test_training_starts_from_init_from_and_optimises_the_unfrozen_part(reference_file,
+                                                                        tmp_path) -> None:
+    from paad_data.model.train import _build
+
+    path, state = reference_file
+    config = TrainConfig(dataset=tmp_path, split=tmp_path, init_from=path)  # the paper's
+    model, optimizer = _build(config, torch.device("cpu"))
+    assert torch.equal(model.state_dict()["fusion_fc.3.weight"], state["fc_L_2.weight"])
+    assert torch.equal(model.state_dict()["image_cnn.backbone.conv1.weight"],
+                       state["image_model.features.0.0.weight"])
+    optimised = sum(p.numel() for group in optimizer.param_groups for p in group["params"])
+    assert optimised == 439_459
+    group = optimizer.param_groups[0]
+    assert (group["lr"], group["weight_decay"]) == (5e-4, 1.5e-4)
