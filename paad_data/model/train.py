@@ -289,7 +289,8 @@ def _train_epoch(
     gen = torch.Generator(device=device)
     gen.manual_seed(seed)
     amp = device.type == "cuda" and config.amp  # mixed precision only when asked
-    alpha = config.alpha if config.alpha is not None else 0.0  # resolved in _train
+    assert config.alpha is not None, "alpha is resolved before the first epoch"
+    alpha = config.alpha
     model.train()
     sums = torch.zeros(4, device=device)
     seen = 0
