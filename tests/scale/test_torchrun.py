@@ -56,7 +56,7 @@ def test_two_gloo_ranks_train_one_epoch_and_write_one_run(local_dataset, split,
     assert "rank 0 of 2 (gloo on cpu)" in done.stderr
     assert "rank 1 of 2 (gloo on cpu)" in done.stderr
     # Rank 0 alone prints: the line on the architecture and recipe, the summary.
-    assert done.stderr.count("arch tiny, recipe scratch") == 1
+    assert done.stderr.count("paad-data: arch tiny, recipe scratch") == 1
     assert done.stdout.count("best test PR-AUC") == 1, done.stdout
     assert sorted(p.name for p in run.iterdir()) == RUN_FILES
     assert [p.name for p in run.parent.iterdir()] == ["run"]
