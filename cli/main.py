@@ -29,6 +29,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
              "briefly and evaluate."),
     "evaluate": ("evaluate", "Score SPLIT over every (datapoint, step); write predictions, "
                  "PR curve, score density."),
+    "export-checkpoint": ("export_checkpoint", "Write CHECKPOINT's weights in the authors' "
+                          "layout (the paad architecture only)."),
     "export-paad": ("export_paad", "Write OUTPUT/labeled_data_<split>.csv and "
                     "OUTPUT/images_<split>/ (all: whole dataset)."),
     "extract": ("extract", "Extract RECORDINGS into DATASET/shards and rebuild "

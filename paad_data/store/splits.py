@@ -68,10 +68,6 @@ class SplitRows:
     def __len__(self) -> int:
         return len(self.row)
 
-    def with_labels(self, label: npt.NDArray[np.uint8]) -> SplitRows:
-        """The same rows with other labels."""
-        return dataclasses.replace(self, label=label)
-
     def subset(self, positions: npt.NDArray[np.int64]) -> SplitRows:
         """The rows at ``positions`` only (same shards), e.g. one rank's share of a split."""
         return dataclasses.replace(
