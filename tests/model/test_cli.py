@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 from paad_data.cli import main
-from paad_data.model.data import read_split
+
+from paad_data.store.splits import read_split
 
 
 @dataclass
@@ -96,7 +97,7 @@ def captured(monkeypatch):
 
     seen = {}
 
-    def fake(config, run_dir, progress=None, *, resume=False):
+    def fake(config, run_dir, progress=None, *, resume=False, figure_format="png"):
         seen["config"] = config
         raise KeyboardInterrupt
 

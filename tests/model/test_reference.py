@@ -398,11 +398,11 @@ def test_evaluate_and_replay_take_the_authors_file(reference_file, tiny_dataset,
     import json
 
     import numpy as np
-    from paad_data.model.data import read_split
 
     from paad_data.model.evaluate import read_predictions
     from paad_data.model.metrics import average_precision
     from paad_data.replay.run import model_predictor
+    from paad_data.store.splits import read_split
 
     path, _ = reference_file
     split = tiny_dataset.splits / "test.parquet"
