@@ -11,7 +11,10 @@ worker:
      sample the 3 Hz ticks, write the arrays with zarr at the end;
   b  floor: a plain scan of the file's messages (no deserialising), decoding as many
      JPEGs as c keeps samples, and writing the output arrays' bytes with np.save;
-  c  paad-data extract (with its helper process, whose CPU time counts in c's).
+  c  paad-data extract (with its helper process, whose CPU time counts in c's);
+  p  with --baseline DIR: the same, by the paad-data checkout in DIR (e.g. the previous
+     commit in a git worktree, with links paad_data/cli -> ../cli and paad_data/schemas ->
+     ../schemas), run in turn with c so both see the same load.
 
 Prints the medians, the ratios a/c and c/b, and each method's peak RSS (for c, also its
 helper process's).
@@ -131,7 +134,10 @@ def run_floor(bag: Path, out: Path, n_samples: int) -> int:
 
 
 def run_extract(bag: Path, out: Path) -> int:
-    from paad_data.extract.run import extract
+    try:
+        from paad_data.extract.run import extract
+    except ImportError:  # a checkout from before the staged layout (--baseline)
+        from paad_data.dataset.extract import extract  # type: ignore[no-redef]
 
     (result,) = extract([bag], out, workers=1)
     return result.n_samples
@@ -157,10 +163,18 @@ def one(method: str, bag: Path, n_samples: int) -> None:
                       "child_rss_mb": children.ru_maxrss / 1024}))
 
 
-def measure(method: str, bag: Path, n_samples: int) -> dict[str, float]:
-    cmd = [sys.executable, __file__, "--one", method, "--recording", str(bag),
-           "--samples", str(n_samples)]
-    line = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.splitlines()[-1]
+def measure(method: str, bag: Path, n_samples: int, baseline: Path | None = None
+            ) -> dict[str, float]:
+    import os
+
+    cmd = [sys.executable, __file__, "--one", "c" if method == "p" else method,
+           "--recording", str(bag), "--samples", str(n_samples)]
+    env = dict(os.environ)
+    if method == "p":
+        assert baseline is not None
+        env["PYTHONPATH"] = str(baseline.resolve())
+    line = subprocess.run(cmd, check=True, capture_output=True, text=True,
+                          env=env).stdout.splitlines()[-1]
     result: dict[str, float] = json.loads(line)
     return result
 
@@ -172,6 +186,7 @@ def main() -> None:
     parser.add_argument("--work", type=Path, default=Path("/tmp/bench"))
     parser.add_argument("--one", choices=["a", "b", "c"])
     parser.add_argument("--samples", type=int, default=0)
+    parser.add_argument("--baseline", type=Path, help="another paad-data checkout: method p")
     args = parser.parse_args()
     if args.one:
         one(args.one, args.recording, args.samples)
@@ -180,23 +195,29 @@ def main() -> None:
     bag = args.recording or synth_recording(args.work)
     print(f"recording: {bag} ({bag.stat().st_size / 1e6:.0f} MB)")
     results: dict[str, list[dict[str, float]]] = {"a": [], "b": [], "c": []}
+    if args.baseline is not None:
+        results["p"] = []
     for _ in range(args.runs):
         c = measure("c", bag, 0)
         results["c"].append(c)
+        if args.baseline is not None:
+            results["p"].append(measure("p", bag, 0, args.baseline))
         results["b"].append(measure("b", bag, int(c["samples"])))
         results["a"].append(measure("a", bag, 0))
     med = {k: statistics.median(r["seconds"] for r in v) for k, v in results.items()}
-    names = {"a": "naive", "b": "floor", "c": "paad-data extract"}
-    for k in ("a", "b", "c"):
-        rss = max(r["rss_mb"] for r in results[k])
-        child = max(r.get("child_rss_mb", 0.0) for r in results[k])
-        runs = ", ".join(f"{r['seconds']:.2f}" for r in results[k])
-        cpu = statistics.median(r["cpu_s"] for r in results[k])
+    names = {"a": "naive", "b": "floor", "c": "paad-data extract", "p": "baseline checkout"}
+    for k, runs_k in results.items():
+        rss = max(r["rss_mb"] for r in runs_k)
+        child = max(r.get("child_rss_mb", 0.0) for r in runs_k)
+        runs = ", ".join(f"{r['seconds']:.2f}" for r in runs_k)
+        cpu = statistics.median(r["cpu_s"] for r in runs_k)
         print(f"{k} {names[k]:18s} median {med[k]:6.2f} s  (runs {runs}; CPU {cpu:.2f} s; "
-              f"{int(results[k][0]['samples'])} samples; peak RSS {rss:.0f} MB"
+              f"{int(runs_k[0]['samples'])} samples; peak RSS {rss:.0f} MB"
               + (f", its helper process {child:.0f} MB)" if k == "c" and child else ")"))
     print(f"a / c = {med['a'] / med['c']:.2f} (target >= 5)")
     print(f"c / b = {med['c'] / med['b']:.2f} (target <= 2)")
+    if "p" in med:
+        print(f"c / p = {med['c'] / med['p']:.2f} (this checkout against {args.baseline})")
 
 
 if __name__ == "__main__":
