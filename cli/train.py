@@ -79,6 +79,14 @@ def train(
         "auto", "--loader",
         help="Loader workers as threads or processes (auto: threads on CPU, processes on GPU).",
     ),
+    shuffle: str = typer.Option(
+        "uniform", "--shuffle",
+        help="Training order: uniform (every row at random; chunks cached in memory) or "
+        "chunks (chunk order and a row buffer, for datasets larger than the cache).",
+    ),
+    cache_mb: int = typer.Option(
+        4096, "--cache-mb", min=1, help="Memory for cached chunks with --shuffle uniform (MB)."
+    ),
     resume: Path | None = typer.Option(
         None, "--resume", help="Continue the run in this folder (to --epochs, if given)."
     ),
@@ -114,12 +122,7 @@ def train(
         if recipe not in RECIPES:
             raise UsageError(f"--recipe {recipe}: use {' or '.join(RECIPES)}")
         placement = place(device, "tiny" if arch == "tiny" else "resnet18")
-        if fusion not in ("attention", "mlp"):
-            raise UsageError(f"--fusion {fusion}: use attention or mlp")
-        if path_view not in ("camera", "bev"):
-            raise UsageError(f"--path-view {path_view}: use camera or bev")
-        if loader not in ("auto", "threads", "processes"):
-            raise UsageError(f"--loader {loader}: use auto, threads or processes")
+        _check_choices(fusion=fusion, path_view=path_view, loader=loader, shuffle=shuffle)
         mods = tuple(m.strip() for m in modalities.split(",") if m.strip())
         if not mods or set(mods) - set(MODALITIES) or len(set(mods)) != len(mods):
             raise UsageError(f"--modalities {modalities}: give camera, lidar or camera,lidar "
@@ -133,7 +136,8 @@ def train(
                               fusion=fusion,  # type: ignore[arg-type]
                               recon=not no_recon, path_view=path_view),  # type: ignore[arg-type]
             device=device, seed=seed, backbone_weights=backbone_weights, init_from=init_from,
-            amp=amp, workers=workers, jitter=not no_jitter, loader=loader,
+            amp=amp, workers=workers, jitter=not no_jitter, loader=loader, shuffle=shuffle,
+            cache_mb=cache_mb,
         )
         given: dict[str, Any] = {"epochs": epochs, "batch_size": batch_size, "lr": lr,
                                  "weight_decay": weight_decay, "alpha": alpha}
@@ -249,6 +253,21 @@ class _EpochBars:
             f"{record.pr_auc:.4f}, F1 {record.f1:.4f}; {record.samples_per_s:,.0f} samples/s",
             highlight=False,
         )
+
+
+_CHOICES = {"fusion": ("attention", "mlp"), "path_view": ("camera", "bev"),
+            "loader": ("auto", "threads", "processes"), "shuffle": ("uniform", "chunks")}
+
+
+def _check_choices(**given: str) -> None:
+    """UsageError naming the first option whose value is not one of its choices."""
+    from paad_data.errors import UsageError
+
+    for name, value in given.items():
+        choices = _CHOICES[name]
+        if value not in choices:
+            raise UsageError(f"--{name.replace('_', '-')} {value}: use "
+                             f"{', '.join(choices[:-1])} or {choices[-1]}")
 
 
 def register(app: typer.Typer) -> None:

@@ -1,9 +1,12 @@
 """Batches for training and evaluation, read from the shards a whole chunk at a time.
 
 Zarr costs about a millisecond per array access, so a sample-at-a-time loader tops out
-near 300 samples/s. Here the unit of reading is one chunk of one shard: the chunk order is
-shuffled per epoch, chunks are split across loader workers (each opens its shards once),
-and an in-memory shuffle buffer mixes samples across chunks. Batches leave the workers as
+near 300 samples/s. Here the unit of reading is one chunk of one shard. Training rows are
+shuffled uniformly by default: every epoch draws all rows in a random order, and each
+batch is gathered from whole chunks kept in a bounded cache (``ChunkCache``: each chunk is
+read once while the data fit). For datasets far larger than the cache, ``order="chunks"``
+shuffles the chunk order instead, splits the chunks across loader workers and mixes rows
+in a buffer of ``buffer_samples``. Batches leave the workers as
 uint8 images and path images (4x less to move than floats); ``augment.prepare`` normalises
 them on the training device.
 """
@@ -11,7 +14,9 @@ them on the training device.
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator
+import threading
+from collections import OrderedDict
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -36,6 +41,12 @@ from paad_data.store.splits import SplitRows
 log = logging.getLogger(__name__)
 
 Batch = dict[str, torch.Tensor]
+# How training rows are shuffled: "uniform" draws every row of the epoch in a uniformly
+# random order (chunks come from a bounded cache); "chunks" shuffles the chunk order and
+# mixes rows in a buffer of ``buffer_samples``, for datasets far larger than the cache.
+ORDERS = ("uniform", "chunks")
+DEFAULT_CACHE_MB = 4096
+_UNIFORM = 0x5EED  # seeds the uniform order apart from the chunk order
 KEY_INDEX = "index"  # the row of the split file each batch row came from
 KEY_WEIGHT = names.COL_WEIGHT
 
@@ -63,6 +74,8 @@ class ChunkStream(IterableDataset[Batch]):
         normalise: bool = False,
         jitter: Jitter | None = None,
         ranks: Ranks | None = None,
+        order: str = "uniform",
+        cache_mb: int = DEFAULT_CACHE_MB,
     ) -> None:
         super().__init__()
         self.ranks = ranks or Ranks()  # under torchrun, this rank reads only its units
@@ -76,6 +89,10 @@ class ChunkStream(IterableDataset[Batch]):
         self.buffer_samples = max(buffer_samples, batch_size)
         self.normalise = normalise
         self.jitter = jitter
+        if order not in ORDERS:
+            raise ValueError(f"shuffle order {order!r}: use one of {', '.join(ORDERS)}")
+        self.order = order
+        self.cache = ChunkCache(cache_mb * 2**20)
         self._arrays: dict[tuple[int, str], ChunkFiles | Any] = {}
         # A mirrored row's path image is drawn anew from its mirrored plan, with the
         # camera its shard was extracted with.
@@ -94,6 +111,12 @@ class ChunkStream(IterableDataset[Batch]):
                                    "rerun `paad-data extract`")
             lengths[sid] = int(group[fields[0]].chunks[0])
         self.units = plan_chunks(rows, lengths)
+        # Each split row's unit and its place in it, for drawing rows in any order.
+        self._unit_of = np.zeros(len(rows), dtype=np.int64)
+        self._item_of = np.zeros(len(rows), dtype=np.int64)
+        for u, unit in enumerate(self.units):
+            self._unit_of[unit.positions] = u
+            self._item_of[unit.positions] = np.arange(len(unit.positions))
 
     def _array(self, sid: int, field: str) -> ChunkFiles | Any:
         """The field's chunk files where the layout is the writer's, else the zarr array."""
@@ -166,10 +189,14 @@ class ChunkStream(IterableDataset[Batch]):
         return self.batches(epoch, worker, n_workers)
 
     def batches(self, epoch: int, worker: int, n_workers: int) -> Iterator[Batch]:
-        """One loader worker's batches of ``epoch``: its stride of the epoch's chunk order."""
+        """One loader worker's batches of ``epoch``: with a uniform shuffle its stride of
+        the epoch's batches, else its stride of the epoch's chunk order."""
         part = unit_slice(self.ranks, worker, n_workers)
         rng = np.random.default_rng([self.seed, epoch, part.start])
         gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
+        if self.shuffle and self.order == "uniform":
+            yield from self._uniform(epoch, part, gen)
+            return
         units = self.units
         if self.shuffle:
             order = np.random.default_rng([self.seed, epoch]).permutation(len(units))
@@ -195,12 +222,63 @@ class ChunkStream(IterableDataset[Batch]):
                 pending = pending[rng.permutation(len(pending))]
             yield from self._send(chunks, pending, gen)
 
+    def _uniform(self, epoch: int, part: slice, gen: torch.Generator) -> Iterator[Batch]:
+        """Every split row once, in a uniformly random order (the same for every worker
+        and rank), cut into batches; this worker sends its stride of them, so the loader's
+        round-robin delivers the epoch's order. Rows are gathered from whole chunks kept in
+        the bounded ``cache``, each read once while it fits."""
+        order = np.random.default_rng([self.seed, epoch, _UNIFORM]).permutation(len(self.rows))
+        starts = range(0, len(order), self.batch_size)[part]
+        for lo in starts:
+            positions = order[lo : lo + self.batch_size]
+            units = self._unit_of[positions]
+            chunks = {int(u): self.cache.get(int(u), self.units[int(u)], self._read_chunk)
+                      for u in np.unique(units)}
+            batch = self._gather(chunks, units, self._item_of[positions])
+            yield normalise_batch(batch, self.jitter, gen) if self.normalise else batch
+
     def _send(self, chunks: dict[int, _Chunk], pending: npt.NDArray[np.int64],
               gen: torch.Generator) -> Iterator[Batch]:
         for lo in range(0, len(pending), self.batch_size):
             part = pending[lo : lo + self.batch_size]
             batch = self._gather(chunks, part[:, 0], part[:, 1])
             yield normalise_batch(batch, self.jitter, gen) if self.normalise else batch
+
+
+class ChunkCache:
+    """Decoded chunks by unit, least recently used first out once they pass ``max_bytes``;
+    shared by the loader's threads (a chunk two threads miss at once is read twice)."""
+
+    def __init__(self, max_bytes: int) -> None:
+        self.max_bytes = max_bytes
+        self.bytes = 0
+        self.reads = 0
+        self._chunks: OrderedDict[int, _Chunk] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def __getstate__(self) -> dict[str, Any]:  # a copy for a worker process starts empty
+        return {"max_bytes": self.max_bytes}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(state["max_bytes"])  # type: ignore[misc]
+
+    def get(self, key: int, unit: ChunkUnit, read: Callable[[ChunkUnit], _Chunk]) -> _Chunk:
+        with self._lock:
+            found = self._chunks.get(key)
+            if found is not None:
+                self._chunks.move_to_end(key)
+                return found
+        chunk = read(unit)
+        size = sum(a.nbytes for a in chunk.arrays.values())
+        with self._lock:
+            self.reads += 1
+            if key not in self._chunks:
+                self._chunks[key] = chunk
+                self.bytes += size
+            while self.bytes > self.max_bytes and len(self._chunks) > 1:
+                _, old = self._chunks.popitem(last=False)
+                self.bytes -= sum(a.nbytes for a in old.arrays.values())
+        return chunk
 
 
 @dataclass(frozen=True)

@@ -152,7 +152,8 @@ def _train(config: TrainConfig, run_dir: Path, progress: Progress | None, *, res
         "threads" if device.type == "cpu" else "processes")
     stream = ChunkStream(config.dataset, train_rows, fields, batch_size=config.batch_size,
                          shuffle=True, seed=config.seed, start_epoch=len(run.history),
-                         buffer_samples=config.buffer_samples, normalise=in_workers,
+                         buffer_samples=config.buffer_samples, order=config.shuffle,
+                         cache_mb=config.cache_mb, normalise=in_workers,
                          jitter=jitter if in_workers else None, ranks=ranks)
     run.eval_stream, run.eval_positions = distributed.eval_share(
         config.dataset, eval_rows, fields, batch_size=64, ranks=ranks)

@@ -79,7 +79,9 @@ class TrainConfig:
     workers: int | None = None  # None: default_workers(device)
     jitter: bool = True
     loader: str = "auto"  # loader workers: threads, processes, auto (threads on CPU)
-    buffer_samples: int = 512
+    buffer_samples: int = 512  # the rows mixed across chunks, with shuffle = "chunks"
+    shuffle: str = "uniform"  # "uniform" (every row in random order) or "chunks"
+    cache_mb: int = 4096  # decoded chunks kept in memory by the uniform shuffle
 
     @classmethod
     def from_recipe(cls, name: str, *, dataset: Path, split: Path,
@@ -111,5 +113,6 @@ class TrainConfig:
             values[key] = None if values.get(key) is None else Path(values[key])
         if "recipe" not in values:  # a run from before the recipes: alpha on the step mean
             values.update(recipe="scratch", bce_reduction="mean")
+        values.setdefault("shuffle", "chunks")  # a run from before the uniform shuffle
         known = {f.name for f in dataclasses.fields(cls)}
         return cls(**{k: v for k, v in values.items() if k in known})
