@@ -134,10 +134,14 @@ def run_floor(bag: Path, out: Path, n_samples: int) -> int:
 
 
 def run_extract(bag: Path, out: Path) -> int:
-    try:
+    import importlib.util
+
+    # A checkout from before the staged layout (--baseline) has paad_data.dataset; looking
+    # for it first keeps an editable install of this one from filling in its modules.
+    if importlib.util.find_spec("paad_data.dataset") is not None:
+        from paad_data.dataset.extract import extract  # type: ignore[import-not-found]
+    else:
         from paad_data.extract.run import extract
-    except ImportError:  # a checkout from before the staged layout (--baseline)
-        from paad_data.dataset.extract import extract  # type: ignore[no-redef]
 
     (result,) = extract([bag], out, workers=1)
     return result.n_samples
