@@ -241,12 +241,16 @@ def import_paad(
 def write_published_split(dataset: Path) -> Path | None:
     """Rebuild ``splits/published`` from every imported shard that has a split name.
 
-    One file per split name, each row once, unmirrored, weight 1: the published partition.
+    One file per split name: the published partition. The ``train`` split is balanced as
+    the reference loader balances a training CSV when it reads it (every anomaly plus its
+    mirror, every k-th normal with k = round(N / 2F) - 1, ``split.balance``); the others
+    keep each row once, unmirrored, weight 1.
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     from paad_data.split.assign import counts
+    from paad_data.split.balance import Balance, balance, untouched
 
     by_split: dict[str, list[str]] = {}
     for shard in complete_shards(dataset):
@@ -265,18 +269,23 @@ def write_published_split(dataset: Path) -> Path | None:
     for split, members in sorted(by_split.items()):
         rows = np.flatnonzero(np.isin(shard_col, members))
         table = index.take(pa.array(rows))
-        table = table.append_column(names.COL_FLIP, pa.array(np.zeros(len(rows), bool)))
-        table = table.append_column(names.COL_WEIGHT, pa.array(np.ones(len(rows), np.float32)))
-        pq.write_table(table, tmp / f"{split}.parquet")
         day = np.asarray(table[names.COL_DAY].to_pylist(), dtype=str)
         rec = np.asarray(table[names.COL_RECORDING].to_pylist(), dtype=str)
         anomalous = table[names.COL_ANOMALOUS].to_numpy(zero_copy_only=False).astype(bool)
-        c = counts(day, rec, anomalous, np.zeros(len(rows), bool))
-        summary_splits[split] = {"days": sorted(set(day.tolist())), "normal_keep_every": 1,
-                                 "before": c, "after": c}
+        sel = (balance(rec, anomalous, Balance.PAAD) if split == names.SPLIT_TRAIN
+               else untouched(len(rows)))
+        out = table.take(pa.array(sel.rows))
+        out = out.append_column(names.COL_FLIP, pa.array(sel.flip))
+        out = out.append_column(names.COL_WEIGHT, pa.array(sel.weight))
+        pq.write_table(out, tmp / f"{split}.parquet")
+        before = counts(day, rec, anomalous, np.zeros(len(rows), bool))
+        after = counts(day[sel.rows], rec[sel.rows], anomalous[sel.rows], sel.flip)
+        summary_splits[split] = {"days": sorted(set(day.tolist())), "normal_keep_every": sel.k,
+                                 "before": before, "after": after}
     summary = {
         "format_version": names.DATASET_FORMAT_VERSION, "dataset": str(dataset.resolve()),
-        "index_rows": int(index.num_rows), "tz": "UTC", "balance": "none", "seed": 0,
+        "index_rows": int(index.num_rows), "tz": "UTC",
+        "balance": "paad" if names.SPLIT_TRAIN in by_split else "none", "seed": 0,
         "source": "published PAAD partition (paad-data import-paad --split-name)",
         "splits": summary_splits, "warnings": [], "day_overrides": {},
     }

@@ -7,6 +7,7 @@ import csv
 import cv2
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import pytest
 from hypothesis import given
@@ -64,15 +65,34 @@ def test_import_then_export_reproduces_the_csv_numbers_and_the_partition(publish
     assert report.ok, report.problems
     assert report.split_folders == [names.PUBLISHED_SPLIT_NAME]
     folder = layout.split_dir(dataset, names.PUBLISHED_SPLIT_NAME)
-    for split, shard, n in (("train", first.shard, 37), ("test", second.shard, 11)):
-        table = pq.read_table(folder / f"{split}.parquet")
-        assert table[names.COL_SHARD].to_pylist() == [shard] * n
-        assert table[names.COL_ROW].to_pylist() == list(range(n))
-        assert not any(table[names.COL_FLIP].to_pylist())
+    test = pq.read_table(folder / "test.parquet")  # the test split untouched
+    assert test[names.COL_SHARD].to_pylist() == [second.shard] * 11
+    assert test[names.COL_ROW].to_pylist() == list(range(11))
+    assert not any(test[names.COL_FLIP].to_pylist())
+    # The training split balanced as the reference loader balances the training CSV: each
+    # anomaly and its mirror, every k-th normal, k = round(N / 2F) - 1 (at least 1).
+    train = pq.read_table(folder / "train.parquet")
+    anomalous = [("1" in r["label"]) for r in make_rows(37)]
+    n_anom = sum(anomalous)
+    k = max(1, round((37 - n_anom) / (2 * n_anom)) - 1)
+    normals = [i for i, a in enumerate(anomalous) if not a][::k]
+    want = sorted([(i, False) for i in normals]
+                  + [(i, f) for i, a in enumerate(anomalous) if a for f in (False, True)])
+    assert list(zip(train[names.COL_ROW].to_pylist(), train[names.COL_FLIP].to_pylist(),
+                    strict=True)) == want
+    assert set(train[names.COL_SHARD].to_pylist()) == {first.shard}
+    # The CSVs come back from their shards' rows as imported (a CSV for the reference
+    # trainer holds the unbalanced rows: its loader balances them itself).
+    imported = pq.read_table(layout.index_path(dataset))
     for split, source_csv, source_images in (("train", train_csv, train_images),
                                              ("test", test_csv, test_images)):
-        out = export_paad(dataset, tmp_path / "out", split_file=folder / f"{split}.parquet")
-        assert out.csv.name == f"labeled_data_{split}.csv"
+        shard = first.shard if split == "train" else second.shard
+        rows = imported.filter(pc.equal(imported[names.COL_SHARD], shard))
+        rows = rows.append_column(names.COL_FLIP, pa.array([False] * rows.num_rows))
+        split_file = tmp_path / f"{split}-as-imported.parquet"
+        pq.write_table(rows, split_file)
+        out = export_paad(dataset, tmp_path / "out", split_file=split_file)
+        assert out.csv.name == f"labeled_data_{split}-as-imported.csv"
         original, exported = read_csv(source_csv), read_csv(out.csv)
         _assert_same_numbers(original, exported)
         for a, b in zip(original, exported, strict=True):
