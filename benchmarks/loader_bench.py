@@ -159,12 +159,12 @@ def _cpu_s() -> float:
 
 
 def time_chunked(dataset: Path, split: Path, workers: int, epochs: int, jitter: bool,
-                 kind: str) -> tuple[list[float], float]:
+                 kind: str, order: str = "uniform") -> tuple[list[float], float]:
     """Samples/s of each epoch, and CPU seconds per sample over all of them."""
     rows = read_split(dataset, split)
     stream = ChunkStream(dataset, rows, fields_for(("camera", "lidar"), "camera"),
                          batch_size=16, shuffle=True, seed=0, normalise=workers > 0,
-                         jitter=Jitter() if jitter else None)
+                         jitter=Jitter() if jitter else None, order=order)
     cpu0 = _cpu_s()
     loader = make_loader(stream, workers=workers, kind=kind)
     gen = torch.Generator().manual_seed(0)
@@ -213,6 +213,8 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--epochs", type=int, default=2)
     parser.add_argument("--keep", type=Path, help="write the data here and keep it")
+    parser.add_argument("--order", choices=["uniform", "chunks", "both"], default="both",
+                        help="the training shuffle timed (default: both, in turn)")
     parser.add_argument("--train-epoch", action="store_true",
                         help="also time one epoch of the tiny model on the train split (CPU)")
     args = parser.parse_args()
@@ -228,12 +230,15 @@ def main() -> None:
         print(f"load average before timing: {os.getloadavg()[0]:.1f} on {cores} cores")
         print(f"reference-style loader, {args.workers} workers: {ref:,.0f} samples/s; "
               f"{ref_cpu * 1e3:.2f} CPU-ms per sample")
-        for kind, jitter in (("threads", False), ("threads", True), ("processes", False),
-                             ("processes", True)):
-            rates, cpu = time_chunked(dataset, split, args.workers, args.epochs, jitter, kind)
+        orders = ("uniform", "chunks") if args.order == "both" else (args.order,)
+        for order, kind, jitter in ((o, k, j) for o in orders for k, j in (
+                ("threads", False), ("threads", True), ("processes", False),
+                ("processes", True))):
+            rates, cpu = time_chunked(dataset, split, args.workers, args.epochs, jitter, kind,
+                                      order)
             text = ", ".join(f"{r:,.0f}" for r in rates)
             what = "normalised + colour jitter" if jitter else "normalised"
-            print(f"chunked loader, {args.workers} worker {kind}, {what}: {text} samples/s per "
+            print(f"{order} shuffle, {args.workers} worker {kind}, {what}: {text} samples/s per "
                   f"epoch ({rates[-1] / ref:.1f}x the reference style); "
                   f"{cpu * 1e3:.2f} CPU-ms per sample ({ref_cpu / cpu:.1f}x less), "
                   f"{cores / cpu:,.0f} samples/s if all {cores} cores were free")
