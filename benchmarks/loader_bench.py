@@ -12,7 +12,12 @@ Then it times delivering normalised batches of 16 to the main process:
 - reference: a map-style Dataset that parses the CSV row's text lists, reads the PNG, draws
   the path and normalises per item, with a shuffling DataLoader.
 
+``--image source`` (the default) stores each frame as a JPEG (quality 90, about 18 KB, as
+``output.image = "source"`` stores a recording's JPEGs), which the loader's workers decode;
+``--image raw`` stores decoded uint8 frames (datasets before format 3); ``both`` times each.
+
 Usage: python benchmarks/loader_bench.py [--samples 2400] [--workers 2] [--epochs 2]
+       [--image source|raw|both]
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ from paad_data.model.chunks import fields_for
 from paad_data.model.loader import make_loader
 from paad_data.model.stream import ChunkStream
 from paad_data.render import render_path_image
+from paad_data.store.frames import decode_frames
 from paad_data.store.index import write_index
 from paad_data.store.install import write_shard
 from paad_data.store.layout import index_path, shard_path
@@ -71,13 +77,30 @@ def synth_samples(rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
 OUTPUT = OutputConfig()  # the extractor's codecs: blosc-lz4, images uncompressed by default
 
 
-def write_dataset(root: Path, n: int, shards: int, rng: np.random.Generator) -> Path:
+JPEG_QUALITY = 90
+
+
+def as_jpegs(images: np.ndarray) -> np.ndarray:
+    """RGB frames as an object array of JPEG files (what a source dataset stores)."""
+    out = np.empty(len(images), dtype=object)
+    for i, image in enumerate(images):
+        ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(image[:, :, ::-1]),
+                               [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+        assert ok
+        out[i] = buf.tobytes()
+    return out
+
+
+def write_dataset(root: Path, n: int, shards: int, rng: np.random.Generator,
+                  image: str = "raw") -> Path:
     """Shards (with the extractor's writer), the index and a train split (every row, plus
-    each anomaly mirrored)."""
+    each anomaly mirrored); ``image="source"``: frames stored as JPEG files."""
     per = n // shards
     for s in range(shards):
         data = synth_samples(rng, per)
         arrays = {key: data[key] for key in names.SHARD_ARRAYS}
+        if image == "source":
+            arrays[names.ARR_IMAGE] = as_jpegs(arrays[names.ARR_IMAGE])
         attrs = {names.ATTR_DAY: "2020-09-01", names.ATTR_START_NS: 0,
                  names.ATTR_N_SAMPLES: per, names.ATTR_RECORDING: {"name": f"s{s}"}}
         write_shard(root, f"s{s}", arrays, attrs, chunk_samples=OUTPUT.chunk_samples,
@@ -102,7 +125,7 @@ def write_reference_style(folder: Path, dataset: Path, n: int) -> Path:
     folder.mkdir(parents=True)
     group = zarr.open_group(str(shard_path(dataset, "s0")), mode="r")
     n = min(n, group[names.ARR_IMAGE].shape[0])
-    images = np.asarray(group[names.ARR_IMAGE][:n])
+    images = decode_frames(group[names.ARR_IMAGE][:n])
     xy = np.asarray(group[names.ARR_PATH_XY][:n])
     lidar = np.asarray(group[names.ARR_LIDAR][:n])
     label = np.asarray(group[names.ARR_LABEL][:n])
@@ -180,6 +203,23 @@ def time_chunked(dataset: Path, split: Path, workers: int, epochs: int, jitter: 
     return rates, (_cpu_s() - cpu0) / total
 
 
+def time_decode(dataset: Path) -> None:
+    """The decode alone, one thread: stored JPEG to RGB uint8 (``store.frames``)."""
+    from paad_data.store.frames import decode_frame
+
+    group = zarr.open_group(str(shard_path(dataset, "s0")), mode="r")
+    files = list(group[names.ARR_IMAGE][: min(512, group[names.ARR_IMAGE].shape[0])])
+    out = np.empty((names.IMAGE_H, names.IMAGE_W, 3), np.uint8)
+    times = []
+    for _ in range(3):
+        started = time.process_time()
+        for data in files:
+            decode_frame(data, out)
+        times.append((time.process_time() - started) / len(files))
+    print(f"decode alone (cv2.imdecode + BGR to RGB, one thread): "
+          f"{sorted(times)[1] * 1e3:.2f} CPU-ms per frame, median of 3")
+
+
 def time_reference(table: Path, workers: int) -> tuple[float, float]:
     cpu0 = _cpu_s()
     loader = DataLoader(ReferenceStyle(table), batch_size=16, shuffle=True, num_workers=workers)
@@ -213,33 +253,52 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--epochs", type=int, default=2)
     parser.add_argument("--keep", type=Path, help="write the data here and keep it")
+    parser.add_argument("--image", choices=("source", "raw", "both"), default="source",
+                        help="how the frames are stored (default source: JPEG files)")
+    parser.add_argument("--kinds", default="threads,threads+jitter,processes,processes+jitter",
+                        help="comma-separated loaders to time (threads, processes, +jitter)")
     parser.add_argument("--train-epoch", action="store_true",
                         help="also time one epoch of the tiny model on the train split (CPU)")
     args = parser.parse_args()
     root = args.keep or Path(tempfile.mkdtemp(prefix="paad-loader-bench-"))
+    images = ("source", "raw") if args.image == "both" else (args.image,)
     try:
-        dataset = root / "dataset"
-        t0 = time.perf_counter()
-        split = write_dataset(dataset, args.samples, 4, np.random.default_rng(0))
+        datasets = {}
+        for image in images:
+            t0 = time.perf_counter()
+            dataset = root / f"dataset-{image}"
+            datasets[image] = dataset, write_dataset(dataset, args.samples, 4,
+                                                     np.random.default_rng(0), image)
+            size = sum(p.stat().st_size for p in (dataset / names.SHARDS_DIR).rglob("*")
+                       if p.is_file())
+            print(f"wrote {args.samples} samples ({image} frames) in "
+                  f"{time.perf_counter() - t0:.1f} s: {size / args.samples / 1e3:,.1f} kB "
+                  "per sample")
+        dataset, split = datasets[images[0]]
         table = write_reference_style(root / "reference", dataset, args.reference_samples)
-        print(f"wrote {args.samples} samples in {time.perf_counter() - t0:.1f} s")
         ref, ref_cpu = time_reference(table, args.workers)
         cores = os.cpu_count() or 1
         print(f"load average before timing: {os.getloadavg()[0]:.1f} on {cores} cores")
         print(f"reference-style loader, {args.workers} workers: {ref:,.0f} samples/s; "
               f"{ref_cpu * 1e3:.2f} CPU-ms per sample")
-        for kind, jitter in (("threads", False), ("threads", True), ("processes", False),
-                             ("processes", True)):
-            rates, cpu = time_chunked(dataset, split, args.workers, args.epochs, jitter, kind)
-            text = ", ".join(f"{r:,.0f}" for r in rates)
-            what = "normalised + colour jitter" if jitter else "normalised"
-            print(f"chunked loader, {args.workers} worker {kind}, {what}: {text} samples/s per "
-                  f"epoch ({rates[-1] / ref:.1f}x the reference style); "
-                  f"{cpu * 1e3:.2f} CPU-ms per sample ({ref_cpu / cpu:.1f}x less), "
-                  f"{cores / cpu:,.0f} samples/s if all {cores} cores were free")
+        if "source" in datasets:
+            time_decode(datasets["source"][0])
+        for image in images:
+            dataset, split = datasets[image]
+            for spec in args.kinds.split(","):
+                kind, jitter = spec.split("+")[0], spec.endswith("+jitter")
+                rates, cpu = time_chunked(dataset, split, args.workers, args.epochs, jitter,
+                                          kind)
+                text = ", ".join(f"{r:,.0f}" for r in rates)
+                what = "normalised + colour jitter" if jitter else "normalised"
+                print(f"chunked loader, {image} frames, {args.workers} worker {kind}, {what}: "
+                      f"{text} samples/s per epoch ({rates[-1] / ref:.1f}x the reference "
+                      f"style); {cpu * 1e3:.2f} CPU-ms per sample ({ref_cpu / cpu:.1f}x less)")
         print(f"load average after: {os.getloadavg()[0]:.1f}")
         if args.train_epoch:
-            time_train_epoch(dataset, split, root / "run")
+            for image in images:
+                print(f"{image} frames:", end=" ")
+                time_train_epoch(*datasets[image], root / f"run-{image}")
     finally:
         if args.keep is None:
             shutil.rmtree(root, ignore_errors=True)

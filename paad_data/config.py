@@ -89,8 +89,15 @@ class CameraConfig:
 class OutputConfig:
     chunk_samples: int = 32
     compressor: Literal["none", "blosc-lz4", "zstd"] = "blosc-lz4"
-    # Camera frames decoded from JPEG do not compress with lz4 (docs/performance.md).
+    # Camera frames decoded from JPEG do not compress with lz4 (docs/performance.md); used
+    # by image = "raw" only (stored JPEG/PNG files are not compressed again).
     image_compressor: Literal["none", "blosc-lz4", "zstd"] = "none"
+    # "source": each frame stored as its JPEG/PNG file, the recording's own bytes where the
+    # frame is a JPEG/PNG at the output size, else encoded once (image_reencode, at
+    # jpeg_quality); "raw": decoded uint8 RGB pixels, as datasets before format 3.
+    image: Literal["source", "raw"] = "source"
+    jpeg_quality: int = 95
+    image_reencode: Literal["jpeg", "png"] = "jpeg"
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,12 @@ from typing import Final
 
 # 2: path images drawn as the PAAD reference draws them (Pillow's 6 px line, curved
 # joints); datasets of version 1 drew "pixel centre within 3 px of the polyline".
-DATASET_FORMAT_VERSION: Final = 2
+# 3: `image` may be a variable-length bytes array of stored JPEG/PNG files (dataset.json
+# "image": "source", "raw" or "mixed"; each shard's `image` data type says which it holds).
+# Version 2 datasets (decoded uint8 images) are read as they are.
+DATASET_FORMAT_VERSION: Final = 3
+READABLE_FORMAT_VERSIONS: Final = (2, 3)
+META_IMAGE: Final = "image"  # dataset.json: "source", "raw" or "mixed" (format 3)
 # How path images are drawn; part of every shard's config hash, so a shard drawn another
 # way is extracted again.
 PATH_DRAWING: Final = "pillow-line-curve"

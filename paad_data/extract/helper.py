@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from paad_data.config import CameraConfig
+from paad_data.config import CameraConfig, OutputConfig
 from paad_data.errors import DatasetError, PaadError
 from paad_data.sample.builder import Job, SampleMaker
 from paad_data.store.writer import ArraySpec, ShardWriter, write_metadata
@@ -60,6 +60,7 @@ class Setup:
     chunk_samples: int
     compressor: str
     camera: CameraConfig
+    output: OutputConfig
 
 
 def _send(out: IO[bytes], obj: Any) -> None:
@@ -117,8 +118,9 @@ class SampleProcess:
         self._answers = os.fdopen(read_fd, "rb")
 
     def start(self, specs: list[ArraySpec], chunk_samples: int, compressor: str,
-              camera: CameraConfig) -> None:
-        self._setup = Setup(str(self.path), tuple(specs), chunk_samples, compressor, camera)
+              camera: CameraConfig, output: OutputConfig) -> None:
+        self._setup = Setup(str(self.path), tuple(specs), chunk_samples, compressor, camera,
+                            output)
         self._write(self._setup)
 
     def submit(self, job: Job) -> None:
@@ -231,7 +233,7 @@ def _serve(src: IO[bytes]) -> Summary | None:
         return None
     writer = ShardWriter(Path(setup.path), list(setup.specs), setup.chunk_samples,
                          setup.compressor)
-    maker = SampleMaker(setup.camera)
+    maker = SampleMaker(setup.camera, setup.output)
     bad: list[int] = []
     damaged = 0
     try:

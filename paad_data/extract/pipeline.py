@@ -26,7 +26,7 @@ from paad_data.sample.builder import (
     resolve_camera,
 )
 from paad_data.sample.topics import RoleTopic, resolve_topics
-from paad_data.store.writer import ArraySpec, ShardWriter
+from paad_data.store.writer import VLEN_BYTES, ArraySpec, ShardWriter
 
 log = logging.getLogger(__name__)
 PROGRESS_EVERY = 4096
@@ -64,9 +64,11 @@ class Outcome:
 
 def array_specs(config: ExtractConfig) -> list[ArraySpec]:
     cam = config.camera
+    image = (ArraySpec(names.ARR_IMAGE, (), VLEN_BYTES) if config.output.image == "source"
+             else ArraySpec(names.ARR_IMAGE, (cam.height_px, cam.width_px, 3), "uint8",
+                            config.output.image_compressor))
     return [
-        ArraySpec(names.ARR_IMAGE, (cam.height_px, cam.width_px, 3), "uint8",
-                  config.output.image_compressor),
+        image,
         ArraySpec(names.ARR_PATH_IMAGE, (cam.height_px - cam.crop_top, cam.width_px), "uint8"),
         ArraySpec(names.ARR_PATH_XY, (cam.n_path_points, 2), "float32"),
         ArraySpec(names.ARR_LIDAR, (config.topics.lidar.n_beams,), "float32"),
@@ -116,11 +118,11 @@ class RecordingPass:
                 topics = resolve_topics(self.path, info, self.config)
                 camera = resolve_camera(self.path, rec, self.config)
                 out = Outcome(info, topics, camera)
-                self._maker = SampleMaker(camera)
                 output = self.config.output
+                self._maker = SampleMaker(camera, output)
                 if isinstance(self.writer, SampleProcess):
                     self.writer.start(array_specs(self.config), output.chunk_samples,
-                                      output.compressor, camera)
+                                      output.compressor, camera, output)
                 elif writer_path is not None:
                     self.writer = ShardWriter(writer_path, array_specs(self.config),
                                               output.chunk_samples, output.compressor)

@@ -21,6 +21,7 @@ from paad_data.interop.paad_csv import (
 )
 from paad_data.render.projection import mirror_sample_arrays
 from paad_data.store import layout
+from paad_data.store.frames import frame_of
 from paad_data.store.splits import rows_table
 
 log = logging.getLogger(__name__)
@@ -111,16 +112,25 @@ def export_paad(
             out.writeheader()
             for i, (shard, row, flip) in enumerate(zip(shards, rows, flips, strict=True)):
                 s = cache.sample(shard, int(row))
-                image, xy, lidar = s[names.ARR_IMAGE], s[names.ARR_PATH_XY], s[names.ARR_LIDAR]
+                stored, xy, lidar = s[names.ARR_IMAGE], s[names.ARR_PATH_XY], s[names.ARR_LIDAR]
+                # A stored JPEG/PNG file is written as it is, unless the row is mirrored.
+                source = None if flip else _stored_file(stored)
+                image = frame_of(stored) if source is None else None
                 if flip:
-                    image, _, xy, lidar = mirror_sample_arrays(image, xy, lidar,
+                    image, _, xy, lidar = mirror_sample_arrays(frame_of(stored), xy, lidar,
                                                                cache.camera(shard))
                     n_mirrored += 1
                 if shard not in original:
                     original[shard] = cache.image_names(shard)
-                name = _image_name(original[shard], shard, int(row), bool(flip), used)
-                if not cv2.imwrite(str(images / name), cv2.cvtColor(image, cv2.COLOR_RGB2BGR),
-                                   [cv2.IMWRITE_PNG_COMPRESSION, 1]):
+                suffix = source[1] if source is not None else ".png"
+                name = _image_name(original[shard], shard, int(row), bool(flip), used,
+                                   suffix=suffix)
+                if source is not None:
+                    _write_file(images / name, source[0])
+                elif image is None:
+                    raise AssertionError("a decoded frame to write")
+                elif not cv2.imwrite(str(images / name), cv2.cvtColor(image, cv2.COLOR_RGB2BGR),
+                                     [cv2.IMWRITE_PNG_COMPRESSION, 1]):
                     raise DatasetError(f"{images / name}: cannot be written; check the folder")
                 out.writerow(row_fields(name, xy, lidar, s[names.ARR_LABEL]))
                 if progress is not None:
@@ -131,13 +141,35 @@ def export_paad(
     return ExportResult(target, images, len(rows), n_mirrored)
 
 
-def _image_name(original: list[str], shard: str, row: int, flip: bool, used: set[str]) -> str:
-    """The imported file's own name (as .png) where known and free, else shard_row[_flip]."""
+def _stored_file(stored: Any) -> tuple[bytes, str] | None:
+    """A source dataset's stored frame as ``(bytes, suffix)`` where it is a PNG or JPEG
+    file; None for decoded pixels."""
+    if isinstance(stored, np.ndarray) and stored.dtype == np.uint8:
+        return None
+    data = bytes(stored.item() if isinstance(stored, np.ndarray) else stored)
+    if data.startswith(b"\x89PNG"):
+        return data, ".png"
+    if data.startswith(b"\xff\xd8"):
+        return data, ".jpg"
+    return None
+
+
+def _write_file(target: Path, data: bytes) -> None:
+    try:
+        target.write_bytes(data)
+    except OSError as err:
+        raise DatasetError(f"{target}: cannot be written ({err}); check the folder") from err
+
+
+def _image_name(original: list[str], shard: str, row: int, flip: bool, used: set[str], *,
+                suffix: str = ".png") -> str:
+    """The imported file's own name (with ``suffix``, the stored file's kind) where known
+    and free, else shard_row[_flip]."""
     name = ""
     if not flip and row < len(original):
-        name = str(Path(original[row]).with_suffix(".png"))
+        name = str(Path(original[row]).with_suffix(suffix))
     if not name or name in used or Path(name).name != name:
-        name = f"{shard}_{row:06d}{'_flip' if flip else ''}.png"
+        name = f"{shard}_{row:06d}{'_flip' if flip else ''}{suffix}"
     used.add(name)
     return name
 

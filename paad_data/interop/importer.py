@@ -17,7 +17,7 @@ import numpy as np
 
 import paad_data
 from paad_data import names
-from paad_data.config import CameraConfig, ExtractConfig
+from paad_data.config import CameraConfig, ExtractConfig, OutputConfig
 from paad_data.errors import DatasetError, UsageError
 from paad_data.extract.pipeline import array_specs
 from paad_data.extract.shard import shard_name
@@ -36,6 +36,7 @@ from paad_data.interop.paad_csv import (
 from paad_data.render.projection import render_path_image
 from paad_data.store import layout
 from paad_data.store.atomic import replace_folder
+from paad_data.store.frames import encode_frame, frame_decodes, frame_size
 from paad_data.store.hashing import recording_sha256
 from paad_data.store.index import complete_shards, write_index
 from paad_data.store.install import install_shard, recover_installs
@@ -56,18 +57,33 @@ class ImportResult:
     split_folder: Path | None = None
 
 
-def _read_image(path: Path, camera: CameraConfig) -> U8:
+def _read_image(path: Path, camera: CameraConfig, output: OutputConfig) -> U8 | bytes:
+    """The row's image as the shard stores it: with ``output.image = "source"`` the file's
+    own bytes where it is a PNG or JPEG of the camera's size that decodes (the published
+    PNGs, as they are), else (another format cv2 reads) encoded once; decoded RGB with
+    ``"raw"``. RowError for a missing, undecodable or wrongly sized file."""
     import cv2
 
     if not path.is_file():
         raise RowError(f"image {path} not found")
+    if output.image == "source":
+        data = path.read_bytes()
+        size = frame_size(data)
+        if size == (camera.width_px, camera.height_px) and frame_decodes(data):
+            return data
+        if size is not None and frame_decodes(data):
+            raise RowError(f"image {path} is {size[0]} x {size[1]}, expected "
+                           f"{camera.width_px} x {camera.height_px}")
     bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if bgr is None:
         raise RowError(f"image {path} does not decode")
     if bgr.shape[:2] != (camera.height_px, camera.width_px):
         raise RowError(f"image {path} is {bgr.shape[1]} x {bgr.shape[0]}, expected "
                        f"{camera.width_px} x {camera.height_px}")
-    return np.ascontiguousarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+    rgb: U8 = np.ascontiguousarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), dtype=np.uint8)
+    if output.image == "source":
+        return encode_frame(rgb, output.image_reencode, output.jpeg_quality)
+    return rgb
 
 
 def _check_inputs(csv_path: Path, images_dir: Path, split_name: str | None) -> None:
@@ -161,7 +177,7 @@ def _write_rows(
                 row = parse_row(fields, n_points=cam.n_path_points,
                                 n_beams=config.topics.lidar.n_beams,
                                 horizon=config.sampling.horizon)
-                image = _read_image(images_dir / row.image_name, cam)
+                image = _read_image(images_dir / row.image_name, cam, config.output)
             except RowError as err:
                 out.bad.append((reader.line_num, str(err)))
                 continue

@@ -5,7 +5,8 @@ near 300 samples/s. Here the unit of reading is one chunk of one shard: the chun
 shuffled per epoch, chunks are split across loader workers (each opens its shards once),
 and an in-memory shuffle buffer mixes samples across chunks. Batches leave the workers as
 uint8 images and path images (4x less to move than floats); ``augment.prepare`` normalises
-them on the training device.
+them on the training device. Camera frames stored as JPEG/PNG files (source datasets) are
+decoded here, in the workers, as each batch is gathered.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from paad_data.model.mirror import mirror_path_image, mirror_sample
 from paad_data.model.ranks import Ranks, unit_slice
 from paad_data.render.bev import render_bev_path_image
 from paad_data.store.chunks import ChunkFiles
+from paad_data.store.frames import decode_frame
 from paad_data.store.layout import open_shard, shard_camera, shard_path
 from paad_data.store.splits import SplitRows
 
@@ -137,6 +139,9 @@ class ChunkStream(IterableDataset[Batch]):
         flips = self.rows.flip[positions].tolist()
         out: dict[str, np.ndarray] = {}
         for field in self.fields:
+            if field == names.ARR_IMAGE:
+                out[field] = self._images(picked, rows, flips)
+                continue
             first = picked[0].arrays[field]
             buf = np.empty((n, *first.shape[1:]), dtype=first.dtype)
             redraw = self._redraw and field == names.ARR_PATH_IMAGE
@@ -157,6 +162,22 @@ class ChunkStream(IterableDataset[Batch]):
         out[KEY_WEIGHT] = self.rows.weight[positions]
         out[KEY_INDEX] = positions
         return {k: torch.from_numpy(v) for k, v in out.items()}
+
+    def _images(self, picked: list[_Chunk], rows: list[int], flips: list[bool]
+                ) -> npt.NDArray[np.uint8]:
+        """The batch's camera frames as RGB uint8, mirrored where flipped: copied from a
+        raw chunk, or decoded from a source chunk's stored files (``store.frames``)."""
+        cam = self._cameras[picked[0].shard_id]
+        buf = np.empty((len(rows), cam.height_px, cam.width_px, 3), dtype=np.uint8)
+        for j, (chunk, row, flip) in enumerate(zip(picked, rows, flips, strict=True)):
+            stored = chunk.arrays[names.ARR_IMAGE]
+            if stored.dtype == object:
+                decode_frame(stored[row], buf[j], flip=flip)
+            elif flip:
+                buf[j] = mirror_sample(names.ARR_IMAGE, stored[row])
+            else:
+                buf[j] = stored[row]
+        return buf
 
     def __iter__(self) -> Iterator[Batch]:
         epoch = self.epoch

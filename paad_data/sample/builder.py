@@ -32,7 +32,7 @@ import numpy.typing as npt
 from paad_data import names
 from paad_data.align import AlignSettings, Sample, StampTracker
 from paad_data.align.stamps import DEFAULT_JUMP_NS
-from paad_data.config import CameraConfig, ExtractConfig, TopicConfig
+from paad_data.config import CameraConfig, ExtractConfig, OutputConfig, TopicConfig
 from paad_data.recording.base import RawMessage, Recording
 from paad_data.recording.raw import RawScan
 from paad_data.render.projection import render_path_image
@@ -48,6 +48,7 @@ from paad_data.sample.decode import (
     scan_of,
 )
 from paad_data.sample.topics import RoleTopic, resolve_camera_info
+from paad_data.store.frames import encode_frame, frame_decodes, frame_size
 
 log = logging.getLogger(__name__)
 U8 = npt.NDArray[np.uint8]
@@ -234,10 +235,19 @@ def job_of(sample: Sample, config: ExtractConfig, *, portable: bool = False) -> 
 
 class SampleMaker:
     """Job to row. Remembers the frames that failed, so a later sample that falls back on
-    one does not try it again (and it is reported once)."""
+    one does not try it again (and it is reported once).
 
-    def __init__(self, camera: CameraConfig) -> None:
+    The row's ``image`` is the decoded RGB frame, unless ``output.image`` is ``"source"``:
+    then it is the frame's JPEG/PNG file, the source bytes as they are where the frame is
+    a JPEG/PNG at the camera's size that decodes (checked at 1/8 scale, without a full
+    decode), else the frame decoded, resized and encoded once (``output.image_reencode``
+    at ``output.jpeg_quality``). Without ``output`` (replay, ``preview --at``): decoded.
+    """
+
+    def __init__(self, camera: CameraConfig, output: OutputConfig | None = None) -> None:
         self.camera = camera
+        self._source = output is not None and output.image == "source"
+        self._output = output
         self._bad: set[int] = set()
         self._last: tuple[int, Any] | None = None  # the last frame decoded, by its time
         self.render_s = 0.0  # seconds spent drawing path images
@@ -266,17 +276,26 @@ class SampleMaker:
             bad.append(time_ns)
         return None, bad
 
-    def _decode(self, time_ns: int, frame: Any) -> U8 | None:
-        """The frame decoded, once however many consecutive samples use it."""
+    def _decode(self, time_ns: int, frame: Any) -> Any:
+        """The frame as the row stores it (decoded, or its file), once however many
+        consecutive samples use it; None where it does not decode."""
         last = self._last
         if last is not None and last[0] == time_ns:
-            image: U8 | None = last[1]
-            return image
+            return last[1]
         cam = self.camera
-        if isinstance(frame, bytes | memoryview):
-            image = decode_compressed(frame, cam.width_px, cam.height_px)
+        image: Any
+        if self._source and isinstance(frame, bytes | memoryview) and frame_size(frame) == (
+                cam.width_px, cam.height_px):
+            image = bytes(frame) if frame_decodes(frame) else None
         else:
-            image = decode_image(frame, cam.width_px, cam.height_px)
+            if isinstance(frame, bytes | memoryview):
+                image = decode_compressed(frame, cam.width_px, cam.height_px)
+            else:
+                image = decode_image(frame, cam.width_px, cam.height_px)
+            if image is not None and self._source:
+                assert self._output is not None
+                image = encode_frame(image, self._output.image_reencode,
+                                     self._output.jpeg_quality)
         if image is not None:
             self._last = (time_ns, image)
         return image

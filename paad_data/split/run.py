@@ -76,10 +76,11 @@ def load_index(dataset: Path) -> IndexArrays:
             "`paad-data extract`"
         )
     version = meta.get(META_FORMAT_VERSION)
-    if version != names.DATASET_FORMAT_VERSION:
+    if version not in names.READABLE_FORMAT_VERSIONS:
         raise DatasetError(
-            f"{meta_path}: dataset format version {version!r}, this paad-data reads version "
-            f"{names.DATASET_FORMAT_VERSION}: extract the recordings again with this version"
+            f"{meta_path}: dataset format version {version!r}, this paad-data reads versions "
+            f"{', '.join(map(str, names.READABLE_FORMAT_VERSIONS))}: extract the recordings "
+            "again with this version"
         )
     table = read_index(dataset)
     missing = [c for c in names.INDEX_COLUMNS if c not in table.column_names]

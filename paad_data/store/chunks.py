@@ -24,13 +24,15 @@ class ChunkFiles:
     """One shard array's chunk files, read and decoded without zarr's per-access path.
 
     Only the layout the shard writer writes (Zarr v3, regular chunks along the first axis,
-    ``/``-separated default keys, the bytes codec little-endian, then blosc or nothing);
+    ``/``-separated default keys, the bytes codec little-endian, then blosc or nothing; or
+    a one-dimensional ``variable_length_bytes`` array with the ``vlen-bytes`` codec alone,
+    read as an object array of ``bytes``);
     ``open`` returns None for anything else, and the caller reads through zarr. A missing
     chunk file is the fill value, as zarr reads it.
     """
 
     def __init__(self, folder: Path, *, shape: tuple[int, ...], chunks: tuple[int, ...],
-                 dtype: np.dtype[Any], fill: float, blosc: bool) -> None:
+                 dtype: np.dtype[Any], fill: float, blosc: bool, vlen: bool = False) -> None:
         self.folder = folder
         self.shape = shape
         self.chunk_shape = chunks
@@ -38,6 +40,7 @@ class ChunkFiles:
         self.dtype = dtype
         self.fill = fill
         self._blosc = blosc
+        self.vlen = vlen
 
     @classmethod
     def open(cls, folder: Path) -> ChunkFiles | None:
@@ -56,6 +59,16 @@ class ChunkFiles:
         codecs = [c["name"] for c in meta["codecs"]]
         endian = meta["codecs"][0].get("configuration", {}).get("endian", "little")
         fill = _FILL_WORDS.get(meta["fill_value"], meta["fill_value"])
+        if meta["data_type"] == "variable_length_bytes":
+            if (meta.get("zarr_format") != 3 or meta.get("node_type") != "array"
+                    or meta.get("storage_transformers") or grid["name"] != "regular"
+                    or keys["name"] != "default"
+                    or keys.get("configuration", {}).get("separator", "/") != "/"
+                    or len(shape) != 1 or chunks[1:] or codecs != ["vlen-bytes"]
+                    or fill != "" or chunks[0] < 1):
+                return None
+            return cls(folder, shape=shape, chunks=chunks, dtype=np.dtype(object), fill=0,
+                       blosc=False, vlen=True)
         if (meta.get("zarr_format") != 3 or meta.get("node_type") != "array"
                 or meta.get("storage_transformers") or grid["name"] != "regular"
                 or keys["name"] != "default"
@@ -75,6 +88,10 @@ class ChunkFiles:
         try:
             payload = key.read_bytes()
         except FileNotFoundError:
+            if self.vlen:
+                empty = np.empty(stop, dtype=object)
+                empty[:] = [b""] * stop
+                return empty
             return np.full((stop, *self.chunk_shape[1:]), self.fill, dtype=self.dtype)
         except OSError as err:
             raise DatasetError(f"{key}: unreadable chunk file: {err}") from err
@@ -86,6 +103,8 @@ class ChunkFiles:
 
     def _decode(self, payload: bytes) -> np.ndarray:
         """One whole chunk from its file's bytes; ValueError where the size is wrong."""
+        if self.vlen:
+            return vlen_bytes_items(payload, self.chunk_len)
         out = np.empty(self.chunk_shape, dtype=self.dtype)
         if self._blosc:
             from numcodecs.blosc import decompress
@@ -101,3 +120,26 @@ class ChunkFiles:
         if len(payload) != out.nbytes:
             raise ValueError(f"{len(payload)} bytes, expected {out.nbytes}")
         return np.frombuffer(payload, dtype=self.dtype).reshape(self.chunk_shape)
+
+
+def vlen_bytes_items(payload: bytes, expected: int) -> np.ndarray:
+    """A ``vlen-bytes`` chunk's items as an object array of ``bytes`` (views would pin the
+    whole chunk); ValueError where the encoding is cut or its count is not ``expected``."""
+    view = memoryview(payload)
+    if len(view) < 4:
+        raise ValueError(f"{len(view)} bytes, too short for a vlen-bytes chunk")
+    count = int.from_bytes(view[:4], "little")
+    if count != expected:
+        raise ValueError(f"{count} items, expected {expected}")
+    out = np.empty(count, dtype=object)
+    pos = 4
+    for k in range(count):
+        size = int.from_bytes(view[pos : pos + 4], "little")
+        end = pos + 4 + size
+        if end > len(view):
+            raise ValueError(f"item {k} runs past the end of the chunk")
+        out[k] = bytes(view[pos + 4 : end])
+        pos = end
+    if pos != len(view):
+        raise ValueError(f"{len(view) - pos} bytes after the last item")
+    return out

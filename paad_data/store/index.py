@@ -82,6 +82,23 @@ def build_index(dataset: Path) -> Any:
     return pa.concat_tables(tables)
 
 
+def dataset_image_kind(dataset: Path) -> str:
+    """``"source"`` or ``"raw"`` when every complete shard stores its frames that way
+    (read from each ``image/zarr.json``; ``"source"`` for an empty dataset), else
+    ``"mixed"``."""
+    kinds = set()
+    for shard in complete_shards(dataset):
+        meta_file = layout.shard_path(dataset, shard) / names.ARR_IMAGE / "zarr.json"
+        try:
+            data_type = json.loads(meta_file.read_text()).get("data_type")
+        except (OSError, ValueError, AttributeError):
+            continue
+        kinds.add("raw" if data_type == "uint8" else "source")
+    if not kinds:
+        return "source"
+    return kinds.pop() if len(kinds) == 1 else "mixed"
+
+
 def write_index(dataset: Path) -> int:
     """Rebuild ``index.parquet`` and ``dataset.json`` from the shards; returns the row count."""
     import pyarrow.parquet as pq
@@ -91,6 +108,7 @@ def write_index(dataset: Path) -> int:
     meta = {
         "format_version": names.DATASET_FORMAT_VERSION,
         "paad_data_version": paad_data.__version__,
+        names.META_IMAGE: dataset_image_kind(dataset),
     }
     text = json.dumps(meta, indent=2, sort_keys=True) + "\n"
     replace_file(

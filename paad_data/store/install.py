@@ -29,10 +29,12 @@ def write_shard(dataset: Path, name: str, arrays: Mapping[str, npt.NDArray[Any]]
     extractor's own writer, and install it; ``compressors`` per array override
     ``compressor``. For data made elsewhere (imports, tests, benchmarks); rebuild the
     index afterwards (``store.index.write_index``)."""
-    from paad_data.store.writer import ArraySpec, ShardWriter
+    from paad_data.store.writer import VLEN_BYTES, ArraySpec, ShardWriter
 
     compressors = compressors or {}
-    specs = [ArraySpec(key, tuple(value.shape[1:]), str(value.dtype), compressors.get(key))
+    # An object array of bytes (stored camera files) is written as variable-length bytes.
+    specs = [ArraySpec(key, (), VLEN_BYTES) if value.dtype == object
+             else ArraySpec(key, tuple(value.shape[1:]), str(value.dtype), compressors.get(key))
              for key, value in arrays.items()]
     lengths = {len(value) for value in arrays.values()}
     if len(lengths) != 1:

@@ -54,10 +54,20 @@ def read_index(dataset: Path) -> Any:
         raise DatasetError(f"{index_path(dataset)}: unreadable index: {err}") from err
 
 
+def quiet_vlen_warning() -> None:
+    """Silence zarr 3.1's UnstableSpecificationWarning for ``variable_length_bytes`` (the
+    stored frames' data type, which zarr writes and reads as documented in
+    docs/dataset-format.md; the warning says no other Zarr library promises to read it)."""
+    import warnings
+
+    warnings.filterwarnings("ignore", message=r"The data type \(VariableLengthBytes\(\)\)")
+
+
 def open_shard(dataset: Path, shard: str) -> Any:
     """The shard's Zarr group, opened read-only."""
     import zarr
 
+    quiet_vlen_warning()
     path = shard_path(dataset, shard)
     if not path.is_dir():
         raise DatasetError(f"{path}: shard named in the index is missing; rerun extraction")

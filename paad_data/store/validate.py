@@ -20,7 +20,14 @@ import numpy.typing as npt
 from paad_data import names
 from paad_data.errors import DatasetError
 from paad_data.resources import load_json_schema
-from paad_data.store.layout import index_path, read_dataset_meta, shard_path, shards_dir
+from paad_data.store.frames import SOURCE, frame_decodes, frame_size, image_kind
+from paad_data.store.layout import (
+    index_path,
+    quiet_vlen_warning,
+    read_dataset_meta,
+    shard_path,
+    shards_dir,
+)
 
 log = logging.getLogger(__name__)
 
@@ -107,10 +114,11 @@ def _check_meta(dataset: Path, report: ValidationReport) -> None:
     if not meta:
         report.problems.append(f"{path}: missing; rerun `paad-data extract`")
         return
-    if meta.get(META_FORMAT_VERSION) != names.DATASET_FORMAT_VERSION:
+    if meta.get(META_FORMAT_VERSION) not in names.READABLE_FORMAT_VERSIONS:
         report.problems.append(
             f"{path}: format version {meta.get(META_FORMAT_VERSION)!r}, expected "
-            f"{names.DATASET_FORMAT_VERSION}: extract again with this paad-data"
+            f"{names.DATASET_FORMAT_VERSION} (or 2, raw images): extract again with this "
+            "paad-data"
         )
     report.problems.extend(f"{path}: {p}" for p in schema_problems(meta))
     report.schema_checked = True
@@ -153,6 +161,7 @@ def _shard_names(dataset: Path, report: ValidationReport) -> list[str]:
 def _check_shards(dataset: Path, report: ValidationReport) -> dict[str, ShardFacts]:
     import zarr
 
+    quiet_vlen_warning()
     facts: dict[str, ShardFacts] = {}
     for shard in _shard_names(dataset, report):
         path = shard_path(dataset, shard)
@@ -168,7 +177,8 @@ def _check_shards(dataset: Path, report: ValidationReport) -> dict[str, ShardFac
     return facts
 
 
-def _expected_tail(attrs: dict[str, Any]) -> dict[str, tuple[int, ...]]:
+def _expected_tail(attrs: dict[str, Any], source: bool = False
+                   ) -> dict[str, tuple[int, ...]]:
     """Per-sample shapes, from the shard's stored config where it changes them."""
     config = attrs.get(names.ATTR_CONFIG) or {}
     camera = config.get("camera") or {}
@@ -180,7 +190,8 @@ def _expected_tail(attrs: dict[str, Any]) -> dict[str, tuple[int, ...]]:
     beams = int(lidar.get("n_beams", names.N_LIDAR_BEAMS))
     horizon = int((config.get("sampling") or {}).get("horizon", names.HORIZON))
     return {
-        names.ARR_IMAGE: (height, width, 3), names.ARR_PATH_IMAGE: (height - crop, width),
+        names.ARR_IMAGE: () if source else (height, width, 3),
+        names.ARR_PATH_IMAGE: (height - crop, width),
         names.ARR_PATH_XY: (points, 2), names.ARR_LIDAR: (beams,),
         names.ARR_LABEL: (horizon,), names.ARR_STAMP: (),
     }
@@ -192,7 +203,8 @@ def _check_one_shard(path: Path, group: Any, problems: list[str]) -> ShardFacts 
     before = len(problems)
     required = (names.ATTR_RECORDING, names.ATTR_DAY, names.ATTR_START_NS, names.ATTR_N_SAMPLES)
     problems.extend(f"{path}: attribute {a!r} missing" for a in required if a not in attrs)
-    arrays = _check_layout(path, group, _expected_tail(attrs), problems)
+    source = names.ARR_IMAGE in group and image_kind(group[names.ARR_IMAGE]) == SOURCE
+    arrays = _check_layout(path, group, _expected_tail(attrs, source), problems)
     if len(problems) > before or not arrays:
         return None
     n = int(arrays[names.ARR_STAMP].shape[0])
@@ -213,7 +225,11 @@ def _check_layout(
             problems.append(f"{path}: array {name!r} missing")
     for name, arr in arrays.items():
         where = f"{path}/{name}"
-        if arr.dtype != np.dtype(_DTYPES[name]):
+        if name == names.ARR_IMAGE and image_kind(arr) == SOURCE:
+            if arr.dtype != np.dtype(object):
+                problems.append(f"{where}: dtype {arr.dtype}, expected uint8 pixels or "
+                                "variable-length bytes (stored JPEG/PNG files)")
+        elif arr.dtype != np.dtype(_DTYPES[name]):
             problems.append(f"{where}: dtype {arr.dtype}, expected {np.dtype(_DTYPES[name])}")
         if arr.ndim == 0 or tuple(arr.shape[1:]) != tails[name]:
             problems.append(f"{where}: shape {tuple(arr.shape)}, expected (N, *{tails[name]})")
@@ -251,11 +267,38 @@ def _check_contents(
             problems.append(f"{path}/path_image: values other than 0 and 255 at row(s) "
                             f"{_rows(bad + start)}")
             break
+    if image_kind(arrays[names.ARR_IMAGE]) == SOURCE:
+        _check_frames(path, arrays[names.ARR_IMAGE], _expected_tail(attrs)[names.ARR_IMAGE],
+                      problems)
     anomalous: npt.NDArray[np.bool_] = np.asarray(label.astype(bool).any(axis=1))
     first = np.where(anomalous, label.argmax(axis=1), -1).astype(np.int64)
     return ShardFacts(
         n=len(stamp), stamp_ns=stamp, anomalous=anomalous, first_failure=first, attrs=attrs
     )
+
+
+def _check_frames(path: Path, array: Any, shape: tuple[int, ...], problems: list[str]
+                  ) -> None:
+    """Every stored frame of a source shard is a JPEG or PNG of the shard's size that
+    decodes (``frames.frame_decodes``: the whole compressed stream, at 1/8 scale)."""
+    bad: list[int] = []
+    wrong: list[int] = []
+    want = (shape[1], shape[0])
+    for start, block in _blocks(array):
+        for k, item in enumerate(block):
+            data = bytes(item)
+            size = frame_size(data)
+            if size is None or not frame_decodes(data):
+                bad.append(start + k)
+            elif size != want:
+                wrong.append(start + k)
+    if bad:
+        problems.append(f"{path}/image: stored frame(s) that do not decode at row(s) "
+                        f"{_rows(np.asarray(bad))}; rerun `paad-data extract --force` for "
+                        "this recording")
+    if wrong:
+        problems.append(f"{path}/image: stored frame(s) not {want[0]} x {want[1]} at row(s) "
+                        f"{_rows(np.asarray(wrong))}")
 
 
 def _check_index(
@@ -427,10 +470,18 @@ def _blocks(array: Any) -> Iterator[tuple[int, npt.NDArray[Any]]]:
 
 
 def array_sha256(array: Any) -> str:
-    """sha256 of an array's decoded contents in C order (independent of chunks and codecs)."""
+    """sha256 of an array's decoded contents in C order (independent of chunks and codecs);
+    for a variable-length bytes array (stored frames), of each element's length (uint64,
+    little-endian) and its stored bytes, in order."""
     digest = hashlib.sha256()
     for _, block in _blocks(array):
-        digest.update(np.ascontiguousarray(block).tobytes())
+        if block.dtype == object:
+            for item in block.ravel():
+                data = bytes(item)
+                digest.update(len(data).to_bytes(8, "little"))
+                digest.update(data)
+        else:
+            digest.update(np.ascontiguousarray(block).tobytes())
     return digest.hexdigest()
 
 
@@ -438,6 +489,7 @@ def array_checksums(dataset: Path) -> dict[str, dict[str, dict[str, Any]]]:
     """``{shard: {array: {"sha256", "shape", "dtype"}}}`` for every complete shard."""
     import zarr
 
+    quiet_vlen_warning()
     out: dict[str, dict[str, dict[str, Any]]] = {}
     for shard in _shard_names(dataset, ValidationReport(dataset=dataset)):
         path = shard_path(dataset, shard)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import queue
+import struct
 import threading
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -20,7 +21,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from paad_data.errors import DatasetError
 
@@ -28,13 +28,18 @@ from paad_data.errors import DatasetError
 @dataclass(frozen=True)
 class ArraySpec:
     """One shard array: its name, the shape of one sample, its dtype, and its compressor
-    (None: the writer's)."""
+    (None: the writer's). ``dtype`` ``VLEN_BYTES``: one variable-length bytes element per
+    sample (shape ``()``, Zarr v3 ``variable_length_bytes`` with the ``vlen-bytes``
+    codec and no compressor), as the stored camera files of a source dataset."""
 
     name: str
     sample_shape: tuple[int, ...]
     dtype: str
     compressor: str | None = None
 
+
+VLEN_BYTES = "variable_length_bytes"
+_U32 = struct.Struct("<I")
 
 # The config's compressor names as Blosc (cname, clevel); "none" writes raw bytes.
 BLOSC = {"blosc-lz4": ("lz4", 5), "zstd": ("zstd", 3)}
@@ -64,10 +69,11 @@ class ShardWriter:
         self._fill = 0
         self._bufs = self._new_buffers()
         self._codecs = {
-            s.name: _numcodec(s.compressor or compressor, np.dtype(s.dtype).itemsize)
+            s.name: None if s.dtype == VLEN_BYTES
+            else _numcodec(s.compressor or compressor, np.dtype(s.dtype).itemsize)
             for s in specs
         }
-        self._queue: queue.Queue[tuple[int, dict[str, npt.NDArray[Any]]] | None] = (
+        self._queue: queue.Queue[tuple[int, dict[str, Any]] | None] = (
             queue.Queue(maxsize=3)
         )
         self._error: BaseException | None = None
@@ -75,16 +81,24 @@ class ShardWriter:
         self._thread = threading.Thread(target=self._run, name="shard-writer", daemon=True)
         self._thread.start()
 
-    def _new_buffers(self) -> dict[str, npt.NDArray[Any]]:
+    def _new_buffers(self) -> dict[str, Any]:
         return {
-            s.name: np.zeros((self.chunk, *s.sample_shape), dtype=s.dtype)
+            s.name: [b""] * self.chunk if s.dtype == VLEN_BYTES
+            else np.zeros((self.chunk, *s.sample_shape), dtype=s.dtype)
             for s in self.specs.values()
         }
 
-    def append(self, row: Mapping[str, npt.ArrayLike]) -> None:
-        """Add one sample: a value for every array."""
+    def append(self, row: Mapping[str, Any]) -> None:
+        """Add one sample: a value for every array (bytes for a ``VLEN_BYTES`` one)."""
         for name, buf in self._bufs.items():
-            buf[self._fill] = row[name]
+            if isinstance(buf, list):
+                value = row[name]
+                if not isinstance(value, bytes | bytearray | memoryview):
+                    raise TypeError(f"{name}: a variable-length bytes array takes bytes, "
+                                    f"not {type(value).__name__}")
+                buf[self._fill] = bytes(value)
+            else:
+                buf[self._fill] = row[name]
         self._fill += 1
         self.n += 1
         if self._fill == self.chunk:
@@ -110,12 +124,16 @@ class ShardWriter:
             except BaseException as err:  # reported to the caller by close()
                 self._error = err
 
-    def _write_chunk(self, index: int, bufs: dict[str, npt.NDArray[Any]]) -> None:
+    def _write_chunk(self, index: int, bufs: dict[str, Any]) -> None:
         for name, buf in bufs.items():
-            codec = self._codecs[name]
-            data = np.ascontiguousarray(buf).astype(buf.dtype.newbyteorder("<"), copy=False)
-            payload = codec.encode(data) if codec is not None else data.tobytes()
-            key = "/".join([name, "c", str(index), *(["0"] * (data.ndim - 1))])
+            if isinstance(buf, list):
+                payload, ndim = vlen_bytes_chunk(buf), 1
+            else:
+                codec = self._codecs[name]
+                data = np.ascontiguousarray(buf).astype(buf.dtype.newbyteorder("<"), copy=False)
+                payload = codec.encode(data) if codec is not None else data.tobytes()
+                ndim = data.ndim
+            key = "/".join([name, "c", str(index), *(["0"] * (ndim - 1))])
             target = self.path / key
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_bytes(payload)
@@ -125,7 +143,9 @@ class ShardWriter:
         count. The shard is complete once ``write_metadata`` has run too."""
         if self._fill:
             for buf in self._bufs.values():
-                buf[self._fill :] = 0  # edge chunks are stored whole, padded with the fill
+                # Edge chunks are stored whole, padded with the fill (b"" for bytes).
+                buf[self._fill :] = [b""] * (self.chunk - self._fill) if isinstance(
+                    buf, list) else 0
             self._submit()
         self._queue.put(None)
         self._thread.join()
@@ -148,11 +168,25 @@ class ShardWriter:
             self._thread.join()
 
 
+def vlen_bytes_chunk(items: list[bytes]) -> bytes:
+    """One chunk in the ``vlen-bytes`` codec's encoding, as zarr writes it: the item count
+    then each item's length (both uint32, little-endian) and bytes."""
+    parts = [_U32.pack(len(items))]
+    for item in items:
+        parts.append(_U32.pack(len(item)))
+        parts.append(item)
+    return b"".join(parts)
+
+
 def array_metadata(spec: ArraySpec, n: int, chunk_samples: int, compressor: str
                    ) -> dict[str, Any]:
     """The Zarr v3 ``zarr.json`` of one shard array, as zarr itself writes it for the
     writer's layout (tests compare the two): regular chunks along the first axis, default
-    ``/`` keys, fill 0, the bytes codec (little-endian), then blosc or nothing."""
+    ``/`` keys, fill 0, the bytes codec (little-endian), then blosc or nothing; for
+    ``VLEN_BYTES``, fill ``""`` and the ``vlen-bytes`` codec alone."""
+    if spec.dtype == VLEN_BYTES:
+        return _metadata(spec, n, chunk_samples, VLEN_BYTES, fill="",
+                         codecs=[{"name": "vlen-bytes", "configuration": {}}])
     dtype = np.dtype(spec.dtype)
     bytes_codec: dict[str, Any] = {"name": "bytes"}
     if dtype.itemsize > 1:
@@ -164,13 +198,19 @@ def array_metadata(spec: ArraySpec, n: int, chunk_samples: int, compressor: str
         codecs.append({"name": "blosc", "configuration": {
             "typesize": dtype.itemsize, "cname": cname, "clevel": level,
             "shuffle": "shuffle" if dtype.itemsize > 1 else "noshuffle", "blocksize": 0}})
+    return _metadata(spec, n, chunk_samples, dtype.name, fill=0.0 if dtype.kind == "f" else 0,
+                     codecs=codecs)
+
+
+def _metadata(spec: ArraySpec, n: int, chunk_samples: int, data_type: str, *, fill: Any,
+              codecs: list[dict[str, Any]]) -> dict[str, Any]:
     return {
         "shape": [n, *spec.sample_shape],
-        "data_type": dtype.name,
+        "data_type": data_type,
         "chunk_grid": {"name": "regular",
                        "configuration": {"chunk_shape": [chunk_samples, *spec.sample_shape]}},
         "chunk_key_encoding": {"name": "default", "configuration": {"separator": "/"}},
-        "fill_value": 0.0 if dtype.kind == "f" else 0,
+        "fill_value": fill,
         "codecs": codecs,
         "attributes": {},
         "zarr_format": 3,

@@ -22,6 +22,7 @@ from paad_data.config import ExtractConfig
 from paad_data.errors import UsageError
 from paad_data.extract.pipeline import RecordingPass
 from paad_data.recording import open_recording
+from paad_data.store.frames import frame_of
 from paad_data.store.writer import ShardWriter
 from paad_data.viz import preview
 
@@ -122,8 +123,8 @@ def frame_picture(frame: FrameSample) -> preview.U8:
     first = int(label.argmax()) if label.any() else -1
     caption = f"{frame.recording.name} t={t_s:.2f}s"
     caption += f" fail@{first}" if first >= 0 else " normal"
-    point = preview.Datapoint(a[names.ARR_IMAGE], a[names.ARR_PATH_XY], a[names.ARR_LIDAR],
-                              label, caption)
+    point = preview.Datapoint(frame_of(a[names.ARR_IMAGE]), a[names.ARR_PATH_XY],
+                              a[names.ARR_LIDAR], label, caption)
     tile = preview.datapoint_tile(point, camera)
     path_image = a[names.ARR_PATH_IMAGE]
     bottom = np.full((path_image.shape[0], tile.shape[1], 3), preview.BACKGROUND, np.uint8)

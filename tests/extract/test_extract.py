@@ -17,6 +17,7 @@ from paad_data.errors import EmptyRecordingError, TopicError
 from paad_data.extract.run import extract
 from paad_data.render.projection import render_path_image
 from paad_data.store import layout
+from paad_data.store.frames import decode_frames
 
 
 def one_shard(dataset: Path):
@@ -39,8 +40,9 @@ def test_shard_arrays_have_the_documented_shapes(plain) -> None:
     g = one_shard(dataset)
     n = result.n_samples
     assert n > 10
-    assert g[names.ARR_IMAGE].shape == (n, 240, 320, 3)
-    assert g[names.ARR_IMAGE].dtype == np.uint8
+    assert g[names.ARR_IMAGE].shape == (n,)  # output.image = "source": one JPEG each
+    assert g[names.ARR_IMAGE].dtype == object
+    assert decode_frames(g[names.ARR_IMAGE][:]).shape == (n, 240, 320, 3)
     assert g[names.ARR_PATH_IMAGE].shape == (n, 128, 320)
     assert g[names.ARR_PATH_XY].shape == (n, 9, 2)
     assert g[names.ARR_PATH_XY].dtype == np.float32
@@ -56,7 +58,7 @@ def test_camera_frame_is_the_latest_not_after_the_tick(plain) -> None:
     _, dataset, _ = plain
     g = one_shard(dataset)
     stamps = g[names.ARR_STAMP][:]
-    images = g[names.ARR_IMAGE][:]
+    images = decode_frames(g[names.ARR_IMAGE][:])
     period = int(S / 30)
     for stamp, img in zip(stamps, images, strict=True):
         # Frame i is stamped T0 + 5 ms + i * period (received 30 ms later).
@@ -170,7 +172,7 @@ def test_undecodable_frame_falls_back_to_a_fresh_earlier_one(tmp_path) -> None:
     (result,) = extract([bag], tmp_path / "ds")
     g = one_shard(tmp_path / "ds")
     stamps = g[names.ARR_STAMP][:].tolist()
-    images = g[names.ARR_IMAGE][:]
+    images = decode_frames(g[names.ARR_IMAGE][:])
     tick = T0 + 7 * MS + S
     assert level_to_frame(float(images[stamps.index(tick)].mean())) == 29 % 28
     tick2 = T0 + 7 * MS + 2 * S
@@ -217,7 +219,18 @@ def test_topic_found_by_type_and_missing_topic(tmp_path, caplog) -> None:
 def test_resized_camera_frames(tmp_path) -> None:
     bag = write_bag(tmp_path / "big.bag", BagSpec(duration_s=6, image_size=(640, 480)))
     (result,) = extract([bag], tmp_path / "ds")
-    assert one_shard(tmp_path / "ds")[names.ARR_IMAGE].shape == (result.n_samples, 240, 320, 3)
+    stored = one_shard(tmp_path / "ds")[names.ARR_IMAGE][:]
+    assert stored.shape == (result.n_samples,)
+    # Each resized frame is encoded once, as a 320 x 240 JPEG (the exact bytes, at
+    # output.jpeg_quality: tests/store/test_frames.py).
+    from paad_data.store.frames import frame_size
+
+    assert {frame_size(b) for b in stored} == {(320, 240)}
+    assert all(b[:2] == b"\xff\xd8" for b in stored)
+    raw = dataclasses.replace(ExtractConfig(), output=dataclasses.replace(
+        ExtractConfig().output, image="raw"))
+    (result,) = extract([bag], tmp_path / "raw", raw)
+    assert one_shard(tmp_path / "raw")[names.ARR_IMAGE].shape == (result.n_samples, 240, 320, 3)
 
 
 def test_a_mode_field_the_type_lacks_names_the_file_and_the_fields(tmp_path) -> None:

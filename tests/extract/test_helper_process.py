@@ -21,6 +21,7 @@ from paad_data.extract.run import extract_recording
 from paad_data.sample.builder import Job, portable_frame
 from paad_data.sample.decode import decode_image
 from paad_data.store import layout
+from paad_data.store.frames import decode_frames
 
 # Frame 30 and 59/60 fall back on an earlier frame; 85..94 leave the tick at 3 s with no
 # fresh frame that decodes (a damaged_input drop).
@@ -99,7 +100,7 @@ def _started(path: Path) -> SampleProcess:
     config = ExtractConfig()
     helper = SampleProcess(path)
     helper.start(array_specs(config), config.output.chunk_samples, config.output.compressor,
-                 config.camera)
+                 config.camera, config.output)
     return helper
 
 
@@ -144,7 +145,7 @@ def test_a_finished_helper_gives_its_count_and_the_shard_reads_back(tmp_path: Pa
     group = zarr.open_group(str(tmp_path / "shard.zarr"), mode="r")
     assert group["stamp_ns"][:].tolist() == list(range(45))
     assert group.attrs["note"] == "test"
-    assert (group["image"][:] == 90).mean() > 0.99
+    assert (decode_frames(group["image"][:]) == 90).mean() > 0.99
 
 
 def test_raw_frames_cross_to_the_helper_unchanged() -> None:

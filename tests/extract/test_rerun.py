@@ -57,7 +57,7 @@ def test_second_recording_is_added_and_rerun_does_nothing(two_bags, tmp_path) ->
     assert not changed.up_to_date
     assert complete_shards(ds) == sorted([ra.shard, rb.shard])
     assert not any(p.name.startswith(names.TMP_PREFIX) for p in layout.shards_dir(ds).iterdir())
-    assert json.loads((ds / names.DATASET_META_FILE).read_text())["format_version"] == 2
+    assert json.loads((ds / names.DATASET_META_FILE).read_text())["format_version"] == 3
 
 
 def test_same_bytes_whatever_the_run_or_worker_count(two_bags, tmp_path) -> None:
@@ -67,7 +67,8 @@ def test_same_bytes_whatever_the_run_or_worker_count(two_bags, tmp_path) -> None
     one = tree_digest(tmp_path / "one")
     two = tree_digest(tmp_path / "two")
     assert one == two
-    assert any(k.endswith("/c/0/0/0/0") for k in one)
+    assert any(k.endswith("/image/c/0") for k in one)  # stored frames: one axis
+    assert any(k.endswith("/path_image/c/0/0/0") for k in one)
 
 
 def test_cli_extract_into_paad_toml_folder_and_inspect(two_bags, tmp_path, monkeypatch) -> None:

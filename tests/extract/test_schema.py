@@ -24,7 +24,9 @@ def test_extracted_dataset_follows_the_schema(tmp_path) -> None:
     group = zarr.open_group(str(layout.shard_path(tmp_path / "ds", result.shard)), mode="r")
     shard = {
         "attributes": group.attrs.asdict(),
-        "arrays": {n: {"shape": list(group[n].shape), "dtype": str(group[n].dtype),
+        # dtype: the data type zarr.json names (variable_length_bytes for stored frames)
+        "arrays": {n: {"shape": list(group[n].shape),
+                       "dtype": str(group[n].metadata.to_dict()["data_type"]),
                        "chunks": list(group[n].chunks)} for n in names.SHARD_ARRAYS},
     }
     part = {"$ref": "#/$defs/shard", "$defs": schema["$defs"]}

@@ -14,6 +14,7 @@ from paad_data import names
 from paad_data.config import ExtractConfig
 from paad_data.extract.run import extract
 from paad_data.replay.stream import SCORED, StreamSettings, stream_recording
+from paad_data.store.frames import frame_of
 from paad_data.store.layout import open_shard
 from paad_data.synth import FORMATS, Knobs, write_recording
 
@@ -67,7 +68,9 @@ def test_replay_at_the_extraction_ticks_gives_the_shard_arrays(
     for i, stamp in enumerate(stamps.tolist()):
         got = recorder.seen[stamp]
         for name in ARRAYS:
-            want = np.asarray(group[name][i])
+            # A source shard's stored JPEG decodes to the frame replay decoded (one decoder).
+            want = (frame_of(group[name][i]) if name == names.ARR_IMAGE
+                    else np.asarray(group[name][i]))
             assert got[name].dtype == want.dtype, (name, i)
             assert got[name].tobytes() == want.tobytes(), (fmt, select, name, i)
 

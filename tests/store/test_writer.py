@@ -89,3 +89,62 @@ def test_per_array_compressors_and_group_attributes(tmp_path) -> None:
     assert g.attrs["nested"] == {"a": [1, 2]} and g.attrs["n"] == 6
     assert g["img"][:, 0, 0, 0].tolist() == list(range(6))
     assert g["v"][:, 2].tolist() == [float(i) for i in range(6)]
+
+
+@settings(max_examples=10, deadline=None)
+@given(sizes=st.lists(st.integers(0, 300), min_size=1, max_size=40), chunk=st.integers(1, 16),
+       seed=st.integers(0, 1000))
+def test_variable_length_bytes_are_what_zarr_writes(tmp_path_factory, sizes, chunk,
+                                                    seed) -> None:
+    """Stored frames (one bytes element per sample): the writer's zarr.json and every chunk
+    file equal what zarr writes for the same array with ``dtype="variable_length_bytes"``
+    (edge chunks padded with b""), and zarr reads them back."""
+    import json
+    import warnings
+
+    from paad_data.store.writer import VLEN_BYTES
+
+    rng = np.random.default_rng(seed)
+    items = [rng.integers(0, 256, size, dtype=np.uint8).tobytes() for size in sizes]
+    items = [item or b"x" for item in items]  # a frame file is never empty
+    root = tmp_path_factory.mktemp("v")
+    writer = ShardWriter(root / "ours.zarr", [ArraySpec("image", (), VLEN_BYTES)], chunk, "none")
+    for item in items:
+        writer.append({"image": item})
+    writer.close({})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # zarr: the data type has no v3 specification yet
+        group = zarr.open_group(str(root / "theirs.zarr"), mode="w", zarr_format=3)
+        theirs = group.create_array("image", shape=(len(items),), chunks=(chunk,),
+                                    dtype="variable_length_bytes", compressors=None,
+                                    chunk_key_encoding={"name": "default", "separator": "/"})
+        theirs[:] = np.array(items, dtype=object)
+        ours = zarr.open_group(str(root / "ours.zarr"), mode="r")["image"]
+        assert list(ours[:]) == items
+    a, b = root / "ours.zarr" / "image", root / "theirs.zarr" / "image"
+    assert json.loads((a / "zarr.json").read_text()) == json.loads((b / "zarr.json").read_text())
+    assert (a / "zarr.json").read_text() == (b / "zarr.json").read_text()
+    files = sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
+    for rel in files:
+        assert (a / rel).read_bytes() == (b / rel).read_bytes(), rel
+
+
+def test_chunk_files_read_variable_length_bytes(tmp_path) -> None:
+    from paad_data.store.chunks import ChunkFiles
+    from paad_data.store.writer import VLEN_BYTES
+
+    items = [bytes([i]) * (i + 1) for i in range(7)]
+    writer = ShardWriter(tmp_path / "s.zarr", [ArraySpec("image", (), VLEN_BYTES)], 3, "none")
+    for item in items:
+        writer.append({"image": item})
+    writer.close({})
+    files = ChunkFiles.open(tmp_path / "s.zarr" / "image")
+    assert files is not None and files.vlen
+    got = [bytes(x) for k in range(3) for x in files.read(k)]
+    assert got == items  # the edge chunk cut to the array's length
+    (tmp_path / "s.zarr" / "image" / "c" / "1").write_bytes(b"\x03\x00\x00\x00\xff")
+    from paad_data.errors import DatasetError
+
+    with pytest.raises(DatasetError, match="damaged chunk file"):
+        files.read(1)

@@ -150,7 +150,7 @@ def test_dataset_json_version_and_missing_index(small_dataset: SynthDataset) -> 
     (small_dataset.root / names.DATASET_META_FILE).write_text(json.dumps({"format_version": 99}))
     index_path(small_dataset.root).unlink()
     text = "\n".join(validate_dataset(small_dataset.root).problems)
-    assert "format version 99, expected 1" in text
+    assert "format version 99, expected 3 (or 2" in text
     assert "index.parquet: missing" in text
 
 

@@ -1,0 +1,152 @@
+"""Camera frames as a dataset stores them, and the one place that decodes them.
+
+A shard's ``image`` array is either
+
+- ``"raw"`` (datasets before format 3, or ``output.image = "raw"``): ``(N, H, W, 3)``
+  uint8 RGB, the frame decoded at extraction; or
+- ``"source"`` (the default since format 3): a Zarr v3 variable-length bytes array of
+  shape ``(N,)``, one JPEG or PNG file per sample: the recording's own bytes where the
+  frame was a JPEG/PNG at the output size, else the frame encoded once
+  (``output.image_reencode``, JPEG at ``output.jpeg_quality``).
+
+``decode_frames`` turns either into ``(n, H, W, 3)`` uint8 RGB, with the decoder
+extraction used before (cv2, BGR to RGB), so a source dataset gives the loader the same
+pixels a raw one did. Every reader of frames (the training loader, preview, the card,
+export-paad, validate) decodes here.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+U8 = npt.NDArray[np.uint8]
+SOURCE = "source"
+RAW = "raw"
+_PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+# JPEG start-of-frame markers (baseline, extended, progressive, lossless, ... not DHT,
+# JPG or DAC), which carry the frame's height and width.
+_SOF = frozenset({0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE,
+                  0xCF})
+
+
+def image_kind(array: Any) -> str:
+    """``"source"`` for a variable-length bytes image array, ``"raw"`` for uint8 pixels."""
+    dtype = getattr(array, "dtype", None)
+    return RAW if dtype is not None and np.dtype(dtype) == np.uint8 else SOURCE
+
+
+def frame_size(data: bytes | memoryview) -> tuple[int, int] | None:
+    """``(width, height)`` read from a JPEG's start-of-frame or a PNG's IHDR; None for
+    anything else (including a JPEG whose headers are cut off)."""
+    head = bytes(data[:32]) if len(data) >= 24 else b""
+    if head.startswith(_PNG_MAGIC) and head[12:16] == b"IHDR":
+        width, height = struct.unpack(">II", head[16:24])
+        return int(width), int(height)
+    return _jpeg_size(data)
+
+
+def _jpeg_size(data: bytes | memoryview) -> tuple[int, int] | None:
+    view = memoryview(data)
+    if len(view) < 4 or view[0] != 0xFF or view[1] != 0xD8:
+        return None
+    pos = 2
+    while pos + 4 <= len(view):
+        if view[pos] != 0xFF:
+            return None
+        marker = view[pos + 1]
+        if marker == 0xFF:  # fill byte
+            pos += 1
+            continue
+        if marker in (0x01, *range(0xD0, 0xD8)):  # markers without a length
+            pos += 2
+            continue
+        length = (view[pos + 2] << 8) | view[pos + 3]
+        if marker in _SOF:
+            if pos + 9 > len(view):
+                return None
+            height = (view[pos + 5] << 8) | view[pos + 6]
+            width = (view[pos + 7] << 8) | view[pos + 8]
+            return int(width), int(height)
+        if marker in (0xD9, 0xDA) or length < 2:  # end of image, or scan data before SOF
+            return None
+        pos += 2 + length
+    return None
+
+
+def frame_decodes(data: bytes | memoryview) -> bool:
+    """Whether cv2 decodes the JPEG or PNG: decoded at 1/8 scale, which walks the whole
+    compressed stream (so it refuses what the full decode refuses; tested) at a fraction
+    of the full decode's cost (docs/performance.md)."""
+    import cv2
+
+    buf = np.frombuffer(data, dtype=np.uint8)
+    return bool(buf.size) and cv2.imdecode(buf, cv2.IMREAD_REDUCED_COLOR_8) is not None
+
+
+def encode_frame(rgb: U8, reencode: str = "jpeg", quality: int = 95) -> bytes:
+    """One RGB frame as a JPEG (at ``quality``) or PNG file, the way a frame that had to
+    change (resized, a raw Image) is stored in a source dataset."""
+    import cv2
+
+    bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
+    if reencode == "png":
+        ok, buf = cv2.imencode(".png", bgr, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    else:
+        ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise ValueError("cv2 could not encode the frame")
+    return bytes(buf.tobytes())
+
+
+def decode_frame(data: bytes | memoryview, out: U8 | None = None, *,
+                 flip: bool = False) -> U8:
+    """One stored frame as RGB uint8 (into ``out`` where given), mirrored left-right with
+    ``flip``. ValueError where it does not decode."""
+    import cv2
+
+    buf = np.frombuffer(data, dtype=np.uint8)
+    bgr: Any = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
+    if bgr is None:
+        raise ValueError("the stored frame does not decode")
+    if out is not None and out.shape != bgr.shape:
+        raise ValueError(f"a stored frame of {bgr.shape[1]} x {bgr.shape[0]}, expected "
+                         f"{out.shape[1]} x {out.shape[0]}")
+    if flip:
+        bgr = cv2.flip(bgr, 1)
+    if out is None:
+        return np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), dtype=np.uint8)
+    cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB, dst=out)
+    return out
+
+
+def decode_frames(chunk: Any, rows: Sequence[int] | npt.NDArray[np.integer[Any]] | None = None,
+                  ) -> U8:
+    """Frames as ``(n, H, W, 3)`` uint8 RGB: a raw chunk as it is (its ``rows``), or the
+    stored files of a source chunk (a sequence or object array of bytes) decoded."""
+    if isinstance(chunk, np.ndarray) and chunk.dtype == np.uint8:
+        return chunk if rows is None else chunk[np.asarray(rows, dtype=np.int64)]
+    items = list(chunk) if rows is None else [chunk[int(r)] for r in rows]
+    if not items:
+        from paad_data import names
+
+        return np.zeros((0, names.IMAGE_H, names.IMAGE_W, 3), np.uint8)
+    first = decode_frame(items[0])
+    out = np.empty((len(items), *first.shape), np.uint8)
+    out[0] = first
+    for k, item in enumerate(items[1:], start=1):
+        decode_frame(item, out[k])
+    return out
+
+
+def frame_of(stored: Any) -> U8:
+    """One sample of an ``image`` array (pixels, or a stored file) as RGB uint8."""
+    if isinstance(stored, np.ndarray) and stored.dtype == np.uint8:
+        return stored
+    if isinstance(stored, np.ndarray):  # a 0-d object array from zarr
+        stored = stored.item()
+    return decode_frame(stored)
