@@ -76,7 +76,10 @@ def test_import_then_export_reproduces_the_csv_numbers_and_the_partition(publish
         original, exported = read_csv(source_csv), read_csv(out.csv)
         _assert_same_numbers(original, exported)
         for a, b in zip(original, exported, strict=True):
-            assert b["image_name"] == a["image_name"].rsplit(".", 1)[0] + ".png"
+            # The imported files are stored and exported as they are: same name, same bytes.
+            assert b["image_name"] == a["image_name"]
+            assert ((out.images_dir / b["image_name"]).read_bytes()
+                    == (source_images / a["image_name"]).read_bytes())
             np.testing.assert_array_equal(cv2.imread(str(source_images / a["image_name"])),
                                           cv2.imread(str(out.images_dir / b["image_name"])))
 
