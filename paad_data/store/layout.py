@@ -105,7 +105,8 @@ def shard_attrs(dataset: Path, shard: str) -> dict[str, Any]:
 
 def read_shard_array(dataset: Path, shard: str, name: str) -> Any:
     """One whole shard array as numpy: from its chunk files where the layout is the shard
-    writer's (no zarr import), else through zarr."""
+    writer's (no zarr import), else through zarr. A source shard's ``image`` comes as an
+    object array of its stored files (``store.frames.decode_frames`` decodes them)."""
     import numpy as np
 
     from paad_data.store.chunks import ChunkFiles
