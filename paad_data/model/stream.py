@@ -169,10 +169,11 @@ class ChunkStream(IterableDataset[Batch]):
         raw chunk, or decoded from a source chunk's stored files (``store.frames``)."""
         cam = self._cameras[picked[0].shard_id]
         buf = np.empty((len(rows), cam.height_px, cam.width_px, 3), dtype=np.uint8)
+        forked = get_worker_info() is not None  # a DataLoader worker process
         for j, (chunk, row, flip) in enumerate(zip(picked, rows, flips, strict=True)):
             stored = chunk.arrays[names.ARR_IMAGE]
             if stored.dtype == object:
-                decode_frame(stored[row], buf[j], flip=flip)
+                decode_frame(stored[row], buf[j], flip=flip, forked=forked)
             elif flip:
                 buf[j] = mirror_sample(names.ARR_IMAGE, stored[row])
             else:

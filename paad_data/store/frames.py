@@ -104,9 +104,11 @@ def encode_frame(rgb: U8, reencode: str = "jpeg", quality: int = 95) -> bytes:
 
 
 def decode_frame(data: bytes | memoryview, out: U8 | None = None, *,
-                 flip: bool = False) -> U8:
+                 flip: bool = False, forked: bool = False) -> U8:
     """One stored frame as RGB uint8 (into ``out`` where given), mirrored left-right with
-    ``flip``. ValueError where it does not decode."""
+    ``flip``. ValueError where it does not decode. ``forked`` (a forked DataLoader worker):
+    the colour order and the mirror by numpy, not by cv2, whose thread pool can deadlock in
+    a forked child (``cv2.imdecode`` itself runs on the calling thread)."""
     import cv2
 
     buf = np.frombuffer(data, dtype=np.uint8)
@@ -116,6 +118,12 @@ def decode_frame(data: bytes | memoryview, out: U8 | None = None, *,
     if out is not None and out.shape != bgr.shape:
         raise ValueError(f"a stored frame of {bgr.shape[1]} x {bgr.shape[0]}, expected "
                          f"{out.shape[1]} x {out.shape[0]}")
+    if forked:
+        rgb = bgr[:, ::-1, ::-1] if flip else bgr[:, :, ::-1]
+        if out is None:
+            return np.ascontiguousarray(rgb)
+        out[...] = rgb
+        return out
     if flip:
         bgr = cv2.flip(bgr, 1)
     if out is None:

@@ -90,6 +90,9 @@ def test_decode_is_extractions_decoder() -> None:
     assert want is not None
     assert np.array_equal(decode_frame(data), want)
     assert np.array_equal(decode_frame(data, flip=True), want[:, ::-1])
+    for flip in (False, True):  # a forked worker's numpy path gives the same pixels
+        assert np.array_equal(decode_frame(data, flip=flip, forked=True),
+                              decode_frame(data, flip=flip))
     out = np.empty((240, 320, 3), np.uint8)
     assert decode_frame(data, out) is out and np.array_equal(out, want)
     stored = np.empty(2, dtype=object)
