@@ -8,7 +8,8 @@ read once while the data fit). For datasets far larger than the cache, ``order="
 shuffles the chunk order instead, splits the chunks across loader workers and mixes rows
 in a buffer of ``buffer_samples``. Batches leave the workers as
 uint8 images and path images (4x less to move than floats); ``augment.prepare`` normalises
-them on the training device.
+them on the training device. Camera frames stored as JPEG/PNG files (source datasets) are
+decoded here, in the workers, as each batch is gathered.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from paad_data.model.mirror import mirror_path_image, mirror_sample
 from paad_data.model.ranks import Ranks, unit_slice
 from paad_data.render.bev import render_bev_path_image
 from paad_data.store.chunks import ChunkFiles
+from paad_data.store.frames import decode_frame
 from paad_data.store.layout import open_shard, shard_camera, shard_path
 from paad_data.store.splits import SplitRows
 
@@ -160,6 +162,9 @@ class ChunkStream(IterableDataset[Batch]):
         flips = self.rows.flip[positions].tolist()
         out: dict[str, np.ndarray] = {}
         for field in self.fields:
+            if field == names.ARR_IMAGE:
+                out[field] = self._images(picked, rows, flips)
+                continue
             first = picked[0].arrays[field]
             buf = np.empty((n, *first.shape[1:]), dtype=first.dtype)
             redraw = self._redraw and field == names.ARR_PATH_IMAGE
@@ -180,6 +185,23 @@ class ChunkStream(IterableDataset[Batch]):
         out[KEY_WEIGHT] = self.rows.weight[positions]
         out[KEY_INDEX] = positions
         return {k: torch.from_numpy(v) for k, v in out.items()}
+
+    def _images(self, picked: list[_Chunk], rows: list[int], flips: list[bool]
+                ) -> npt.NDArray[np.uint8]:
+        """The batch's camera frames as RGB uint8, mirrored where flipped: copied from a
+        raw chunk, or decoded from a source chunk's stored files (``store.frames``)."""
+        cam = self._cameras[picked[0].shard_id]
+        buf = np.empty((len(rows), cam.height_px, cam.width_px, 3), dtype=np.uint8)
+        forked = get_worker_info() is not None  # a DataLoader worker process
+        for j, (chunk, row, flip) in enumerate(zip(picked, rows, flips, strict=True)):
+            stored = chunk.arrays[names.ARR_IMAGE]
+            if stored.dtype == object:
+                decode_frame(stored[row], buf[j], flip=flip, forked=forked)
+            elif flip:
+                buf[j] = mirror_sample(names.ARR_IMAGE, stored[row])
+            else:
+                buf[j] = stored[row]
+        return buf
 
     def __iter__(self) -> Iterator[Batch]:
         epoch = self.epoch

@@ -54,10 +54,20 @@ def read_index(dataset: Path) -> Any:
         raise DatasetError(f"{index_path(dataset)}: unreadable index: {err}") from err
 
 
+def quiet_vlen_warning() -> None:
+    """Silence zarr 3.1's UnstableSpecificationWarning for ``variable_length_bytes`` (the
+    stored frames' data type, which zarr writes and reads as documented in
+    docs/dataset-format.md; the warning says no other Zarr library promises to read it)."""
+    import warnings
+
+    warnings.filterwarnings("ignore", message=r"The data type \(VariableLengthBytes\(\)\)")
+
+
 def open_shard(dataset: Path, shard: str) -> Any:
     """The shard's Zarr group, opened read-only."""
     import zarr
 
+    quiet_vlen_warning()
     path = shard_path(dataset, shard)
     if not path.is_dir():
         raise DatasetError(f"{path}: shard named in the index is missing; rerun extraction")
@@ -95,7 +105,8 @@ def shard_attrs(dataset: Path, shard: str) -> dict[str, Any]:
 
 def read_shard_array(dataset: Path, shard: str, name: str) -> Any:
     """One whole shard array as numpy: from its chunk files where the layout is the shard
-    writer's (no zarr import), else through zarr."""
+    writer's (no zarr import), else through zarr. A source shard's ``image`` comes as an
+    object array of its stored files (``store.frames.decode_frames`` decodes them)."""
     import numpy as np
 
     from paad_data.store.chunks import ChunkFiles
