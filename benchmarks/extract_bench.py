@@ -176,8 +176,13 @@ def shard_sizes(dataset: Path) -> dict[str, float]:
 
 
 def run_previous(bag: Path, out: Path, tree: Path) -> int:
-    code = ("import sys, json; from pathlib import Path; from paad_data.extract.run import "
-            "extract; (r,) = extract([Path(sys.argv[1])], Path(sys.argv[2]), workers=1); "
+    # A commit from before the staged layout has paad_data.dataset.extract instead.
+    code = ("import sys, importlib.util; from pathlib import Path\n"
+            "if importlib.util.find_spec('paad_data.dataset') is not None:\n"
+            "    from paad_data.dataset.extract import extract\n"
+            "else:\n"
+            "    from paad_data.extract.run import extract\n"
+            "(r,) = extract([Path(sys.argv[1])], Path(sys.argv[2]), workers=1)\n"
             "print(r.n_samples)")
     env = {**__import__("os").environ, "PYTHONPATH": str(tree)}
     done = subprocess.run([sys.executable, "-c", code, str(bag), str(out)], check=True,
