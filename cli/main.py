@@ -16,7 +16,7 @@ import sys
 from typing import Any
 
 import typer
-from typer.core import TyperCommand, TyperGroup, TyperOption
+from typer.core import TyperCommand, TyperGroup
 
 import paad_data
 from paad_data.errors import PaadError
@@ -70,7 +70,8 @@ class _LazyGroup(TyperGroup):
         if self._listing:  # the group's own --help: the line, not the module
             return TyperCommand(cmd_name, help=short)
         module = importlib.import_module(f"paad_data.cli.{module_name}")
-        sub = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
+        sub = typer.Typer(add_completion=False, pretty_exceptions_enable=False,
+                          rich_markup_mode=None)
         module.register(sub)
         command = typer.main.get_command(sub)
         command.name = cmd_name
@@ -84,24 +85,12 @@ class _LazyGroup(TyperGroup):
             self._listing = False
 
 
-def _flags_without_metavar() -> None:
-    """Show flags as click does, with no ``<bool>`` after them (typer 0.2x prints one)."""
-    shown = TyperOption.display_type_rich
-    if getattr(shown, "_paad_flags", False):
-        return
-
-    def display_type_rich(self: TyperOption, ctx: Any) -> str | None:
-        return None if self.is_flag else shown(self, ctx)
-
-    display_type_rich._paad_flags = True  # type: ignore[attr-defined]
-    TyperOption.display_type_rich = display_type_rich  # type: ignore[method-assign]
-
-
-_flags_without_metavar()
-
 app = typer.Typer(
     name="paad-data",
     cls=_LazyGroup,
+    # Plain click help: no rich import for --help (a quarter of a second), and the layout
+    # click users know.
+    rich_markup_mode=None,
     help="Turn robot recordings into PAAD failure-prediction training data, and train PAAD.",
     no_args_is_help=True,
     add_completion=False,

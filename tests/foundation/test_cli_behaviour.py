@@ -108,3 +108,19 @@ def test_every_command_module_is_listed() -> None:
     modules = {m.name for m in pkgutil.iter_modules(paad_data.cli.__path__)
                if m.name != "main" and not m.name.startswith("_")}
     assert modules == {module for module, _ in COMMANDS.values()}
+
+
+def test_version_answers_without_the_command_line_machinery() -> None:
+    code = ("import sys\nsys.argv = ['paad-data', '--version']\n"
+            "from paad_data.cli._entry import run\nrun()\n"
+            "print('typer' in sys.modules, 'click' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out[:2] == ["paad-data", paad_data_version()]
+    assert out[2:] == ["False", "False"]
+
+
+def paad_data_version() -> str:
+    import paad_data
+
+    return paad_data.__version__
