@@ -29,6 +29,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
              "briefly and evaluate."),
     "evaluate": ("evaluate", "Score SPLIT over every (datapoint, step); write predictions, "
                  "PR curve, score density."),
+    "export-model": ("export_model", "Write the model of CHECKPOINT as ONNX taking raw "
+                     "sensor arrays (normalised inside), and its JSON sidecar."),
     "export-paad": ("export_paad", "Write OUTPUT/labeled_data_<split>.csv and "
                     "OUTPUT/images_<split>/ (all: whole dataset)."),
     "extract": ("extract", "Extract RECORDINGS into DATASET/shards and rebuild "
