@@ -17,7 +17,16 @@ def replay(
     recordings: list[Path] = typer.Argument(
         ..., help="Recordings (ROS1 .bag, ROS2 bag folders, .mcap) or folders holding them."
     ),
-    checkpoint: Path = typer.Option(..., "--checkpoint", help="RUN_DIR/best.pt of a train run."),
+    checkpoint: Path | None = typer.Option(
+        None, "--checkpoint", help="RUN_DIR/best.pt of a train run (or give --model)."
+    ),
+    model: Path | None = typer.Option(
+        None, "--model", help="An ONNX model of export-model, run by onnxruntime (no torch)."
+    ),
+    mcap: Path | None = typer.Option(
+        None, "--mcap", help="Also write an annotated MCAP for Foxglove (several recordings: "
+        "a folder of RECORDING.mcap)."
+    ),
     rate_hz: float = typer.Option(10.0, "--rate-hz", help="Steps per second of the detector."),
     gamma: float = typer.Option(0.95, "--gamma", help="Discount of the score over the horizon."),
     threshold: float = typer.Option(0.5, "--threshold", help="Score above which a step counts."),
@@ -53,7 +62,8 @@ def replay(
         Path("replay"), "--output", "-o", help="Folder for scores.csv, report.json, timelines/."
     ),
 ) -> None:
-    """Replay RECORDINGS through the model of --checkpoint; report detections per recording."""
+    """Replay RECORDINGS through the model of --checkpoint (or --model); report detections
+    per recording."""
     from paad_data.config import load_config
     from paad_data.replay.report import ReplaySettings
     from paad_data.replay.run import replay as run_replay
@@ -75,7 +85,7 @@ def replay(
 
         result = run_replay(recordings, output, settings, checkpoint=checkpoint, config=config,
                             msg_dirs=msg_dir, device=device, threads=threads,
-                            progress=progress)
+                            progress=progress, model=model, mcap=mcap)
     console.print(_table(result.report))
     timing = result.report["timing"]["per_step_ms"]
     console.print(
@@ -85,6 +95,8 @@ def replay(
     console.print(f"wrote {result.scores_csv}, {result.report_json}, "
                   f"{len(result.timelines)} timeline(s) in {result.out_dir / 'timelines'}",
                   highlight=False, soft_wrap=True)
+    for written in result.mcaps:
+        console.print(f"wrote {written} (open it in Foxglove)", highlight=False, soft_wrap=True)
 
 
 def _table(report: dict[str, Any]) -> Table:

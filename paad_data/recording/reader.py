@@ -160,6 +160,19 @@ class RecordingReader:
             self._decoded_ok[topic] = True
         return msg
 
+    def definition(self, topic: str) -> tuple[str, str, str]:
+        """``(msgtype, encoding, text)`` of a topic: its type, its serialisation (ros1 or
+        cdr) and its full definition with its dependencies, in the ``.msg`` form of that ROS
+        version (what MCAP's ``ros1msg`` and ``ros2msg`` schemas hold), as resolved for
+        decoding. Used to copy a topic's raw messages into another file."""
+        if topic not in self._specs:
+            raise TopicError(f"{self.path}: no topic {topic}")
+        spec = self._specs[topic]
+        store = self._topic_store(topic)
+        version = 1 if spec.encoding == ENC_ROS1 else 2
+        text, _ = store.generate_msgdef(spec.msgtype, ros_version=version)
+        return spec.msgtype, spec.encoding, str(text)
+
     # -- internals ----------------------------------------------------------------------
     def _topic_store(self, topic: str) -> Any:
         store = self._topic_stores.get(topic)
