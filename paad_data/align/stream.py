@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import bisect
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -102,9 +103,10 @@ class StreamingAligner:
     dropped ticks per reason.
     """
 
-    def __init__(self, settings: AlignSettings, ticks: list[int] | None = None) -> None:
-        """``ticks``: the tick times, ascending (replay's step clock); None: the
-        ``rate_hz`` grid from the first time every stream has a message."""
+    def __init__(self, settings: AlignSettings, ticks: Sequence[int] | None = None) -> None:
+        """``ticks``: the tick times, ascending (replay's step clock, or an onboard node's
+        endless one: any sequence); None: the ``rate_hz`` grid from the first time every
+        stream has a message."""
         if settings.select not in SELECT_RULES:
             raise ValueError(f"selection rule {settings.select!r}: use "
                              f"{' or '.join(SELECT_RULES)}")

@@ -7,6 +7,7 @@ in a row exceed the threshold, the count reset in manual mode. Arrays in, arrays
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,6 +51,23 @@ def raise_alarms(scores: npt.ArrayLike, armed: npt.ArrayLike, threshold: float,
     last_false = np.maximum.accumulate(np.where(above, -1, idx))
     run = idx - last_false
     return np.asarray(above & (run == consecutive), dtype=bool)
+
+
+class AlarmRule:
+    """``raise_alarms`` one step at a time, as an onboard node runs it: ``step`` says
+    whether this step raises an alarm, given its score and whether it is armed."""
+
+    def __init__(self, threshold: float, consecutive: int) -> None:
+        if consecutive < 1:
+            raise ValueError(f"consecutive={consecutive}: must be at least 1")
+        self.threshold = float(threshold)
+        self.consecutive = consecutive
+        self.run = 0  # armed scores above the threshold in a row, up to this step
+
+    def step(self, score: float, armed: bool) -> bool:
+        above = armed and not math.isnan(score) and score > self.threshold
+        self.run = self.run + 1 if above else 0
+        return self.run == self.consecutive
 
 
 @dataclass(frozen=True)
