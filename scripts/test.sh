@@ -5,7 +5,7 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh dev
 . .venv/bin/activate
 echo "== ruff"
-ruff check paad_data cli tests benchmarks scripts
+ruff check paad_data cli tests benchmarks scripts examples
 echo "== mypy (strict, paad_data and cli)"
 mypy
 mypy cli

@@ -31,6 +31,7 @@ class Field:
     dataset: Path
     split: Path  # the split folder
     test_recording: Path  # the recording of the test day
+    minutes: float
 
 
 def build_field(root: Path, minutes: float = 0.42) -> Field:
@@ -41,7 +42,7 @@ def build_field(root: Path, minutes: float = 0.42) -> Field:
     extract(recordings, dataset)
     test_day = day_date(1).isoformat()
     split = split_dataset(dataset, SplitRequest(test_days=(test_day,))).folder
-    return Field(root, recordings, dataset, split, recordings[1])
+    return Field(root, recordings, dataset, split, recordings[1], minutes)
 
 
 def split_arrays(field: Field, limit: int | None = None) -> dict[str, np.ndarray]:

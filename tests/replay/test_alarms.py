@@ -13,6 +13,7 @@ from hypothesis.extra.numpy import arrays
 
 from paad_data.align import disengagements
 from paad_data.replay.alarms import (
+    AlarmRule,
     anomaly_scores,
     match_alarms,
     raise_alarms,
@@ -79,6 +80,16 @@ def test_alarms_match_a_loop(data, threshold: float, consecutive: int) -> None:
     high = armed & (np.nan_to_num(scores, nan=-1.0) > threshold)
     runs = int(np.sum(np.diff(np.concatenate([[0], high.astype(int)])) == 1))
     assert alarms.sum() <= runs
+
+
+@given(steps, st.sampled_from([0.0, 0.3, 0.5]), st.integers(1, 5))
+def test_the_step_by_step_rule_is_raise_alarms(data, threshold: float, consecutive: int
+                                               ) -> None:
+    """The onboard node's AlarmRule, one step at a time, raises replay's alarms."""
+    scores, armed = data
+    rule = AlarmRule(threshold, consecutive)
+    online = [rule.step(float(s), bool(a)) for s, a in zip(scores, armed, strict=True)]
+    assert online == raise_alarms(scores, armed, threshold, consecutive).tolist()
 
 
 def test_manual_mode_resets_the_count() -> None:
