@@ -12,7 +12,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = ROOT / "paad_data"
 STAGES = ("recording", "align", "render", "sample", "extract", "store", "interop", "split",
-          "model", "replay", "viz", "synth")
+          "model", "replay", "deploy", "viz", "synth")
 
 
 def _modules() -> dict[str, Path]:
