@@ -66,3 +66,27 @@ def test_replay_refuses_two_models(field, tiny_model, tmp_path) -> None:
     with pytest.raises(TrainingError, match="no such model file"):
         replay([field.test_recording], tmp_path / "o", ReplaySettings(),
                model=tmp_path / "none.onnx")
+
+
+def test_the_replay_command_with_a_model_and_an_mcap(field, tiny_model, tmp_path, monkeypatch,
+                                                     capsys) -> None:
+    needs_deploy()
+    from paad_data.cli import main
+
+    monkeypatch.setenv("COLUMNS", "200")
+    monkeypatch.setattr("sys.argv", [
+        "paad-data", "replay", str(field.test_recording), "--model", str(tiny_model.onnx),
+        "--threshold", str(tiny_model.threshold), "--mcap", str(tmp_path / "day.mcap"),
+        "-o", str(tmp_path / "out")])
+    code = 0
+    try:
+        main.run()
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    assert "day.mcap" in out.out and "paad" in out.out
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert report["model"] == str(tiny_model.onnx)
+    assert report["outputs"]["mcap"] == [str(tmp_path / "day.mcap")]
+    assert (tmp_path / "day.mcap").stat().st_size > 100_000
