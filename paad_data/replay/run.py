@@ -120,14 +120,14 @@ def replay(
                             batch_size=settings.batch_size, realtime=settings.realtime,
                             baseline=settings.lidar if settings.baseline else None,
                             select=settings.select)
-    _prepare(out_dir)
-    results, total = [], Timing()
     frames = None
     if mcap is not None:
         from paad_data.replay.mcap_out import OverlayRecorder, mcap_path, write_annotated_mcap
 
         _check_mcap_target(mcap, len(paths))
         predictor = frames = OverlayRecorder(predictor, settings.gamma, horizon)
+    _prepare(out_dir)
+    results, total = [], Timing()
     mcaps: list[Path] = []
     with _torch_threads(threads if checkpoint is not None else None):
         for path in paths:
