@@ -31,6 +31,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                  "PR curve, score density."),
     "export-checkpoint": ("export_checkpoint", "Write CHECKPOINT's weights in the authors' "
                           "layout (the paad architecture only)."),
+    "export-model": ("export_model", "Write the model of CHECKPOINT as ONNX taking raw "
+                     "sensor arrays (normalised inside), and its JSON sidecar."),
     "export-paad": ("export_paad", "Write OUTPUT/labeled_data_<split>.csv and "
                     "OUTPUT/images_<split>/ (all: whole dataset)."),
     "extract": ("extract", "Extract RECORDINGS into DATASET/shards and rebuild "
