@@ -1,6 +1,7 @@
 """Per-step latency of the detector at batch 1 on this CPU, torch against onnxruntime.
 
-For each image trunk the ModelConfig offers (by default ``tiny`` and ``resnet18``): an
+For each architecture given (``--trunks``, ModelConfig's ``arch``: by default ``tiny`` and
+``paad``, the authors' ResNet-18 network): an
 untrained PAAD, its ONNX export, and the same inputs (real synthetic samples: camera
 image, path image, LiDAR) given one step at a time, interleaved so that both runtimes see
 the same machine load:
@@ -13,14 +14,13 @@ the same machine load:
 
 Prints p50, p99 and max in ms per step against the 100 ms budget of a 10 Hz loop.
 
-Usage: python benchmarks/deploy_latency.py [--steps 300] [--work DIR] [--trunks tiny,resnet18]
+Usage: python benchmarks/deploy_latency.py [--steps 300] [--work DIR] [--trunks tiny,paad]
     [--threads 1,2]
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import itertools
 import os
 import platform
@@ -41,14 +41,9 @@ from paad_data.model.checkpoint import load_checkpoint, predict, save_checkpoint
 from paad_data.model.network import PAAD, ModelConfig
 from paad_data.model.train_config import TrainConfig
 from paad_data.recording import open_recording
+from paad_data.store.frames import decode_frames
 from paad_data.store.layout import open_shard
 from paad_data.synth import Knobs, write_recording
-
-
-def _trunk_field() -> str:
-    """The ModelConfig field that picks the image trunk (``backbone``, or ``arch``)."""
-    fields = {f.name for f in dataclasses.fields(ModelConfig)}
-    return "backbone" if "backbone" in fields else "arch"
 
 
 def _samples(work: Path) -> tuple[Path, Path, dict[str, np.ndarray]]:
@@ -60,8 +55,8 @@ def _samples(work: Path) -> tuple[Path, Path, dict[str, np.ndarray]]:
         extract([rec], dataset)
     shard = next(p.name for p in (dataset / "shards").iterdir())
     group = open_shard(dataset, shard.removesuffix(names.SHARD_SUFFIX))
-    arrays = {k: np.asarray(group[k][:]) for k in
-              (names.ARR_IMAGE, names.ARR_PATH_IMAGE, names.ARR_LIDAR)}
+    arrays = {k: np.asarray(group[k][:]) for k in (names.ARR_PATH_IMAGE, names.ARR_LIDAR)}
+    arrays[names.ARR_IMAGE] = decode_frames(group[names.ARR_IMAGE][:])
     return rec, dataset, arrays
 
 
@@ -75,7 +70,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=300)
     parser.add_argument("--work", type=Path, default=None)
-    parser.add_argument("--trunks", default="tiny,resnet18")
+    parser.add_argument("--trunks", default="tiny,paad")
     parser.add_argument("--threads", default="1,2", help="CPU threads of both runtimes")
     args = parser.parse_args()
     work = args.work or Path(tempfile.mkdtemp(prefix="deploy-latency-"))
@@ -84,7 +79,7 @@ def main() -> None:
     n = len(arrays[names.ARR_LIDAR])
     print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch "
           f"{torch.__version__}; {n} samples of {rec.name}; batch 1")
-    field = _trunk_field()
+    field = "arch"
     for trunk, threads in itertools.product(args.trunks.split(","),
                                             [int(t) for t in args.threads.split(",")]):
         torch.set_num_threads(threads)

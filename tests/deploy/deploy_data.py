@@ -46,8 +46,10 @@ def build_field(root: Path, minutes: float = 0.42) -> Field:
 
 
 def split_arrays(field: Field, limit: int | None = None) -> dict[str, np.ndarray]:
-    """The test split's raw arrays, as the shards hold them (every row, or ``limit``
-    rows spread over the split)."""
+    """The test split's raw arrays as the model takes them (every row, or ``limit`` rows
+    spread over the split): as the shards hold them, the stored frames decoded."""
+    from paad_data.store.frames import frame_of
+
     table = pq.read_table(field.split / f"{names.SPLIT_TEST}.parquet").to_pylist()
     if limit is not None and len(table) > limit:
         table = [table[i] for i in np.linspace(0, len(table) - 1, limit).astype(int)]
@@ -58,7 +60,9 @@ def split_arrays(field: Field, limit: int | None = None) -> dict[str, np.ndarray
         if shard not in groups:
             groups[shard] = open_shard(field.dataset, shard)
         for key in (names.ARR_IMAGE, names.ARR_PATH_IMAGE, names.ARR_PATH_XY, names.ARR_LIDAR):
-            out.setdefault(key, []).append(np.asarray(groups[shard][key][row[names.COL_ROW]]))
+            value = groups[shard][key][row[names.COL_ROW]]
+            out.setdefault(key, []).append(frame_of(value) if key == names.ARR_IMAGE
+                                           else np.asarray(value))
     return {k: np.stack(v) for k, v in out.items()}
 
 
