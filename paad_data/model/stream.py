@@ -94,7 +94,8 @@ class ChunkStream(IterableDataset[Batch]):
         if order not in ORDERS:
             raise ValueError(f"shuffle order {order!r}: use one of {', '.join(ORDERS)}")
         self.order = order
-        self.cache = ChunkCache(cache_mb * 2**20)
+        self._cache_bytes = cache_mb * 2**20
+        self.cache = ChunkCache(self._cache_bytes)
         self._arrays: dict[tuple[int, str], ChunkFiles | Any] = {}
         # A mirrored row's path image is drawn anew from its mirrored plan, with the
         # camera its shard was extracted with.
@@ -208,6 +209,8 @@ class ChunkStream(IterableDataset[Batch]):
         self.epoch += 1
         info = get_worker_info()
         worker, n_workers = (info.id, info.num_workers) if info is not None else (0, 1)
+        if info is not None:  # a worker process holds a cache of its own: share the budget
+            self.cache.max_bytes = self._cache_bytes // max(n_workers, 1)
         return self.batches(epoch, worker, n_workers)
 
     def batches(self, epoch: int, worker: int, n_workers: int) -> Iterator[Batch]:
