@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from pathlib import Path
 
 import pytest
@@ -213,28 +212,13 @@ def test_export_round_trips_to_the_same_tensors(reference_file, tmp_path) -> Non
         export_checkpoint(tiny_ckpt, tmp_path / "tiny.pth")
 
 
-def _cli(monkeypatch, capsys, *args: str) -> tuple[int, str, str]:
-    """``paad-data ARGS`` in this process: (exit code, stdout, stderr)."""
-    from paad_data.cli import main
-
-    monkeypatch.setenv("COLUMNS", "200")
-    monkeypatch.setattr(sys, "argv", ["paad-data", *args])
-    code = 0
-    try:
-        main.run()
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    out = capsys.readouterr()
-    return code, out.out, out.err
-
-
-def test_export_checkpoint_command(reference_file, tmp_path, monkeypatch, capsys) -> None:
+def test_export_checkpoint_command(cli, reference_file, tmp_path, monkeypatch, capsys) -> None:
     path, state = reference_file
     model, config = load_checkpoint(path)
     ours = save_checkpoint(tmp_path / "best.pt", model, dataclasses.replace(
         config, dataset=tmp_path, split=tmp_path), epoch=1, metrics={})
     out = tmp_path / "exported.pth"
-    code, stdout, err = _cli(monkeypatch, capsys, "export-checkpoint", str(ours), "--layout",
+    code, stdout, err = cli("export-checkpoint", str(ours), "--layout",
                              "reference", "-o", str(out))
     assert code == 0, err
     assert "152 tensors" in stdout
@@ -391,7 +375,7 @@ def test_frozen_parts_of_the_reference_do_not_train(reference_file) -> None:
     assert model.image_cnn.reduce[0].weight.grad is not None
 
 
-def test_evaluate_and_replay_take_the_authors_file(reference_file, tiny_dataset, tmp_path,
+def test_evaluate_and_replay_take_the_authors_file(cli, reference_file, tiny_dataset, tmp_path,
                                                    monkeypatch, capsys) -> None:
     """``paad-data evaluate paad.pth --arch paad`` scores with the authors' trained file
     directly, and replay's model loader takes it too."""
@@ -406,7 +390,7 @@ def test_evaluate_and_replay_take_the_authors_file(reference_file, tiny_dataset,
 
     path, _ = reference_file
     split = tiny_dataset.splits / "test.parquet"
-    code, stdout, err = _cli(monkeypatch, capsys, "evaluate", str(path), "--arch", "paad",
+    code, stdout, err = cli("evaluate", str(path), "--arch", "paad",
                              "--split", str(split), "--dataset", str(tiny_dataset.root),
                              "--device", "cpu", "--json", "-o", str(tmp_path / "eval"))
     assert code == 0, err
@@ -420,7 +404,7 @@ def test_evaluate_and_replay_take_the_authors_file(reference_file, tiny_dataset,
     _, horizon, config = model_predictor(path)
     assert horizon == 10 and config.model.arch == "paad"
 
-    code, _, err = _cli(monkeypatch, capsys, "evaluate", str(path), "--split",
+    code, _, err = cli("evaluate", str(path), "--split",
                         str(tmp_path / "elsewhere.parquet"))
     assert code != 0 and "records no dataset" in err
 

@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import pytest
-from paad_data.cli import main
 from replay_recount import read_scores, recount
 
 
@@ -26,21 +24,9 @@ def checkpoint(tmp_path_factory) -> Path:
     return save_checkpoint(root / "best.pt", PAAD(config.model), config, epoch=1, metrics={})
 
 
-def _cli(monkeypatch, capsys, *args: str) -> tuple[int, str, str]:
-    monkeypatch.setenv("COLUMNS", "200")
-    monkeypatch.setattr(sys, "argv", ["paad-data", *args])
-    code = 0
-    try:
-        main.run()
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    out = capsys.readouterr()
-    return code, out.out, out.err
-
-
-def test_replay_command(monkeypatch, capsys, caplog, known_bag, checkpoint, tmp_path) -> None:
+def test_replay_command(cli, monkeypatch, capsys, caplog, known_bag, checkpoint, tmp_path) -> None:
     out = tmp_path / "out"
-    code, stdout, stderr = _cli(monkeypatch, capsys, "replay", str(known_bag), "--checkpoint",
+    code, stdout, stderr = cli("replay", str(known_bag), "--checkpoint",
                                 str(checkpoint), "--baseline", "lidar", "--threshold", "0.3",
                                 "-o", str(out))
     assert code == 0, stderr
@@ -65,16 +51,16 @@ def test_replay_command(monkeypatch, capsys, caplog, known_bag, checkpoint, tmp_
     (["--consecutive", "0"], 2, "--consecutive 0"),
     (["--baseline", "sonar"], 2, "--baseline sonar: use one of lidar"),
 ])
-def test_bad_options(monkeypatch, capsys, known_bag, checkpoint, tmp_path, args, code,
+def test_bad_options(cli, monkeypatch, capsys, known_bag, checkpoint, tmp_path, args, code,
                      text) -> None:
-    got, _, stderr = _cli(monkeypatch, capsys, "replay", str(known_bag), "--checkpoint",
+    got, _, stderr = cli("replay", str(known_bag), "--checkpoint",
                           str(checkpoint), "-o", str(tmp_path / "o"), *args)
     assert got == code
     assert text in stderr and len(stderr.strip().splitlines()) == 1
 
 
-def test_missing_checkpoint(monkeypatch, capsys, known_bag, tmp_path) -> None:
-    code, _, stderr = _cli(monkeypatch, capsys, "replay", str(known_bag), "--checkpoint",
+def test_missing_checkpoint(cli, monkeypatch, capsys, known_bag, tmp_path) -> None:
+    code, _, stderr = cli("replay", str(known_bag), "--checkpoint",
                            str(tmp_path / "nope.pt"), "-o", str(tmp_path / "o"))
     assert code == 12 and "no such checkpoint" in stderr
     assert not (tmp_path / "o" / "report.json").exists()
