@@ -144,13 +144,6 @@ class ChunkStream(IterableDataset[Batch]):
         return _Chunk(arrays, self.rows.row[unit.positions] - unit.start, unit.positions,
                       unit.shard_id)
 
-    def read_unit(self, unit: ChunkUnit) -> dict[str, np.ndarray]:
-        """The unit's samples (flip rows mirrored), one array access per field."""
-        chunk = self._read_chunk(unit)
-        n = len(unit.positions)
-        batch = self._gather({0: chunk}, np.zeros(n, np.int64), np.arange(n))
-        return {k: v.numpy() for k, v in batch.items()}
-
     def _gather(self, chunks: dict[int, _Chunk], cid: npt.NDArray[np.int64],
                 item: npt.NDArray[np.int64]) -> Batch:
         """A batch of the given (chunk, item) samples: each sample is copied once, from

@@ -10,7 +10,6 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Callable, Collection, Iterator, Sequence
-from dataclasses import replace
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -279,8 +278,3 @@ def has_standard_header(store: Any, msgtype: str, encoding: str) -> bool:
     want = [("seq", "uint32")] if encoding == ENC_ROS1 else []
     want += [("stamp", stamp_type), ("frame_id", "string")]
     return header == want and stamp == [("sec", "int32"), ("nanosec", "uint32")]
-
-
-def with_warning(info: RecordingInfo, text: str) -> RecordingInfo:
-    """``info`` with one more warning."""
-    return replace(info, warnings=(*info.warnings, text))

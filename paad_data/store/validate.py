@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from paad_data import names
-from paad_data.errors import DatasetError
+from paad_data.errors import DatasetError, SplitError
 from paad_data.resources import load_json_schema
 from paad_data.store.frames import SOURCE, frame_decodes, frame_size, image_kind
 from paad_data.store.layout import (
@@ -28,6 +28,7 @@ from paad_data.store.layout import (
     shard_path,
     shards_dir,
 )
+from paad_data.store.splits import read_split_table
 
 log = logging.getLogger(__name__)
 
@@ -395,8 +396,6 @@ def _split_folders(dataset: Path, report: ValidationReport) -> Iterator[Path]:
 
 def _check_splits(dataset: Path, index: Any, report: ValidationReport) -> None:
     """Each split file's rows exist in the index; no day in two splits of one folder."""
-    import pyarrow.parquet as pq
-
     keys = {
         (s, int(r)): (int(t), bool(a))
         for s, r, t, a in zip(
@@ -414,13 +413,9 @@ def _check_splits(dataset: Path, index: Any, report: ValidationReport) -> None:
             if not path.is_file():
                 continue
             try:
-                table = pq.read_table(path)
-            except Exception as err:  # as for the index
-                report.problems.append(f"{path}: unreadable: {err}")
-                continue
-            missing = [c for c in want_cols if c not in table.column_names]
-            if missing:
-                report.problems.append(f"{path}: column(s) {', '.join(missing)} missing")
+                table = read_split_table(path, want_cols)
+            except SplitError as err:  # unreadable, or a column missing
+                report.problems.append(str(err))
                 continue
             day_sets[split] = set(table[names.COL_DAY].to_pylist())
             _check_split_rows(path, split, table, keys, report)
