@@ -199,8 +199,12 @@ class StreamingAligner:
         ticks = self._ticks
         end_ns = _NEVER if ticks is not None else self._end_ns
         while self._next_tick_ns <= closed_ns and self._next_tick_ns <= end_ns:
-            if ticks is None and not self.s.keep_all:
-                self._skip_stale_run(min(closed_ns, end_ns))
+            last_ns = min(closed_ns, end_ns)
+            # Only a backlog of several ticks can hold a run worth counting in bulk (a gap):
+            # while messages flow, at most a tick or two is aligned per message.
+            if ticks is None and not self.s.keep_all and last_ns - self._next_tick_ns > (
+                    2 * NS_PER_S / self.s.rate_hz):
+                self._skip_stale_run(last_ns)
             self._align_tick(self._next_tick_ns)
             self._k += 1
             assert self._start_ns is not None
