@@ -36,7 +36,7 @@ from paad_data import names
 from paad_data.deploy.export import export_model
 from paad_data.deploy.onboard import OnboardDetector
 from paad_data.deploy.runtime import OnnxModel
-from paad_data.extract.run import extract
+from paad_data.extraction.run import extract
 from paad_data.model.checkpoint import load_checkpoint, predict, save_checkpoint
 from paad_data.model.network import PAAD, ModelConfig
 from paad_data.model.train_config import TrainConfig

@@ -147,7 +147,7 @@ def run_extract(bag: Path, out: Path) -> int:
     if importlib.util.find_spec("paad_data.dataset") is not None:
         from paad_data.dataset.extract import extract  # type: ignore[import-not-found]
     else:
-        from paad_data.extract.run import extract
+        from paad_data.extraction.run import extract
 
     (result,) = extract([bag], out, workers=1)
     return result.n_samples
@@ -181,7 +181,7 @@ def run_previous(bag: Path, out: Path, tree: Path) -> int:
             "if importlib.util.find_spec('paad_data.dataset') is not None:\n"
             "    from paad_data.dataset.extract import extract\n"
             "else:\n"
-            "    from paad_data.extract.run import extract\n"
+            "    from paad_data.extraction.run import extract\n"
             "(r,) = extract([Path(sys.argv[1])], Path(sys.argv[2]), workers=1)\n"
             "print(r.n_samples)")
     env = {**__import__("os").environ, "PYTHONPATH": str(tree)}

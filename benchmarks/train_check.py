@@ -31,12 +31,12 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from paad_data.extract.run import extract
+from paad_data.extraction.run import extract
 from paad_data.model.metrics import average_precision
 from paad_data.model.network import ModelConfig
 from paad_data.model.train import train
 from paad_data.model.train_config import RECIPES, TrainConfig, default_recipe
-from paad_data.split.run import SplitRequest, split_dataset
+from paad_data.splitting.run import SplitRequest, split_dataset
 from paad_data.synth import synthesize
 
 

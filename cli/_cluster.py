@@ -13,7 +13,7 @@ def make_executor(
 ) -> Any | None:
     """None for ``local`` (extract's process pool), else a DaskExecutor showing its status
     as one more line of the rich ``progress`` (recordings done, samples, failures)."""
-    from paad_data.extract.executors import EXECUTORS, DaskExecutor
+    from paad_data.extraction.executors import EXECUTORS, DaskExecutor
 
     if executor not in EXECUTORS:
         raise UsageError(f"--executor {executor}: use one of {', '.join(EXECUTORS)}")

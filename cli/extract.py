@@ -50,7 +50,7 @@ def extract(
     from paad_data.cli._cluster import make_executor
 
     from paad_data.errors import IncompleteRunError, UsageError
-    from paad_data.extract.run import extract as run_extract
+    from paad_data.extraction.run import extract as run_extract
     from paad_data.project import dataset_dir
 
     config = load_config(config_file)

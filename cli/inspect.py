@@ -21,7 +21,7 @@ def inspect(
 ) -> None:
     """Summarise each recording without writing anything; a broken one gives one error line."""
     from paad_data.errors import UsageError
-    from paad_data.extract.inspect import inspect_recording
+    from paad_data.extraction.inspect import inspect_recording
     from paad_data.recording import find_recordings
 
     config = load_config(config_file)

@@ -11,7 +11,7 @@ from rich.table import Table
 
 from paad_data import names
 from paad_data.errors import UsageError
-from paad_data.split import Balance, SplitRequest, split_dataset
+from paad_data.splitting import Balance, SplitRequest, split_dataset
 
 
 def _days(text: str | None) -> tuple[str, ...] | None:

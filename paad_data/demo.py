@@ -53,8 +53,8 @@ StageFn = Callable[[str, str], None]
 def run_demo(workdir: Path, settings: DemoSettings | None = None,
              on_stage: StageFn | None = None) -> DemoResult:
     """Run every stage in ``workdir`` (recordings/, dataset/, dataset/splits/default/, run/)."""
-    from paad_data.extract.run import extract
-    from paad_data.split.run import SplitRequest, split_dataset
+    from paad_data.extraction.run import extract
+    from paad_data.splitting.run import SplitRequest, split_dataset
     from paad_data.synth import synthesize
 
     settings = settings or DemoSettings()

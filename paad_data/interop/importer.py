@@ -19,8 +19,8 @@ import paad_data
 from paad_data import names
 from paad_data.config import CameraConfig, ExtractConfig, OutputConfig
 from paad_data.errors import DatasetError, UsageError
-from paad_data.extract.pipeline import array_specs
-from paad_data.extract.shard import shard_name
+from paad_data.extraction.pipeline import array_specs
+from paad_data.extraction.shard import shard_name
 from paad_data.interop.paad_csv import (
     _MAX_LISTED,
     FORMAT_NAME,
@@ -265,8 +265,8 @@ def write_published_split(dataset: Path) -> Path | None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from paad_data.split.assign import counts
-    from paad_data.split.balance import Balance, balance, untouched
+    from paad_data.splitting.assign import counts
+    from paad_data.splitting.balance import Balance, balance, untouched
 
     by_split: dict[str, list[str]] = {}
     for shard in complete_shards(dataset):

@@ -1,6 +1,6 @@
 """What extraction would make at one moment of a recording (``paad-data preview REC --at S``).
 
-It runs the extraction's own streaming pass (``paad_data.extract.pipeline.RecordingPass``:
+It runs the extraction's own streaming pass (``paad_data.extraction.pipeline.RecordingPass``:
 the stamps, the causal aligner, the labels, the decoders and the path renderer) on the
 recording up to that moment, with the shard writer replaced by one that keeps the samples
 either side of it and then stops the pass. Nothing here re-implements a step of extraction.
@@ -20,7 +20,7 @@ import numpy.typing as npt
 from paad_data import names
 from paad_data.config import ExtractConfig
 from paad_data.errors import UsageError
-from paad_data.extract.pipeline import RecordingPass
+from paad_data.extraction.pipeline import RecordingPass
 from paad_data.recording import open_recording
 from paad_data.store.frames import frame_of
 from paad_data.store.writer import ShardWriter

@@ -16,8 +16,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from paad_data import names
-from paad_data.extract.run import extract
-from paad_data.split.run import SplitRequest, split_dataset
+from paad_data.extraction.run import extract
+from paad_data.splitting.run import SplitRequest, split_dataset
 from paad_data.store.layout import open_shard
 from paad_data.synth import Knobs, day_date, write_recording
 

@@ -14,7 +14,7 @@ from bags import CAMERA, MODE, MS, PLAN, T0, BagSpec, S, level_to_frame, plan_xy
 from paad_data import names
 from paad_data.config import ExtractConfig
 from paad_data.errors import EmptyRecordingError, TopicError
-from paad_data.extract.run import extract
+from paad_data.extraction.run import extract
 from paad_data.render.projection import render_path_image
 from paad_data.store import layout
 from paad_data.store.frames import decode_frames

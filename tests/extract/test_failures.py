@@ -11,7 +11,7 @@ from bags import BagSpec, write_bag
 
 from paad_data import names
 from paad_data.errors import EmptyRecordingError, IncompleteRunError
-from paad_data.extract.run import extract
+from paad_data.extraction.run import extract
 from paad_data.store import layout
 
 

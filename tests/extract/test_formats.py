@@ -7,7 +7,7 @@ import pytest
 import zarr
 
 from paad_data import names
-from paad_data.extract.run import extract
+from paad_data.extraction.run import extract
 from paad_data.store import layout
 
 FORMATS = ("bag", "ros2", "ros2-mcap", "mcap", "mcap-cdr")

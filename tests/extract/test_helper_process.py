@@ -13,11 +13,11 @@ from bags import BagSpec, write_bag
 
 from paad_data.config import CameraConfig, ExtractConfig
 from paad_data.errors import DatasetError
-from paad_data.extract import helper as helper_module
-from paad_data.extract import pipeline
-from paad_data.extract.helper import SampleProcess
-from paad_data.extract.pipeline import RecordingPass, array_specs
-from paad_data.extract.run import extract_recording
+from paad_data.extraction import helper as helper_module
+from paad_data.extraction import pipeline
+from paad_data.extraction.helper import SampleProcess
+from paad_data.extraction.pipeline import RecordingPass, array_specs
+from paad_data.extraction.run import extract_recording
 from paad_data.sample.builder import Job, portable_frame
 from paad_data.sample.decode import decode_image
 from paad_data.store import layout
@@ -168,7 +168,7 @@ def test_raw_frames_cross_to_the_helper_unchanged() -> None:
 def test_the_helper_is_used_with_two_cores_and_a_large_recording(
         damaged_bag: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, cores: int,
         min_bytes: int, expected: bool) -> None:
-    from paad_data.extract import shard as extract_module
+    from paad_data.extraction import shard as extract_module
 
     chosen: list[bool] = []
     original = RecordingPass.__init__

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from paad_data.cli import extract as cli_extract
 from paad_data.cli.extract import MIN_RATE_S, _ProgressView, rate_text
 
-from paad_data.extract.pipeline import Progress
+from paad_data.extraction.pipeline import Progress
 
 
 @given(messages=st.integers(0, 10**9), elapsed_s=st.floats(0.0, 1e5))

@@ -15,7 +15,7 @@ from bags import BagSpec, write_bag
 
 from paad_data import names
 from paad_data.config import ExtractConfig
-from paad_data.extract.run import extract, extract_recording
+from paad_data.extraction.run import extract, extract_recording
 from paad_data.store import layout
 from paad_data.store.index import complete_shards, write_index
 from paad_data.store.install import recover_installs

@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 
 from paad_data import names
 from paad_data.config import ExtractConfig, config_to_toml
-from paad_data.extract.run import extract
+from paad_data.extraction.run import extract
 from paad_data.store import layout
 from paad_data.store.index import complete_shards
 
@@ -92,7 +92,7 @@ def test_cli_extract_into_paad_toml_folder_and_inspect(two_bags, tmp_path, monke
 
 def test_inspect_every_corpus_file_gives_a_summary_or_one_line(shared_dir) -> None:
     from paad_data.errors import PaadError
-    from paad_data.extract.inspect import inspect_recording
+    from paad_data.extraction.inspect import inspect_recording
     from paad_data.recording import find_recordings
 
     paths = find_recordings([shared_dir / "corpus"])

@@ -10,7 +10,7 @@ import zarr
 from bags import BagSpec, write_bag
 
 from paad_data import names
-from paad_data.extract.run import extract
+from paad_data.extraction.run import extract
 from paad_data.resources import load_json_schema
 from paad_data.store import layout
 

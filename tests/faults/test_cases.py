@@ -29,7 +29,7 @@ def only_shard(dataset: Path) -> zarr.Group:
 def full_samples(synthetic: Synthetic, tmp_path_factory: pytest.TempPathFactory
                  ) -> dict[str, int]:
     """Samples of each intact synthetic recording."""
-    from paad_data.extract.run import extract
+    from paad_data.extraction.run import extract
 
     root = tmp_path_factory.mktemp("full")
     out = {}

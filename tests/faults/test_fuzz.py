@@ -18,8 +18,8 @@ from hypothesis import strategies as st
 
 from paad_data.config import ExtractConfig
 from paad_data.errors import PaadError
-from paad_data.extract.inspect import inspect_recording
-from paad_data.extract.run import extract
+from paad_data.extraction.inspect import inspect_recording
+from paad_data.extraction.run import extract
 from tests.faults.corpus import tiny_bag, tiny_mcap
 
 EXAMPLES = int(os.environ.get("PAAD_FAULT_FUZZ_EXAMPLES", "500"))

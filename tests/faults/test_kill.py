@@ -18,7 +18,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from paad_data import names
-from paad_data.extract.run import extract
+from paad_data.extraction.run import extract
 from paad_data.store import layout
 from paad_data.store.index import build_index, complete_shards
 from paad_data.store.validate import array_checksums, validate_dataset

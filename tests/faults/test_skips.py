@@ -11,7 +11,7 @@ import pytest
 import zarr
 
 from paad_data import names
-from paad_data.extract.run import extract
+from paad_data.extraction.run import extract
 from paad_data.store import layout
 from paad_data.store.index import complete_shards
 from paad_data.synth.messages import typestore

@@ -94,8 +94,8 @@ def test_help_and_version_import_no_command() -> None:
         commands = {m for m in loaded
                     if m.startswith("paad_data.cli.") and m != "paad_data.cli.main"}
         assert not commands, (args, commands)
-        assert not any(m.startswith(("paad_data.synth", "paad_data.split", "paad_data.extract"))
-                       for m in loaded)
+        heavy = ("paad_data.synth", "paad_data.splitting", "paad_data.extraction")
+        assert not any(m.startswith(heavy) for m in loaded)
     assert "paad_data.cli.split" in _imported_after("split", "--help")
 
 

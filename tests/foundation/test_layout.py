@@ -11,8 +11,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = ROOT / "paad_data"
-STAGES = ("recording", "align", "render", "sample", "extract", "store", "interop", "split",
-          "model", "replay", "deploy", "viz", "synth")
+STAGES = ("recording", "align", "render", "sample", "extraction", "store", "interop",
+          "splitting", "model", "replay", "deploy", "viz", "synth")
 
 
 def _modules() -> dict[str, Path]:
@@ -105,7 +105,7 @@ ALLOWED = {
     # the published format's plans; extract/shard.py names the setting in an error text.
     r"\brender_path_image\(": ("paad_data/render/", "paad_data/model/mirror.py",
                                "paad_data/interop/"),
-    r"\.autonomous_value\b": ("paad_data/extract/shard.py",),
+    r"\.autonomous_value\b": ("paad_data/extraction/shard.py",),
 }
 
 

@@ -12,7 +12,7 @@ import pytest
 
 from paad_data import names
 from paad_data.config import ExtractConfig
-from paad_data.extract.run import extract
+from paad_data.extraction.run import extract
 from paad_data.replay.stream import SCORED, StreamSettings, stream_recording
 from paad_data.store.frames import frame_of
 from paad_data.store.layout import open_shard

@@ -11,7 +11,7 @@ import pytest
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))  # killer.py, for the Dask worker plugin
 
-from paad_data.extract.run import extract  # noqa: E402
+from paad_data.extraction.run import extract  # noqa: E402
 from paad_data.synth import synthesize  # noqa: E402
 
 

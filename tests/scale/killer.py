@@ -19,7 +19,7 @@ from typing import Any
 from distributed import WorkerPlugin
 
 from paad_data import names
-from paad_data.extract.executors import TASK_PREFIX
+from paad_data.extraction.executors import TASK_PREFIX
 
 
 def temporary_shard(shards: Path, key: str) -> Path:

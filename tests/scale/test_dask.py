@@ -17,9 +17,9 @@ from killer import KillOnce, temporary_shard
 
 from paad_data import names
 from paad_data.errors import IncompleteRunError, MissingExtraError
-from paad_data.extract.executors import TASK_PREFIX, ClusterStatus, DaskExecutor
-from paad_data.extract.pipeline import Progress
-from paad_data.extract.run import extract
+from paad_data.extraction.executors import TASK_PREFIX, ClusterStatus, DaskExecutor
+from paad_data.extraction.pipeline import Progress
+from paad_data.extraction.run import extract
 from paad_data.store import layout
 from paad_data.store.validate import array_checksums
 

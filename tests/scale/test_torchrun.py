@@ -23,7 +23,7 @@ from paad_data.model.distributed import Ranks
 from paad_data.model.evaluate import predict_rows
 from paad_data.model.metrics import average_precision
 from paad_data.model.stream import KEY_INDEX, ChunkStream
-from paad_data.split import SplitRequest, split_dataset
+from paad_data.splitting import SplitRequest, split_dataset
 from paad_data.store.splits import read_split
 
 RUN_FILES = ["best.pt", "config.json", "last.pt", "learning_curve.png", "metrics.csv"]

@@ -7,8 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from paad_data import names
-from paad_data.split import Balance, balance, choose_days, paad_k
-from paad_data.split.assign import make_splits
+from paad_data.splitting import Balance, balance, choose_days, paad_k
+from paad_data.splitting.assign import make_splits
 
 DAYS = [f"2021-06-{d:02d}" for d in range(1, 11)]
 

@@ -10,8 +10,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from paad_data.errors import SplitError, UsageError
-from paad_data.split import choose_days, day_of, default_test_count, fold_plans, parse_tz
-from paad_data.split.days import recording_days
+from paad_data.splitting import choose_days, day_of, default_test_count, fold_plans, parse_tz
+from paad_data.splitting.days import recording_days
 
 # 2021-06-01 03:30 UTC is still 2021-05-31 in Chicago (UTC-5 in summer).
 EARLY_UTC_NS = (1_622_505_600 + 3 * 3600 + 1800) * 1_000_000_000

@@ -107,7 +107,7 @@ def test_refusals_exit_with_their_codes(
 
 
 def test_other_format_version_or_columns_are_refused(fresh_dataset: SynthDataset) -> None:
-    from paad_data.split import SplitRequest, split_dataset
+    from paad_data.splitting import SplitRequest, split_dataset
 
     root = fresh_dataset.root
     meta = root / names.DATASET_META_FILE
@@ -122,7 +122,7 @@ def test_other_format_version_or_columns_are_refused(fresh_dataset: SynthDataset
 
 
 def test_only_one_day_is_refused(tmp_path: Path) -> None:
-    from paad_data.split import SplitRequest, split_dataset
+    from paad_data.splitting import SplitRequest, split_dataset
 
     ds = build_dataset(tmp_path / "d", days=("2021-06-01",), samples=8)
     with pytest.raises(SplitError, match="at least 2"):
@@ -130,7 +130,7 @@ def test_only_one_day_is_refused(tmp_path: Path) -> None:
 
 
 def test_tz_and_config_overrides_move_recordings(tmp_path: Path) -> None:
-    from paad_data.split import SplitRequest, split_dataset
+    from paad_data.splitting import SplitRequest, split_dataset
 
     # Recordings start at 01:00 or 04:00 UTC: in Chicago (UTC-5 in June), the day before.
     over = {"rec-2021-06-03-0.bag": "2021-06-09"}
@@ -156,7 +156,7 @@ def test_tz_and_config_overrides_move_recordings(tmp_path: Path) -> None:
 
 
 def test_folds_one_folder_per_day(fresh_dataset: SynthDataset) -> None:
-    from paad_data.split import SplitRequest, split_dataset
+    from paad_data.splitting import SplitRequest, split_dataset
 
     result = split_dataset(fresh_dataset.root, SplitRequest(folds=True, name="loo"))
     subs = sorted(p.name for p in result.folder.iterdir() if p.is_dir())
@@ -171,7 +171,7 @@ def test_folds_one_folder_per_day(fresh_dataset: SynthDataset) -> None:
 
 
 def test_val_split_and_weights(fresh_dataset: SynthDataset) -> None:
-    from paad_data.split import Balance, SplitRequest, split_dataset
+    from paad_data.splitting import Balance, SplitRequest, split_dataset
 
     request = SplitRequest(test_days=("2021-06-01",), val_days=("2021-06-02",),
                            balance=Balance.WEIGHTS)
@@ -188,7 +188,7 @@ def test_val_split_and_weights(fresh_dataset: SynthDataset) -> None:
 
 
 def test_rerun_replaces_the_split_and_is_deterministic(fresh_dataset: SynthDataset) -> None:
-    from paad_data.split import SplitRequest, split_dataset
+    from paad_data.splitting import SplitRequest, split_dataset
 
     first = read(split_dataset(fresh_dataset.root, SplitRequest(seed=5)).folder, "train")
     again = read(split_dataset(fresh_dataset.root, SplitRequest(seed=5)).folder, "train")
@@ -198,7 +198,7 @@ def test_rerun_replaces_the_split_and_is_deterministic(fresh_dataset: SynthDatas
 
 
 def test_split_without_anomalies_warns(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
-    from paad_data.split import SplitRequest, split_dataset
+    from paad_data.splitting import SplitRequest, split_dataset
 
     ds = build_dataset(tmp_path / "d", days=SEVEN_DAYS[:3], samples=10, failure_rate=0.0)
     with caplog.at_level("WARNING"):

@@ -19,8 +19,8 @@ import bags
 
 from paad_data import names
 from paad_data.config import ExtractConfig
-from paad_data.extract.run import extract
-from paad_data.split import SplitRequest, split_dataset
+from paad_data.extraction.run import extract
+from paad_data.splitting import SplitRequest, split_dataset
 from paad_data.store.validate import array_checksums, validate_dataset
 
 DAY_S = 86_400

@@ -16,7 +16,7 @@ import zarr
 
 from paad_data import names
 from paad_data.config import ExtractConfig
-from paad_data.extract.run import extract
+from paad_data.extraction.run import extract
 from paad_data.interop.exporter import export_paad
 from paad_data.model.chunks import plan_chunks
 from paad_data.model.stream import ChunkStream

@@ -17,7 +17,7 @@ from split_synthetic import SynthDataset, build_dataset
 
 from paad_data import names
 from paad_data.errors import DatasetError
-from paad_data.split import SplitRequest, split_dataset
+from paad_data.splitting import SplitRequest, split_dataset
 from paad_data.store.layout import index_path, shard_path, split_dir
 from paad_data.store.validate import array_checksums, validate_dataset
 

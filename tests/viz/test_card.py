@@ -12,7 +12,7 @@ from paad_data.cli.main import app
 from typer.testing import CliRunner
 
 from paad_data import names
-from paad_data.extract.run import extract
+from paad_data.extraction.run import extract
 from paad_data.viz import timeline
 from paad_data.viz.card import (
     SOURCE_RECORDING,

@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 
 from paad_data import names
 from paad_data.errors import SplitError, UsageError
-from paad_data.extract.run import extract
+from paad_data.extraction.run import extract
 from paad_data.render.projection import project_path
 from paad_data.store import layout
 from paad_data.viz import preview

@@ -12,8 +12,8 @@ from typing import Any
 
 from paad_data.config import ExtractConfig
 from paad_data.errors import PaadError
-from paad_data.extract.pipeline import RecordingPass
-from paad_data.extract.shard import recording_day
+from paad_data.extraction.pipeline import RecordingPass
+from paad_data.extraction.shard import recording_day
 from paad_data.recording import open_recording
 
 

@@ -19,10 +19,10 @@ import numpy.typing as npt
 
 from paad_data import names
 from paad_data.errors import DatasetError, UsageError
-from paad_data.split.assign import counts, make_splits
-from paad_data.split.balance import Balance
-from paad_data.split.days import parse_tz, recording_days
-from paad_data.split.plan import DayPlan, choose_days, fold_plans
+from paad_data.splitting.assign import counts, make_splits
+from paad_data.splitting.balance import Balance
+from paad_data.splitting.days import parse_tz, recording_days
+from paad_data.splitting.plan import DayPlan, choose_days, fold_plans
 from paad_data.store.atomic import replace_folder
 from paad_data.store.layout import open_shard, read_dataset_meta, read_index, require_dataset
 

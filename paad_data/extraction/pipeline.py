@@ -14,7 +14,7 @@ from typing import Any
 from paad_data import names
 from paad_data.align import Sample, StreamingAligner
 from paad_data.config import CameraConfig, ExtractConfig
-from paad_data.extract.helper import SampleProcess
+from paad_data.extraction.helper import SampleProcess
 from paad_data.recording import open_recording
 from paad_data.recording.base import Recording, RecordingInfo
 from paad_data.sample.builder import (

@@ -23,8 +23,8 @@ from typing import Any, Protocol
 
 from paad_data.config import ExtractConfig
 from paad_data.errors import MissingExtraError, UsageError
-from paad_data.extract.pipeline import Progress, ProgressFn
-from paad_data.extract.shard import ExtractResult, extract_recording
+from paad_data.extraction.pipeline import Progress, ProgressFn
+from paad_data.extraction.shard import ExtractResult, extract_recording
 
 log = logging.getLogger(__name__)
 

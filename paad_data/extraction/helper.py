@@ -98,7 +98,7 @@ class SampleProcess:
         # thing. The helper imports from this process's sys.path, not its working folder.
         code = ("import signal; signal.signal(signal.SIGINT, signal.SIG_IGN); "
                 "import json, sys; sys.path[:] = json.loads(sys.argv[1]); "
-                "from paad_data.extract.helper import main; "
+                "from paad_data.extraction.helper import main; "
                 "main(int(sys.argv[2]), int(sys.argv[3]))")
         self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 - closed by finish/abort
         read_fd, write_fd = os.pipe()

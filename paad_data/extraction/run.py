@@ -15,9 +15,9 @@ from typing import Any
 from paad_data import names
 from paad_data.config import ExtractConfig
 from paad_data.errors import IncompleteRunError
-from paad_data.extract.executors import Executor, Job, LocalExecutor
-from paad_data.extract.pipeline import ProgressFn
-from paad_data.extract.shard import (
+from paad_data.extraction.executors import Executor, Job, LocalExecutor
+from paad_data.extraction.pipeline import ProgressFn
+from paad_data.extraction.shard import (
     HELPER_MIN_BYTES,
     ExtractResult,
     extract_recording,

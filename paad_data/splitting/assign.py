@@ -11,8 +11,8 @@ import numpy as np
 import numpy.typing as npt
 
 from paad_data import names
-from paad_data.split.balance import Balance, Selection, balance, untouched
-from paad_data.split.plan import DayPlan
+from paad_data.splitting.balance import Balance, Selection, balance, untouched
+from paad_data.splitting.plan import DayPlan
 
 _Str = npt.NDArray[np.str_] | npt.NDArray[np.object_]
 

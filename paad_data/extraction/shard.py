@@ -17,7 +17,7 @@ import paad_data
 from paad_data import names
 from paad_data.config import ExtractConfig
 from paad_data.errors import EmptyRecordingError
-from paad_data.extract.pipeline import Outcome, ProgressFn, RecordingPass
+from paad_data.extraction.pipeline import Outcome, ProgressFn, RecordingPass
 from paad_data.store import layout
 from paad_data.store.hashing import RecordingHash
 from paad_data.store.install import install_shard
@@ -81,7 +81,7 @@ def extract_recording(
     """Extract one recording into ``dataset/shards``; ``replaces`` is its old shard, if any.
 
     ``helper_process``: run the per-sample work in a second process (see
-    ``paad_data.extract.helper``); None: when this process may use two cores or more and
+    ``paad_data.extraction.helper``); None: when this process may use two cores or more and
     the recording is large enough to repay the helper's start (``HELPER_MIN_BYTES``).
     Callers that already run one recording per core pass False."""
     path = Path(path)
