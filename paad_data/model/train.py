@@ -10,7 +10,6 @@ import json
 import logging
 import math
 import time
-from collections.abc import Iterable
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
@@ -22,12 +21,13 @@ import torch
 from paad_data import names
 from paad_data.errors import TrainingError
 from paad_data.model import distributed
-from paad_data.model.augment import Jitter, prepare
+from paad_data.model.augment import Jitter
 from paad_data.model.checkpoint import init_weights, read_checkpoint, save_checkpoint
 from paad_data.model.chunks import fields_for
-from paad_data.model.device import default_workers, place
+from paad_data.model.device import place
 from paad_data.model.evaluate import predict_rows
-from paad_data.model.loader import make_loader
+from paad_data.model.feed import Feed, epoch_seed, make_feed
+from paad_data.model.loader import ThreadLoader
 from paad_data.model.loss import paad_loss, reference_alpha
 from paad_data.model.metrics import average_precision, f1_at
 from paad_data.model.network import PAAD
@@ -143,21 +143,16 @@ def _train(config: TrainConfig, run_dir: Path, progress: Progress | None, *, res
         _write_text(run_dir / CONFIG_FILE, json.dumps(config.to_dict(), indent=2))
 
     fields = fields_for(config.model.modalities, config.model.path_view)
-    workers = config.workers if config.workers is not None else default_workers(device)
     jitter = Jitter() if config.jitter and "camera" in config.model.modalities else None
-    # On a CPU the workers normalise (and jitter), beside the training process; on a GPU
-    # uint8 batches travel (4x fewer bytes) and the GPU normalises them.
-    in_workers = device.type == "cpu" and workers > 0
-    kind = config.loader if config.loader != "auto" else (
-        "threads" if device.type == "cpu" else "processes")
-    stream = ChunkStream(config.dataset, train_rows, fields, batch_size=config.batch_size,
-                         shuffle=True, seed=config.seed, start_epoch=len(run.history),
-                         buffer_samples=config.buffer_samples, order=config.shuffle,
-                         cache_mb=config.cache_mb, normalise=in_workers,
-                         jitter=jitter if in_workers else None, ranks=ranks)
+    feed = make_feed(config.dataset, train_rows, fields, batch_size=config.batch_size,
+                     seed=config.seed, device=device, workers=config.workers, jitter=jitter,
+                     kind=config.loader, order=config.shuffle, cache_mb=config.cache_mb,
+                     buffer_samples=config.buffer_samples, start_epoch=len(run.history),
+                     ranks=ranks)
     run.eval_stream, run.eval_positions = distributed.eval_share(
         config.dataset, eval_rows, fields, batch_size=64, ranks=ranks)
-    run.jitter = None if in_workers else jitter
+    workers = feed.loader.workers if isinstance(feed.loader, ThreadLoader) \
+        else feed.loader.num_workers
     threads = torch.get_num_threads()
     if device.type == "cpu":
         # The workers have cores of their own: more threads here than cores left makes
@@ -166,14 +161,14 @@ def _train(config: TrainConfig, run_dir: Path, progress: Progress | None, *, res
     log.info("training on %s (arch %s, recipe %s, alpha %g on the %s of the step BCEs, "
              "%d loader %s, %d torch threads): %d train rows, %d %s rows", device,
              config.model.arch, config.recipe, config.alpha, config.bce_reduction, workers,
-             kind, torch.get_num_threads(), len(train_rows), len(eval_rows), eval_name)
-    loader = make_loader(stream, workers=workers, pin_memory=device.type == "cuda", kind=kind)
+             type(feed.loader).__name__, torch.get_num_threads(), len(train_rows),
+             len(eval_rows), eval_name)
     try:
         for epoch in range(len(run.history) + 1, config.epochs + 1):
-            run.epoch(epoch, loader, len(train_rows))
+            run.epoch(epoch, feed, len(train_rows))
     finally:
         torch.set_num_threads(threads)
-        del loader  # shuts the workers down
+        del feed  # shuts the workers down
     if not run.history:
         raise TrainingError(f"{run_dir}: no epoch to run (--epochs {config.epochs})")
     best_score, best_epoch, best_f1 = run.best
@@ -195,7 +190,6 @@ class _Run:
     eval_name: str
     eval_rows: SplitRows
     eval_stream: ChunkStream | None = None
-    jitter: Jitter | None = None
     ranks: distributed.Ranks = field(default_factory=distributed.Ranks)
     stepper: torch.nn.Module | None = None  # the model, or its DDP wrapper under torchrun
     eval_positions: np.ndarray | None = None  # this rank's eval rows, under torchrun
@@ -203,15 +197,14 @@ class _Run:
     best: tuple[float, int, float] = (-math.inf, 0, math.nan)  # (PR-AUC, epoch, F1)
     curve_file: str = CURVE_FILE  # learning_curve.png, .pdf or .svg
 
-    def epoch(self, epoch: int, loader: Iterable[dict[str, torch.Tensor]], n_train: int
-              ) -> None:
+    def epoch(self, epoch: int, feed: Feed, n_train: int) -> None:
         """Train one epoch, score the eval split, write checkpoints, metrics and the curve."""
         assert self.eval_stream is not None
         config, run_dir = self.config, self.run_dir
         self.shown.start("train", epoch, n_train)
         loss, bce, recon, kl, train_s, seen = _train_epoch(
-            self.stepper or self.model, self.optimizer, loader, config, device=self.device,
-            epoch=epoch, shown=self.shown, jitter=self.jitter, ranks=self.ranks)
+            self.stepper or self.model, self.optimizer, feed, config, device=self.device,
+            epoch=epoch, shown=self.shown, ranks=self.ranks)
         self.shown.start(self.eval_name, epoch, len(self.eval_rows))
         probs = predict_rows(self.model, self.eval_stream, self.device)  # float32
         if self.eval_positions is not None:  # every rank scored its share: the whole split
@@ -276,18 +269,13 @@ def _build(config: TrainConfig, device: torch.device) -> tuple[PAAD, torch.optim
 
 
 def _train_epoch(
-    model: torch.nn.Module, optimizer: torch.optim.Adam,
-    loader: Iterable[dict[str, torch.Tensor]], config: TrainConfig, *, device: torch.device,
-    epoch: int, shown: Progress, jitter: Jitter | None,
-    ranks: distributed.Ranks | None = None,
+    model: torch.nn.Module, optimizer: torch.optim.Adam, feed: Feed, config: TrainConfig, *,
+    device: torch.device, epoch: int, shown: Progress, ranks: distributed.Ranks | None = None,
 ) -> tuple[float, float, float, float, float, int]:
     """One pass over the loader: mean loss, BCE, reconstruction, KL, seconds, samples
     (over every rank under torchrun: ``model`` is then the DDP wrapper)."""
     # Dropout, sampling and jitter: fixed per epoch, and per rank under torchrun.
-    seed = distributed.rank_seed(config.seed * 100_003 + epoch, ranks or distributed.Ranks())
-    torch.manual_seed(seed)
-    gen = torch.Generator(device=device)
-    gen.manual_seed(seed)
+    torch.manual_seed(epoch_seed(config.seed, epoch, ranks))
     amp = device.type == "cuda" and config.amp  # mixed precision only when asked
     assert config.alpha is not None, "alpha is resolved before the first epoch"
     alpha = config.alpha
@@ -296,8 +284,7 @@ def _train_epoch(
     seen = 0
     started = time.perf_counter()
     with distributed.uneven(model):
-        for batch in loader:
-            inputs = prepare(batch, device, jitter, gen)
+        for inputs, batch in feed.epoch(epoch):
             labels = batch[names.ARR_LABEL].to(device, non_blocking=True)
             weight = batch[KEY_WEIGHT].to(device, non_blocking=True)
             with torch.autocast(device.type, dtype=torch.bfloat16, enabled=amp):
