@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 import typer
 from paad_data.cli._common import console
@@ -17,7 +18,9 @@ def demo(
     days: int = typer.Option(7, min=2, help="Recording days to synthesise."),
     minutes: float = typer.Option(2.0, min=0.2, help="Minutes per recording."),
     epochs: int = typer.Option(6, min=1, help="Training epochs (tiny backbone, CPU)."),
-    fmt: str = typer.Option("bag", "--format", help="Recording format to synthesise."),
+    fmt: Literal["bag", "ros2", "ros2-mcap", "mcap", "mcap-cdr"] = typer.Option(
+        "bag", "--format", help="Recording format to synthesise."
+    ),
     seed: int = typer.Option(0, help="Seed of the synthetic field and of training."),
 ) -> None:
     """Synthesise field recordings, extract them, split by day, train briefly and evaluate."""

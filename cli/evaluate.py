@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Literal
 
 import typer
 from paad_data.cli._common import console
@@ -24,11 +25,13 @@ def evaluate(
         None, "--dataset", help="Dataset folder (default: the one the run trained on; for "
         "the authors' file, the one holding the split file)."
     ),
-    arch: str | None = typer.Option(
+    arch: Literal["paad", "resnet18-1x1", "tiny"] | None = typer.Option(
         None, "--arch", help="The checkpoint's architecture (checked; the authors' file: paad)."
     ),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout."),
-    device: str = typer.Option("auto", "--device", help="auto, cpu or cuda."),
+    device: Literal["auto", "cpu", "cuda"] = typer.Option(
+        "auto", "--device", help="Where to score (auto: a CUDA GPU where torch sees one)."
+    ),
     output: Path | None = typer.Option(
         None, "-o", "--output", help="Report folder (default RUN_DIR/eval-<split name>)."
     ),
@@ -38,10 +41,10 @@ def evaluate(
     ),
 ) -> None:
     """Score SPLIT over every (datapoint, step); write predictions, PR curve, score density."""
-    from paad_data.model.evaluate import evaluate as run_evaluate
+    from paad_data.api import evaluate as run_evaluate
     from paad_data.model.evaluate import json_safe
 
-    result = run_evaluate(checkpoint, split, dataset=dataset, out_dir=output, device=device,
+    result = run_evaluate(checkpoint, split, dataset=dataset, output=output, device=device,
                           figure_format=figure_format.value, arch=arch)
     if as_json:
         typer.echo(json.dumps(json_safe(result.to_dict()), indent=2))

@@ -4,6 +4,7 @@ their test script and ROS node load it."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 import typer
 from paad_data.cli._common import console
@@ -13,7 +14,7 @@ from paad_data.errors import UsageError
 
 def export_checkpoint(
     checkpoint: Path = typer.Argument(..., help="A paad-data checkpoint: RUN_DIR/best.pt."),
-    layout: str = typer.Option(
+    layout: Literal["reference"] = typer.Option(
         "reference", "--layout", help="reference: the authors' trained PAAD state dict."
     ),
     output: Path = typer.Option(..., "-o", "--output", help="File to write, e.g. paad.pth."),

@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import typer
 from paad_data.cli._common import console, err_console
 
 from paad_data.config import config_to_toml, load_config
-
-_INTRINSICS = ("config", "camera-info")
 
 
 def extract(
@@ -29,7 +27,7 @@ def extract(
         None, "--workers", min=1, help="Parallel processes (default: one per core)."
     ),
     force: bool = typer.Option(False, "--force", help="Extract again even if unchanged."),
-    executor: str = typer.Option(
+    executor: Literal["local", "dask"] = typer.Option(
         "local", "--executor", help="local (process pool) or dask (a Dask cluster; needs the "
         "dask extra)."
     ),
@@ -37,42 +35,35 @@ def extract(
         None, "--scheduler", help="Dask scheduler address (default: start a LocalCluster of "
         "--workers processes)."
     ),
-    intrinsics: str | None = typer.Option(
-        None, "--intrinsics", help="Camera intrinsics: config or camera-info."
+    intrinsics: Literal["config", "camera-info"] | None = typer.Option(
+        None, "--intrinsics", help="Where the camera intrinsics come from (default: the "
+        "config's camera.intrinsics)."
     ),
     print_config: bool = typer.Option(
         False, "--print-config", help="Print the default config as TOML and exit."
     ),
 ) -> None:
     """Extract RECORDINGS into DATASET/shards and rebuild DATASET/index.parquet."""
-    import dataclasses
+    from paad_data.cli._cluster import ClusterLine
 
-    from paad_data.cli._cluster import make_executor
-
+    from paad_data.api import extract as run_extract
     from paad_data.errors import IncompleteRunError, UsageError
-    from paad_data.extraction.run import extract as run_extract
     from paad_data.project import dataset_dir
 
-    config = load_config(config_file)
     if print_config:
-        typer.echo(config_to_toml(config), nl=False)
+        typer.echo(config_to_toml(load_config(config_file)), nl=False)
         return
     if not recordings:
         raise UsageError("no recording given: `paad-data extract RECORDING... [-o DATASET]`")
-    if intrinsics is not None:
-        if intrinsics not in _INTRINSICS:
-            raise UsageError(f"--intrinsics {intrinsics}: use one of {', '.join(_INTRINSICS)}")
-        camera = dataclasses.replace(config.camera, intrinsics=intrinsics)  # type: ignore[arg-type]
-        config = dataclasses.replace(config, camera=camera)
     dataset = dataset_dir(output)
     started = time.perf_counter()
     incomplete: IncompleteRunError | None = None
     with _ProgressView() as view:
-        pool = make_executor(executor, workers, scheduler, view.progress)
         try:
             results = run_extract(
-                recordings, dataset, config, msg_dirs=msg_dir, workers=workers, force=force,
-                progress=view.update, executor=pool,
+                recordings, dataset, config_file, msg_dirs=msg_dir, workers=workers,
+                force=force, intrinsics=intrinsics, executor=executor, scheduler=scheduler,
+                progress=view.update, on_cluster_status=ClusterLine(view.progress),
             )
         except IncompleteRunError as err:
             incomplete, results = err, list(err.completed)  # type: ignore[arg-type]

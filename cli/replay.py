@@ -5,7 +5,7 @@ would, and count the disengagements its alarms would have caught (REFERENCE.md,
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import typer
 from paad_data.cli._common import console, err_console
@@ -41,10 +41,10 @@ def replay(
     realtime: bool = typer.Option(
         False, "--realtime", help="Pace the replay to the recording's clock (default: fast)."
     ),
-    baseline: str | None = typer.Option(
+    baseline: Literal["lidar"] | None = typer.Option(
         None, "--baseline", help="Also score a baseline beside the model: lidar."
     ),
-    select: str | None = typer.Option(
+    select: Literal["stamp", "receive"] | None = typer.Option(
         None, "--select",
         help="Which message a step takes: stamp or receive (default: the training dataset's "
         "sampling.select).",
@@ -56,7 +56,9 @@ def replay(
     msg_dir: list[Path] = typer.Option(
         [], "--msg-dir", help="Folder of .msg definitions for custom types (repeatable)."
     ),
-    device: str = typer.Option("cpu", "--device", help="auto, cpu or cuda."),
+    device: Literal["auto", "cpu", "cuda"] = typer.Option(
+        "cpu", "--device", help="Where the model runs."
+    ),
     threads: int = typer.Option(
         1, "--threads", help="torch CPU threads for the model (1 is fastest for the tiny one)."
     ),

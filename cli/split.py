@@ -11,7 +11,7 @@ from rich.table import Table
 
 from paad_data import names
 from paad_data.errors import UsageError
-from paad_data.splitting import Balance, SplitRequest, split_dataset
+from paad_data.splitting.balance import Balance
 
 
 def _days(text: str | None) -> tuple[str, ...] | None:
@@ -65,23 +65,14 @@ def split(
     ),
 ) -> None:
     """Write DATASET/splits/NAME/{train,test,val}.parquet and summary.json: no day in two splits."""
-    from paad_data.project import dataset_dir
+    from paad_data.api import split as run_split
 
-    dataset = dataset_dir(dataset)
     if not by_day:
         raise UsageError("only day splits are supported: add --by-day")
-    request = SplitRequest(
-        test_days=_days(test_days),
-        test_count=test_count,
-        val_days=_days(val_days) or (),
-        tz=tz,
-        balance=balance,
-        seed=seed,
-        folds=folds,
-        name=name,
-        splits_dir=output,
-    )
-    result = split_dataset(dataset, request)
+    result = run_split(dataset, test_days=_days(test_days), test_count=test_count,
+                       val_days=_days(val_days) or (), tz=tz,
+                       balance=balance.value, seed=seed, folds=folds, name=name,
+                       splits_dir=output)
     for sub, summary in result.summaries.items():
         folder = result.folder / sub if sub else result.folder
         console.print(summary_table(str(folder), summary))

@@ -5,13 +5,11 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import typer
 from paad_data.cli._common import console, err_console
 
-from paad_data import names
-from paad_data.errors import UsageError
 from paad_data.viz.plot import FigureFormat
 
 
@@ -23,14 +21,16 @@ def train(
         None, "--split", help="Split folder with train.parquet and test.parquet "
         "(default DATASET/splits/default)."
     ),
-    arch: str = typer.Option(
+    arch: Literal["paad", "resnet18-1x1", "tiny"] = typer.Option(
         "paad", "--arch", help="paad (the authors' network), resnet18-1x1 or tiny (CPU variant)."
     ),
-    recipe: str | None = typer.Option(
+    recipe: Literal["paper", "scratch"] | None = typer.Option(
         None, "--recipe", help="paper or scratch (default: paper for --arch paad, else scratch)."
     ),
     epochs: int | None = typer.Option(None, "--epochs", min=1, help="Epochs (paper: 50)."),
-    device: str = typer.Option("auto", "--device", help="auto, cpu or cuda."),
+    device: Literal["auto", "cpu", "cuda"] = typer.Option(
+        "auto", "--device", help="Where to train (auto: a CUDA GPU where torch sees one)."
+    ),
     seed: int = typer.Option(0, "--seed", help="Seed of weights, order, dropout and jitter."),
     init_from: Path | None = typer.Option(
         None, "--init-from", help="Start from the authors' row-following checkpoint, their "
@@ -52,11 +52,15 @@ def train(
         "camera,lidar", "--modalities",
         help="camera, lidar or camera,lidar; the path is always used.",
     ),
-    fusion: str = typer.Option("attention", "--fusion", help="attention or mlp."),
+    fusion: Literal["attention", "mlp"] = typer.Option(
+        "attention", "--fusion", help="The reference's 2-token attention, or an MLP (ablation)."
+    ),
     no_recon: bool = typer.Option(
         False, "--no-recon", help="Drop the LiDAR reconstruction and KL terms (ablation)."
     ),
-    path_view: str = typer.Option("camera", "--path-view", help="camera or bev (ablation)."),
+    path_view: Literal["camera", "bev"] = typer.Option(
+        "camera", "--path-view", help="The path in the camera view, or from above (ablation)."
+    ),
     batch_size: int | None = typer.Option(None, "--batch-size", min=1, help="Batch size (16)."),
     lr: float | None = typer.Option(None, "--lr", min=0.0, help="Adam learning rate (5e-4)."),
     weight_decay: float | None = typer.Option(
@@ -75,11 +79,11 @@ def train(
     workers: int | None = typer.Option(
         None, "--workers", min=0, help="Loader workers (default: 1 on CPU, several on GPU)."
     ),
-    loader: str = typer.Option(
+    loader: Literal["auto", "threads", "processes"] = typer.Option(
         "auto", "--loader",
         help="Loader workers as threads or processes (auto: threads on CPU, processes on GPU).",
     ),
-    shuffle: str = typer.Option(
+    shuffle: Literal["uniform", "chunks"] = typer.Option(
         "uniform", "--shuffle",
         help="Training order: uniform (every row at random; chunks cached in memory) or "
         "chunks (chunk order and a row buffer, for datasets larger than the cache).",
@@ -99,72 +103,50 @@ def train(
     ),
 ) -> None:
     """Train PAAD; after each epoch, score the test (or val) split; keep best.pt and last.pt."""
-    import dataclasses
-
+    from paad_data.api import train_config
     from paad_data.model.device import place
     from paad_data.model.distributed import ranks_from_env
-    from paad_data.model.network import ARCHS, MODALITIES, ModelConfig
-    from paad_data.model.train import default_run_dir, resume_config
-    from paad_data.model.train import train as run_train
-    from paad_data.model.train_config import RECIPES, TrainConfig, default_recipe
 
     main = ranks_from_env(os.environ).is_main  # under torchrun, rank 0 alone prints
     if resume is not None:
-        config = resume_config(resume, epochs)
-        run_dir = resume
+        from paad_data.model.train import resume_config
+
+        total = resume_config(resume, epochs).epochs
         if main:
-            console.print(f"resuming {run_dir} at epoch {_done(run_dir) + 1} of "
-                          f"{config.epochs}", highlight=False)
+            console.print(f"resuming {resume} at epoch {_done(resume) + 1} of {total}",
+                          highlight=False)
+        config = None
     else:
-        if arch not in ARCHS:
-            raise UsageError(f"--arch {arch}: use {', '.join(ARCHS)}")
-        recipe = recipe or default_recipe(arch)
-        if recipe not in RECIPES:
-            raise UsageError(f"--recipe {recipe}: use {' or '.join(RECIPES)}")
-        placement = place(device, "tiny" if arch == "tiny" else "resnet18")
-        _check_choices(fusion=fusion, path_view=path_view, loader=loader, shuffle=shuffle)
         mods = tuple(m.strip() for m in modalities.split(",") if m.strip())
-        if not mods or set(mods) - set(MODALITIES) or len(set(mods)) != len(mods):
-            raise UsageError(f"--modalities {modalities}: give camera, lidar or camera,lidar "
-                             "(the path is always used)")
-        data_dir = dataset if dataset is not None else _default_dataset()
-        config = TrainConfig.from_recipe(
-            recipe, dataset=data_dir.resolve(),
-            split=(split if split is not None else
-                   data_dir / names.SPLITS_DIR / names.DEFAULT_SPLIT_NAME).resolve(),
-            model=ModelConfig(arch=arch, modalities=mods,  # type: ignore[arg-type]
-                              fusion=fusion,  # type: ignore[arg-type]
-                              recon=not no_recon, path_view=path_view),  # type: ignore[arg-type]
-            device=device, seed=seed, backbone_weights=backbone_weights, init_from=init_from,
-            amp=amp, workers=workers, jitter=not no_jitter, loader=loader, shuffle=shuffle,
-            cache_mb=cache_mb,
+        config = train_config(
+            dataset, split, arch=arch, recipe=recipe, device=device, seed=seed,
+            modalities=mods, fusion=fusion, recon=not no_recon, path_view=path_view,
+            init_from=init_from, backbone_weights=backbone_weights, freeze=freeze,
+            bn_frozen=bn_frozen, amp=amp, jitter=not no_jitter, workers=workers,
+            loader=loader, shuffle=shuffle, cache_mb=cache_mb, epochs=epochs,
+            batch_size=batch_size, lr=lr, weight_decay=weight_decay, alpha=alpha,
         )
-        given: dict[str, Any] = {"epochs": epochs, "batch_size": batch_size, "lr": lr,
-                                 "weight_decay": weight_decay, "alpha": alpha}
-        config = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
-        frozen: dict[str, Any] = {"freeze_backbone": freeze, "bn_frozen": bn_frozen}
-        config = dataclasses.replace(config, model=dataclasses.replace(
-            config.model, **{k: v for k, v in frozen.items() if v is not None}))
+        total = config.epochs
         if main:
             err_console.print(f"paad-data: {_describe(config)}", highlight=False,
                               soft_wrap=True)
-            if placement.device.type == "cpu" and arch != "tiny" and "camera" in mods:
+            if (place(device, "tiny" if arch == "tiny" else "resnet18").device.type == "cpu"
+                    and arch != "tiny" and "camera" in mods):
                 err_console.print(
                     f"paad-data: no GPU in use: the {arch} architecture's ResNet-18 runs on "
                     "the CPU (an epoch of a real dataset takes hours; --arch tiny trains the "
                     "small CPU variant)", highlight=False, soft_wrap=True)
-        run_dir = output if output is not None else default_run_dir()
-        if (run_dir / "last.pt").exists():
-            raise UsageError(f"{run_dir}: already holds a run; use --resume {run_dir} or "
-                             "another -o")
+    from paad_data.api import train as run_train
+
     started = time.perf_counter()
+    run: dict[str, Any] = {"config": config, "output": output, "resume": resume,
+                           "epochs": epochs if resume is not None else None,
+                           "figure_format": figure_format.value}
     if not main:
-        run_train(config, run_dir, None, resume=resume is not None,
-                  figure_format=figure_format.value)
+        run_train(**run)
         return
-    with _EpochBars(config.epochs) as bars:
-        result = run_train(config, run_dir, bars, resume=resume is not None,
-                           figure_format=figure_format.value)
+    with _EpochBars(total) as bars:
+        result = run_train(**run, progress=bars)
     console.print(
         f"{result.run_dir}: best {result.history[-1].eval_split} PR-AUC "
         f"{result.best_pr_auc:.4f} (F1 {result.best_f1:.4f}) at epoch {result.best_epoch} of "
@@ -187,12 +169,6 @@ def _describe(config: Any) -> str:
             f"{config.batch_size}, Adam {config.lr:g} (weight decay {config.weight_decay:g}), "
             f"alpha {alpha} on the summed step BCE, {frozen}"
             f"{', bf16 training' if config.amp else ''}")
-
-
-def _default_dataset() -> Path:
-    from paad_data.project import default_dataset_dir
-
-    return default_dataset_dir()
 
 
 def _done(run_dir: Path) -> int:
@@ -253,21 +229,6 @@ class _EpochBars:
             f"{record.pr_auc:.4f}, F1 {record.f1:.4f}; {record.samples_per_s:,.0f} samples/s",
             highlight=False,
         )
-
-
-_CHOICES = {"fusion": ("attention", "mlp"), "path_view": ("camera", "bev"),
-            "loader": ("auto", "threads", "processes"), "shuffle": ("uniform", "chunks")}
-
-
-def _check_choices(**given: str) -> None:
-    """UsageError naming the first option whose value is not one of its choices."""
-    from paad_data.errors import UsageError
-
-    for name, value in given.items():
-        choices = _CHOICES[name]
-        if value not in choices:
-            raise UsageError(f"--{name.replace('_', '-')} {value}: use "
-                             f"{', '.join(choices[:-1])} or {choices[-1]}")
 
 
 def register(app: typer.Typer) -> None:

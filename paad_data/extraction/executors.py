@@ -348,3 +348,20 @@ def _n_workers(client: Any) -> int:
         return len(client.nthreads())
     except Exception:  # a status line must never fail the run
         return 0
+
+
+def executor_for(name: str, workers: int | None = None, scheduler: str | None = None,
+                 on_status: ClusterStatusFn | None = None) -> Executor | None:
+    """The executor ``extract --executor NAME`` runs on: None for "local" (extract's own
+    process pool of ``workers``), else a ``DaskExecutor`` for the scheduler at
+    ``scheduler`` (or a LocalCluster of ``workers``), reporting to ``on_status``."""
+    if name not in EXECUTORS:
+        raise UsageError(f"--executor {name}: use one of {', '.join(EXECUTORS)}")
+    if name == "local":
+        if scheduler is not None:
+            raise UsageError(f"--scheduler {scheduler}: only with --executor dask")
+        return None
+    if not logging.getLogger().isEnabledFor(logging.DEBUG):
+        # Dask logs every worker's start and stop at INFO; --verbose shows them.
+        logging.getLogger("distributed").setLevel(logging.WARNING)
+    return DaskExecutor(scheduler, workers=workers, on_status=on_status)

@@ -102,3 +102,17 @@ def model_batch(inputs: Inputs, batch: Batch, device: torch.device) -> dict[str,
         if key in batch:
             out[key] = batch[key].to(device, non_blocking=True)
     return out
+
+
+class EpochLoader:
+    """A feed as an iterable for anyone's training loop: each iteration is the next epoch
+    (1, 2, ...), yielding ``model_batch`` dicts."""
+
+    def __init__(self, feed: Feed) -> None:
+        self.feed = feed
+        self.epoch = feed.stream.epoch  # epochs done
+
+    def __iter__(self) -> Iterator[dict[str, torch.Tensor]]:
+        self.epoch += 1
+        for inputs, batch in self.feed.epoch(self.epoch):
+            yield model_batch(inputs, batch, self.feed.device)

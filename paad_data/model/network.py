@@ -30,6 +30,8 @@ Arch = Literal["paad", "resnet18-1x1", "tiny"]
 ARCHS: tuple[Arch, ...] = ("paad", "resnet18-1x1", "tiny")
 Backbone = Literal["resnet18", "tiny"]  # the trunk of the variants (paad_data.model.device)
 MODALITIES = ("camera", "lidar")
+FUSIONS = ("attention", "mlp")  # the reference's 2-token attention, or an MLP (ablation)
+PATH_VIEWS = ("camera", "bev")  # the path drawn in the camera view, or from above (ablation)
 FEATURE = 64  # width of the path, camera and LiDAR features (the fusion tokens)
 LATENT = 32
 GRID = (4, 5)  # the 32 x 4 x 5 = 640 feature maps of PathCNN and ImageCNN

@@ -85,9 +85,10 @@ def test_defaults_and_errors_are_one_line(cli, tiny_dataset, tmp_path) -> None:
     assert bad.returncode == 12 and "no such checkpoint" in bad.stderr
     (tmp_path / "dataset").symlink_to(tiny_dataset.root)
     fusion = cli("train", "--fusion", "sum", cwd=tmp_path)
-    assert fusion.returncode == 2 and "--fusion sum" in fusion.stderr
+    assert fusion.returncode == 2 and "'--fusion'" in fusion.stderr and "'sum'" in fusion.stderr
+    assert "'attention', 'mlp'" in fusion.stderr  # the choices, named
     loader = cli("train", "--loader", "fibres", cwd=tmp_path)
-    assert loader.returncode == 2 and "--loader fibres" in loader.stderr
+    assert loader.returncode == 2 and "'--loader'" in loader.stderr and "fibres" in loader.stderr
 
 
 @pytest.fixture
@@ -144,9 +145,9 @@ def test_flags_override_the_recipe(cli, captured, tiny_dataset, tmp_path) -> Non
 
 def test_flag_names_come_from_the_cli(cli, tiny_dataset, tmp_path) -> None:
     (tmp_path / "dataset").symlink_to(tiny_dataset.root)
-    for args, text in ((("--modalities", "radar"), "--modalities radar"),
-                       (("--arch", "resnet50"), "--arch resnet50"),
-                       (("--recipe", "fast"), "--recipe fast")):
+    for args, text in ((("--modalities", "radar"), "modalities radar"),
+                       (("--arch", "resnet50"), "'--arch': Value error, 'resnet50'"),
+                       (("--recipe", "fast"), "'--recipe': Value error, 'fast'")):
         out = cli("train", *args, cwd=tmp_path)
         assert out.returncode == 2 and text in out.stderr, out.stderr
     gone = cli("train", "--shuffle-labels", cwd=tmp_path)

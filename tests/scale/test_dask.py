@@ -141,7 +141,7 @@ def test_cli_dask_without_the_extra_exits_with_its_code(recordings, monkeypatch,
 
 
 @pytest.mark.parametrize(("args", "text"), [
-    (["--executor", "spark"], "--executor spark: use one of local, dask"),
+    (["--executor", "spark"], "'spark' is not one of 'local', 'dask'"),
     (["--scheduler", "tcp://127.0.0.1:1"], "only with --executor dask"),
     (["--executor", "dask", "--scheduler", "tcp://127.0.0.1:1", "--workers", "2"],
      "drop --workers"),

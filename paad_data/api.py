@@ -1,0 +1,267 @@
+"""The public Python API: the pipeline's steps as functions, the ones the CLI calls.
+
+``extract``, ``split``, ``train`` and ``evaluate`` do what the commands of the same name
+do, ``open_recording`` streams a recording's messages, ``load_model`` and ``predict`` run
+a trained model. ``open_dataset`` (in ``paad_data.dataset``) reads what they write. Every
+function takes paths as ``str`` or ``Path``, raises ``PaadError`` subclasses (one line,
+naming the file, topic or value) and imports torch only where it trains or predicts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
+
+from paad_data import names
+from paad_data.config import ExtractConfig, load_config
+from paad_data.errors import UsageError
+from paad_data.project import dataset_dir
+from paad_data.recording import open_recording
+
+if TYPE_CHECKING:
+    import torch
+
+    from paad_data.extraction.executors import Executor
+    from paad_data.extraction.shard import ExtractResult
+    from paad_data.model.evaluate import EvalResult
+    from paad_data.model.network import PAAD
+    from paad_data.model.train import Progress, TrainResult
+    from paad_data.model.train_config import TrainConfig
+    from paad_data.splitting import SplitResult
+
+__all__ = ["evaluate", "extract", "load_model", "open_recording", "predict", "split", "train",
+           "train_config"]
+
+PathLike = str | Path
+INTRINSICS = ("config", "camera-info")
+
+
+def extract(
+    recordings: PathLike | Sequence[PathLike],
+    dataset: PathLike | None = None,
+    config: ExtractConfig | PathLike | None = None,
+    *,
+    workers: int | None = None,
+    executor: str | Executor = "local",
+    scheduler: str | None = None,
+    msg_dirs: Sequence[PathLike] = (),
+    force: bool = False,
+    intrinsics: str | None = None,
+    progress: Callable[[Any], None] | None = None,
+    on_cluster_status: Callable[[Any], None] | None = None,
+) -> list[ExtractResult]:
+    """Extract ``recordings`` (files, bag folders, or folders holding them) into
+    ``dataset`` (default: ``paad.toml``'s, else ``./dataset``) and rebuild its index.
+
+    ``config`` is an ``ExtractConfig`` or a TOML file (default: the built-in defaults);
+    ``intrinsics`` ("config" or "camera-info") overrides its camera intrinsics source.
+    ``executor`` is "local" (a process pool of ``workers``), "dask" (a Dask cluster at
+    ``scheduler``, else a LocalCluster) or an ``Executor``. Returns one ``ExtractResult``
+    per recording; recordings that fail raise ``IncompleteRunError`` after the others
+    completed and the index was written.
+    """
+    from paad_data.extraction.executors import executor_for
+    from paad_data.extraction.run import extract as run_extract
+
+    if not isinstance(config, ExtractConfig):
+        config = load_config(None if config is None else Path(config))
+    if intrinsics is not None:
+        if intrinsics not in INTRINSICS:
+            raise UsageError(f"intrinsics {intrinsics!r}: use one of {', '.join(INTRINSICS)}")
+        camera = dataclasses.replace(config.camera, intrinsics=intrinsics)  # type: ignore[arg-type]
+        config = dataclasses.replace(config, camera=camera)
+    items = [recordings] if isinstance(recordings, str | Path) else list(recordings)
+    if not items:
+        raise UsageError("no recording given: `paad-data extract RECORDING... [-o DATASET]`")
+    pool = executor if not isinstance(executor, str) else executor_for(
+        executor, workers, scheduler, on_cluster_status)
+    return run_extract([Path(p) for p in items], dataset_dir(_path(dataset)), config,
+                       msg_dirs=[Path(d) for d in msg_dirs], workers=workers, force=force,
+                       progress=progress, executor=pool)
+
+
+def split(
+    dataset: PathLike | None = None,
+    *,
+    test_days: Sequence[str] | None = None,
+    test_count: int | None = None,
+    val_days: Sequence[str] = (),
+    tz: str = "UTC",
+    balance: str = "paad",
+    seed: int = 0,
+    folds: bool = False,
+    name: str = names.DEFAULT_SPLIT_NAME,
+    splits_dir: PathLike | None = None,
+) -> SplitResult:
+    """Split ``dataset`` by recording day into ``DATASET/splits/NAME/{train,test,val}
+    .parquet`` and ``summary.json``: no day in two splits; the training set balanced
+    (``balance``: "paad", the reference's under-sampling of normals and mirrored copies of
+    anomalies; "none"; or "weights"). Test days: ``test_days``, else the last
+    ``test_count`` days (default 2; 1 with 2-3 days). ``folds``: leave-one-day-out, one
+    folder per day. Returns where it wrote and each split's summary; read the split back
+    with ``open_dataset(dataset).split(name)``."""
+    from paad_data.splitting import Balance, SplitRequest, split_dataset
+
+    try:
+        chosen = Balance(balance)
+    except ValueError:
+        raise UsageError(f"balance {balance!r}: use "
+                         f"{', '.join(b.value for b in Balance)}") from None
+    request = SplitRequest(
+        test_days=None if test_days is None else tuple(test_days), test_count=test_count,
+        val_days=tuple(val_days), tz=tz, balance=chosen, seed=seed, folds=folds, name=name,
+        splits_dir=_path(splits_dir),
+    )
+    return split_dataset(dataset_dir(_path(dataset)), request)
+
+
+def train_config(
+    dataset: PathLike | None = None,
+    split: PathLike | None = None,
+    *,
+    arch: str = "paad",
+    recipe: str | None = None,
+    device: str = "auto",
+    seed: int = 0,
+    modalities: Sequence[str] = ("camera", "lidar"),
+    fusion: str = "attention",
+    recon: bool = True,
+    path_view: str = "camera",
+    init_from: PathLike | None = None,
+    backbone_weights: PathLike | None = None,
+    freeze: bool | None = None,
+    bn_frozen: bool | None = None,
+    amp: bool = False,
+    jitter: bool = True,
+    workers: int | None = None,
+    loader: str = "auto",
+    shuffle: str = "uniform",
+    cache_mb: int = 4096,
+    **overrides: Any,
+) -> TrainConfig:
+    """The training config ``paad-data train`` runs with these options: the ``recipe``
+    (default: "paper" for the paad architecture, else "scratch") with ``overrides`` of its
+    numbers (``epochs``, ``batch_size``, ``lr``, ``weight_decay``, ``alpha``) on top.
+    ``split`` is the split folder (default ``DATASET/splits/default``)."""
+    from paad_data.model.device import place
+    from paad_data.model.feed import LOADER_CHOICES
+    from paad_data.model.network import ARCHS, FUSIONS, MODALITIES, PATH_VIEWS, ModelConfig
+    from paad_data.model.stream import ORDERS
+    from paad_data.model.train_config import RECIPES, TrainConfig, default_recipe
+
+    _choose("arch", arch, ARCHS)
+    recipe = recipe or default_recipe(arch)
+    _choose("recipe", recipe, tuple(RECIPES))
+    _choose("fusion", fusion, FUSIONS)
+    _choose("path view", path_view, PATH_VIEWS)
+    _choose("loader", loader, LOADER_CHOICES)
+    _choose("shuffle", shuffle, ORDERS)
+    place(device, "tiny" if arch == "tiny" else "resnet18")  # checks the device
+    mods = tuple(modalities)
+    if not mods or set(mods) - set(MODALITIES) or len(set(mods)) != len(mods):
+        raise UsageError(f"modalities {','.join(mods)}: give camera, lidar or camera,lidar "
+                         "(the path is always used)")
+    unknown = set(overrides) - {"epochs", "batch_size", "lr", "weight_decay", "alpha"}
+    if unknown:
+        raise UsageError(f"train_config: unknown option(s) {', '.join(sorted(unknown))}")
+    data = dataset_dir(_path(dataset))
+    config = TrainConfig.from_recipe(
+        recipe, dataset=data.resolve(),
+        split=(Path(split) if split is not None
+               else data / names.SPLITS_DIR / names.DEFAULT_SPLIT_NAME).resolve(),
+        model=ModelConfig(arch=arch, modalities=mods,  # type: ignore[arg-type]
+                          fusion=fusion,  # type: ignore[arg-type]
+                          recon=recon, path_view=path_view),  # type: ignore[arg-type]
+        device=device, seed=seed, backbone_weights=_path(backbone_weights),
+        init_from=_path(init_from), amp=amp, workers=workers, jitter=jitter, loader=loader,
+        shuffle=shuffle, cache_mb=cache_mb,
+    )
+    config = dataclasses.replace(config, **{k: v for k, v in overrides.items() if v is not None})
+    frozen: dict[str, Any] = {"freeze_backbone": freeze, "bn_frozen": bn_frozen}
+    return dataclasses.replace(config, model=dataclasses.replace(
+        config.model, **{k: v for k, v in frozen.items() if v is not None}))
+
+
+def train(
+    config: TrainConfig | None = None,
+    output: PathLike | None = None,
+    *,
+    resume: PathLike | None = None,
+    epochs: int | None = None,
+    progress: Progress | None = None,
+    figure_format: str = "png",
+) -> TrainResult:
+    """Train PAAD as ``paad-data train`` does: ``config`` from ``train_config`` (default:
+    its defaults), into the run folder ``output`` (default ``./runs/<date-time>``); or,
+    with ``resume``, continue the run in that folder (to ``epochs``, if given). Writes
+    best.pt, last.pt, metrics.csv, config.json and the learning curve."""
+    from paad_data.model.train import default_run_dir, resume_config
+    from paad_data.model.train import train as run_train
+
+    if resume is not None:
+        if config is not None or output is not None:
+            raise UsageError("train: give either resume or config/output, not both")
+        run_dir = Path(resume)
+        return run_train(resume_config(run_dir, epochs), run_dir, progress, resume=True,
+                         figure_format=figure_format)
+    config = config if config is not None else train_config()
+    if epochs is not None:
+        config = dataclasses.replace(config, epochs=epochs)
+    run_dir = Path(output) if output is not None else default_run_dir()
+    if (run_dir / "last.pt").exists():
+        raise UsageError(f"{run_dir}: already holds a run; use --resume {run_dir} or "
+                         "another -o")
+    return run_train(config, run_dir, progress, figure_format=figure_format)
+
+
+def evaluate(
+    checkpoint: PathLike,
+    split_file: PathLike,
+    *,
+    dataset: PathLike | None = None,
+    output: PathLike | None = None,
+    device: str = "auto",
+    arch: str | None = None,
+    figure_format: str = "png",
+) -> EvalResult:
+    """Score ``split_file`` with ``checkpoint`` (a run's best.pt or last.pt, or the
+    authors' trained PAAD file) over every (datapoint, step), as ``paad-data evaluate``
+    does: F1 at 0.5 and PR-AUC overall and per day, predictions, PR curve and density."""
+    from paad_data.model.evaluate import evaluate as run_evaluate
+
+    return run_evaluate(Path(checkpoint), Path(split_file), dataset=_path(dataset),
+                        out_dir=_path(output), device=device, figure_format=figure_format,
+                        arch=arch)
+
+
+def load_model(checkpoint: PathLike, device: str | torch.device = "cpu", *,
+               arch: str | None = None) -> tuple[PAAD, TrainConfig]:
+    """The trained PAAD network of ``checkpoint`` (in eval mode, on ``device``) and the
+    config it was trained with. ``checkpoint`` is a run's best.pt or last.pt, or the
+    authors' trained PAAD state dict."""
+    from paad_data.model.checkpoint import load_checkpoint
+
+    return load_checkpoint(Path(checkpoint), device, arch=arch)
+
+
+def predict(model: PAAD, batch: Mapping[str, Any]) -> npt.NDArray[np.float32]:
+    """Failure probabilities (B, 10) for a batch of raw arrays as the shards (and
+    ``Dataset[i]``) hold them: ``path_image`` (B,128,320) uint8, ``image`` (B,240,320,3)
+    uint8 RGB and ``lidar`` (B,1081) metres, stacked."""
+    from paad_data.model.checkpoint import predict as run_predict
+
+    return run_predict(model, batch)
+
+
+def _path(value: PathLike | None) -> Path | None:
+    return None if value is None else Path(value)
+
+
+def _choose(what: str, value: str, choices: Sequence[str]) -> None:
+    if value not in choices:
+        raise UsageError(f"{what} {value!r}: use {', '.join(choices)}")
