@@ -251,7 +251,9 @@ def simulate(  # noqa: PLR0915 (one state machine, easiest read in one loop)
             y, psi, v, omega = y0 * (1 - s), psi0 * (1 - s), 0.15, 0.0
             x += v * _DT
             if k + 1 >= reengage:
-                failures.append(_failure(event, onset, disengage, reengage, y0))
+                # A re-engagement due at the very end of the recording never happens in it.
+                failures.append(_failure(event, onset, disengage,
+                                         reengage if reengage < n_ticks else None, y0))
                 phase, event = "auto", None
                 next_event = k + _gap(rng_events, rate_all, 0)
         if phase == "auto" and event is not None and event.done(k):

@@ -143,3 +143,21 @@ def test_draft_camera_keeps_everything_but_the_pixels(tmp_path: Path) -> None:
     sizes = [len(msg.data) for topic, _t, _l, msg in raw_messages(full[0])
              if topic == TOPICS["camera"]]
     assert 14_000 < float(np.mean(sizes)) < 30_000  # about 20 KiB per full frame
+
+
+def test_a_reengagement_due_at_the_last_tick_is_after_the_end(tmp_path) -> None:
+    """Seed 0, 1-minute recordings: a failure's re-engagement falls on the tick after the
+    last one. It is after the end (None), not a mode message that was never written."""
+    from paad_data.synth import read_truth, synthesize
+
+    paths = synthesize(tmp_path, days=3, recordings_per_day=1, minutes=1.0, fmt="bag",
+                       seed=0, workers=1)
+    ends = []
+    for path in paths:
+        truth = read_truth(path)
+        for failure in truth["failures"]:
+            if failure["reengage"] is not None:
+                assert failure["reengage"]["s"] < 60.0
+            else:
+                ends.append(path.name)
+    assert ends  # the case is met
