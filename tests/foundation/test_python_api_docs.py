@@ -34,6 +34,6 @@ def test_every_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     for path in DOCS:
         for k, block in enumerate(python_blocks(path)):
             code = compile(block, f"{path.name}[example {k + 1}]", "exec")
-            exec(code, namespace)  # noqa: S102 - the documented examples, run as written
+            exec(code, namespace)
     printed = capsys.readouterr().out
     assert "Dataset(" in printed and "Split('default'" in printed
