@@ -84,6 +84,8 @@ def extract(
         state = "unchanged" if r.up_to_date else "extracted"
         line = f"{r.recording}: {state}: {r.n_samples} samples (dropped: {drops}"
         line += f"; skipped: {skips})" if skips else ")"
+        if r.health:
+            line += f"; {r.health}"
         console.print(line, highlight=False, soft_wrap=True)
     console.print(
         f"{dataset}: {total} samples from {len(results)} recording(s) in "

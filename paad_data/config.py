@@ -101,11 +101,51 @@ class OutputConfig:
 
 
 @dataclass(frozen=True)
+class HealthConfig:
+    """Recording health (docs/health.md): what counts as a finding, when a finding fails
+    ``validate --health``, and which flagged samples extraction drops. Only the ``drop_*``
+    keys change what is written, so only they enter the config hash."""
+
+    enabled: bool = True
+    gap_factor: float = 3.0  # a gap: more than this many median periods without a message
+    gap_fail_s: float = 2.0
+    latency_s: float = 0.5  # receive minus stamp, p99
+    latency_fail_s: float = 2.0
+    stamp_jump_s: float = 0.5  # stamp step minus receive step
+    frozen_camera_s: float = 1.0  # identical frames in a row
+    frozen_camera_fail_s: float = 5.0
+    dark_level: int = 10  # a black frame: 95 % of its pixels at or below this (0..255)
+    dark_camera_fail_s: float = 2.0  # black or saturated frames in a row
+    blinded_fraction: float = 0.9  # a blinded scan: this share of beams non-finite or range_max
+    blinded_lidar_s: float = 0.5
+    blinded_lidar_fail_s: float = 5.0
+    frozen_lidar_s: float = 1.0  # identical scans in a row
+    frozen_lidar_fail_s: float = 5.0
+    stale_plan_s: float = 1.0  # an unchanged plan while autonomous
+    stale_plan_fail_s: float = 3.0
+    flap_changes: int = 3  # drive-mode changes within flap_window_s
+    flap_window_s: float = 1.0
+    flap_fail_changes: int = 6
+    stale_ticks_fraction: float = 0.05  # ticks a stream cost (dropped as stale)
+    stale_ticks_fail_fraction: float = 0.25
+    drop_frozen_camera: bool = False
+    drop_blinded_lidar: bool = False
+    drop_frozen_lidar: bool = False
+    drop_stale_plan: bool = False
+
+    def drops(self) -> dict[str, bool]:
+        """The ``drop_*`` options by finding kind (``camera_frozen``, ...)."""
+        return {"camera_frozen": self.drop_frozen_camera, "lidar_blinded": self.drop_blinded_lidar,
+                "lidar_frozen": self.drop_frozen_lidar, "plan_stale": self.drop_stale_plan}
+
+
+@dataclass(frozen=True)
 class ExtractConfig:
     topics: TopicsConfig = field(default_factory=TopicsConfig)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     output: OutputConfig = field(default_factory=OutputConfig)
+    health: HealthConfig = field(default_factory=HealthConfig)
     # Per-recording day override: recording name (file or folder name) -> "YYYY-MM-DD".
     days: dict[str, str] = field(default_factory=dict)
 
@@ -116,6 +156,12 @@ class ExtractConfig:
         """Hash of the settings that change what extraction writes (day overrides excluded)."""
         data = self.to_dict()
         data.pop("days")
+        # Health thresholds only describe the data; the drop options change it (and an
+        # unchanged default keeps the hash of shards written before health existed).
+        health = data.pop("health")
+        drops = {k: v for k, v in health.items() if k.startswith("drop_") and v}
+        if drops:
+            data["health"] = drops
         data["path_drawing"] = names.PATH_DRAWING
         text = json.dumps(data, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()
@@ -136,6 +182,7 @@ class ExtractConfig:
             sampling=_merge(SamplingConfig(), data.get("sampling", {})),
             camera=_merge(CameraConfig(), data.get("camera", {})),
             output=_merge(OutputConfig(), data.get("output", {})),
+            health=_merge(HealthConfig(), data.get("health", {})),
             days=dict(data.get("days", {})),
         )
 

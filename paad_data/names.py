@@ -62,6 +62,7 @@ ATTR_DROPS: Final = "drops"  # {reason: count} of dropped ticks
 ATTR_SKIPS: Final = "skips"  # {reason: count} of skipped (damaged) messages
 ATTR_N_SAMPLES: Final = "n_samples"
 ATTR_CONFIG_HASH: Final = "config_sha256"
+ATTR_HEALTH: Final = "health"  # the recording-health report (docs/health.md)
 
 # index.parquet columns.
 COL_SHARD: Final = "shard"
@@ -72,6 +73,8 @@ COL_DAY: Final = "day"
 COL_ANOMALOUS: Final = "anomalous"
 COL_FIRST_FAILURE: Final = "first_failure_step"  # -1 when none
 COL_RECORDING_START: Final = "recording_start_ns"  # lets `split --tz` recompute the day
+# Optional (datasets before it lack it): finding kinds whose spans hold the sample, "" none.
+COL_HEALTH: Final = "health"
 INDEX_COLUMNS: Final = (
     COL_SHARD, COL_ROW, COL_STAMP, COL_RECORDING, COL_DAY, COL_ANOMALOUS, COL_FIRST_FAILURE,
     COL_RECORDING_START,

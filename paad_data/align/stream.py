@@ -126,6 +126,20 @@ class StreamingAligner:
         self._next_tick_ns = _NEVER
         self._pending: list[_Pending] = []
         self._finished = False
+        # Recording health (set by the caller to watch): each aligned tick's input ages
+        # (-1: no message yet), and the dropped ticks as [first, last, reason] runs.
+        self.ages: dict[str, list[int]] | None = None
+        self.drop_runs: list[list[Any]] | None = None
+
+    def _log_drop(self, first_ns: int, last_ns: int, reason: str) -> None:
+        runs = self.drop_runs
+        if runs is None:
+            return
+        if runs and runs[-1][2] == reason and runs[-1][0] <= first_ns <= runs[-1][1] + round(
+                1.5 * NS_PER_S / self.s.rate_hz):
+            runs[-1][1] = max(runs[-1][1], last_ns)
+        else:
+            runs.append([first_ns, last_ns, reason])
 
     @property
     def start_ns(self) -> int | None:
@@ -178,6 +192,8 @@ class StreamingAligner:
         self._advance(_NEVER - 1 if self._ticks is not None else self._end_ns)
         out = self._resolve(self._mode_last_ns)
         self.drops["censored_end"] += len(self._pending)
+        if self._pending:
+            self._log_drop(self._pending[0].tick_ns, self._pending[-1].tick_ns, "censored_end")
         self._pending.clear()
         return out
 
@@ -251,6 +267,7 @@ class StreamingAligner:
         self._align_tick(tick_ns)  # counts the run's drop reason once, trims the buffers
         self.n_ticks -= 1
         self.drops[reason] += skipped - 1
+        self._log_drop(tick_ns, tick_time_ns(self._start_ns, k_end - 1, self.s.rate_hz), reason)
         self._k = k_end
         self._next_tick_ns = tick_time_ns(self._start_ns, k_end, self.s.rate_hz)
 
@@ -266,8 +283,12 @@ class StreamingAligner:
             if i < 0:
                 stale_roles.append(role)
                 stale = stale or f"stale_{role}"
+                if self.ages is not None:
+                    self.ages[role].append(-1)
                 continue
             age = tick_ns - (buf.times[i] if buf.ages is None else buf.ages[i])
+            if self.ages is not None:
+                self.ages[role].append(age)
             if age > max_age:
                 stale_roles.append(role)
                 stale = stale or f"stale_{role}"
@@ -282,8 +303,10 @@ class StreamingAligner:
             buf.drop_before(keep)
         if stale is not None:
             self.drops[stale] += 1
+            self._log_drop(tick_ns, tick_ns, stale)
         elif not inputs["mode"]:
             self.drops["not_autonomous"] += 1
+            self._log_drop(tick_ns, tick_ns, "not_autonomous")
         else:
             self._pending.append(_Pending(tick_ns, inputs, fallbacks))
             return

@@ -15,6 +15,7 @@ from paad_data import names
 from paad_data.align import Sample, StreamingAligner
 from paad_data.config import CameraConfig, ExtractConfig
 from paad_data.extract.helper import SampleProcess
+from paad_data.health import Monitor
 from paad_data.recording import open_recording
 from paad_data.recording.base import Recording, RecordingInfo
 from paad_data.sample.builder import (
@@ -60,6 +61,7 @@ class Outcome:
     autonomous_s: float = 0.0
     disengagements: list[int] = field(default_factory=list)
     silent_roles: list[str] = field(default_factory=list)
+    health: dict[str, Any] | None = None  # the recording-health report (paad_data.health)
 
 
 def array_specs(config: ExtractConfig) -> list[ArraySpec]:
@@ -104,6 +106,7 @@ class RecordingPass:
         self._queued: deque[tuple[Job, Future[tuple[dict[str, Any] | None, list[int]]]]] = (
             deque()
         )
+        self.monitor: Monitor | None = None
 
     def run(self, writer_path: Path | None) -> Outcome:
         try:
@@ -138,6 +141,12 @@ class RecordingPass:
     def _stream(self, rec: Recording, out: Outcome) -> None:
         reader = MessageReader(self.path, rec, self.config, out.topics, out.skips)
         aligner = StreamingAligner(align_settings(self.config))
+        if self.config.health.enabled:
+            self.monitor = Monitor(self.config.health,
+                                   {role: rt.topic for role, rt in out.topics.items()})
+            reader.observe = self.monitor.observe
+            aligner.ages = {role: [] for role in ("camera", "lidar", "plan", "mode")}
+            aligner.drop_runs = []
         status = Progress(self.path.name, total_messages=sum(
             out.info.topics[rt.topic].count for rt in out.topics.values()))
         count = 0
@@ -158,6 +167,11 @@ class RecordingPass:
         out.autonomous_s = reader.mode.autonomous_s
         out.disengagements = list(reader.mode.disengagements)
         self._finish(aligner, out, status, count)
+        if self.monitor is not None:
+            out.health = self.monitor.report(
+                mode_times=reader.mode.times, mode_auto=reader.mode.auto, ages=aligner.ages,
+                max_age_ns=aligner.s.max_age_ns, drops=out.drops, n_ticks=out.n_ticks,
+                drop_runs=aligner.drop_runs or [], end_ns=out.info.end_ns)
 
     def _finish(self, aligner: StreamingAligner, out: Outcome, status: Progress, count: int
                 ) -> None:
@@ -175,6 +189,11 @@ class RecordingPass:
     def _emit(self, sample: Sample, out: Outcome) -> None:
         """Hand a sample on: to the helper process, or to a frame-decoding thread here
         (cv2 frees the GIL) while this one reads on; rows reach the writer in tick order."""
+        if self.monitor is not None:
+            kind = self.monitor.flagged_kind(sample.tick_ns)
+            if kind is not None:  # in a span whose samples the config drops
+                out.drops[f"health_{kind}"] += 1
+                return
         if self.writer is None:  # inspect: no decoding
             out.n_samples += 1
             return

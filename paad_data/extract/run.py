@@ -26,6 +26,7 @@ from paad_data.extract.shard import (
     size_mtime,
     usable_cores,
 )
+from paad_data.health import summary_line
 from paad_data.recording import find_recordings
 from paad_data.store import layout
 from paad_data.store.hashing import recording_sha256
@@ -93,7 +94,8 @@ def extract(
             log.info("%s: already extracted into %s; unchanged", path, known[0])
             attrs = known[1]
             results.append(ExtractResult(path, known[0], attrs[names.ATTR_N_SAMPLES],
-                                         attrs[names.ATTR_DROPS], attrs[names.ATTR_SKIPS], True))
+                                         attrs[names.ATTR_DROPS], attrs[names.ATTR_SKIPS], True,
+                                         summary_line(attrs.get(names.ATTR_HEALTH))))
             continue
         todo.append((len(results), path, known[0] if known else None))
         results.append(None)

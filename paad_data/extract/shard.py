@@ -18,6 +18,7 @@ from paad_data import names
 from paad_data.config import ExtractConfig
 from paad_data.errors import EmptyRecordingError
 from paad_data.extract.pipeline import Outcome, ProgressFn, RecordingPass
+from paad_data.health import summary_line
 from paad_data.store import layout
 from paad_data.store.hashing import RecordingHash
 from paad_data.store.install import install_shard
@@ -39,6 +40,7 @@ class ExtractResult:
     drops: dict[str, int] = field(default_factory=dict)
     skips: dict[str, int] = field(default_factory=dict)
     up_to_date: bool = False
+    health: str = ""  # the health summary line (paad_data.health.summary_line)
 
 
 def usable_cores() -> int:
@@ -117,8 +119,11 @@ def extract_recording(
     name = shard_name(path, sha)
     install_shard(dataset, tmp, name, replaces)
     log.info("%s: %d samples into shard %s", path, out.n_samples, name)
+    health = summary_line(out.health)
+    if health and out.health and out.health["findings"]:
+        log.warning("%s: health: %s", path, health)
     return ExtractResult(path, name, out.n_samples, dict(sorted(out.drops.items())),
-                         dict(sorted(out.skips.items())))
+                         dict(sorted(out.skips.items())), health=health)
 
 
 def _require_samples(path: Path, out: Outcome) -> None:
@@ -158,4 +163,4 @@ def _attrs(path: Path, sha: str, out: Outcome, config: ExtractConfig) -> dict[st
         names.ATTR_DROPS: dict(sorted(out.drops.items())),
         names.ATTR_SKIPS: dict(sorted(out.skips.items())),
         names.ATTR_N_SAMPLES: out.n_samples,
-    }
+    } | ({} if out.health is None else {names.ATTR_HEALTH: out.health})
