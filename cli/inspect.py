@@ -63,6 +63,8 @@ def _show(r: dict[str, Any]) -> None:
     ex = r["extract"]
     if "roles" not in ex:
         console.print(f"  extract would fail: {ex['error']}", highlight=False, soft_wrap=True)
+        if "health" in r:
+            _show_health(r["health"])
         return
     console.print(
         f"  autonomous {r['autonomous_s']:.1f} s, {r['disengagements']} disengagement(s)",
@@ -73,6 +75,36 @@ def _show(r: dict[str, Any]) -> None:
     verdict = f"{ex['samples']} samples" if ex["ok"] else "would fail: no samples"
     console.print(f"  extract: {verdict} from {ex['ticks']} ticks; dropped: {drops}; "
                   f"skipped: {skips}", highlight=False, soft_wrap=True)
+    if "health" in r:
+        _show_health(r["health"])
+
+
+def _show_health(h: dict[str, Any]) -> None:
+    """The health section: per stream its timing, per role its tick ages, then findings."""
+    from paad_data.health import report
+
+    if "error" in h:
+        console.print(f"  health: not measured: {h['error']}", highlight=False, soft_wrap=True)
+        return
+    parts = []
+    for role, s in h["streams"].items():
+        lat = s.get("latency_s") or {}
+        ages = h["ticks"]["roles"].get(role)
+        tick = ("" if ages is None else
+                f"; tick age p50/p99/max {ages.get('age_p50_s', '-')}/"
+                f"{ages.get('age_p99_s', '-')}/{ages.get('age_max_s', '-')} s of "
+                f"{ages['max_age_s']}, {100 * ages['stale_fraction']:.1f} % of ticks stale")
+        parts.append(
+            f"    {role}: {s.get('rate_hz') or '-'} Hz, largest gap {s.get('largest_gap_s', 0)} s"
+            f" ({s.get('gaps', 0)} gaps), latency p50/p99/max "
+            f"{lat.get('p50', '-')}/{lat.get('p99', '-')}/{lat.get('max', '-')} s, "
+            f"{s.get('backwards', 0)} backwards, {s.get('jumps', 0)} jumps, "
+            f"{s.get('duplicates', 0)} duplicates{tick}")
+    console.print(f"  health: {report.summary_line(h)}", highlight=False, soft_wrap=True)
+    for line in parts:
+        console.print(line, highlight=False, soft_wrap=True)
+    for line in report.lines(h):
+        console.print(f"    finding: {line}", highlight=False, soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:

@@ -30,13 +30,20 @@ def synth(
     minutes: float = typer.Option(3.0, "--minutes", help="Length of each recording, minutes."),
     fmt: Format = typer.Option(Format.BAG, "--format", help="Recording format."),
     seed: int = typer.Option(0, "--seed", help="Seed: same seed, same recordings."),
+    fault: list[str] = typer.Option(
+        [], "--fault", help="Inject a stream fault into every recording (repeatable): "
+        "camera_freeze|lidar_blind|plan_stale|mode_flap:START_S:END_S, or "
+        "clock_jump:AT_S:JUMP_S; listed in the truth sidecar (docs/health.md)."),
 ) -> None:
     """Write DAYS x RECORDINGS-PER-DAY simulated recordings (camera, LiDAR, MPC plan, drive
     mode), each with a <name>.truth.json of its failures, disengagements and occlusions."""
+    from paad_data.synth.faults import parse_fault
+
+    faults = [parse_fault(text) for text in fault]
     began = time.perf_counter()
     paths = synthesize(
         out_dir, days=days, recordings_per_day=recordings_per_day, minutes=minutes,
-        fmt=fmt.value, seed=seed,
+        fmt=fmt.value, seed=seed, faults=faults,
     )
     table = Table(title=f"{len(paths)} recording(s) in {out_dir}")
     for column in ("recording", "day", "failures", "near misses", "occlusions"):

@@ -108,6 +108,7 @@ class HealthConfig:
 
     enabled: bool = True
     gap_factor: float = 3.0  # a gap: more than this many median periods without a message
+    gap_min_s: float = 0.05  # ... and more than this
     gap_fail_s: float = 2.0
     latency_s: float = 0.5  # receive minus stamp, p99
     latency_fail_s: float = 2.0

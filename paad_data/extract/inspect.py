@@ -14,6 +14,7 @@ from paad_data.config import ExtractConfig
 from paad_data.errors import PaadError
 from paad_data.extract.pipeline import RecordingPass
 from paad_data.extract.shard import recording_day
+from paad_data.health.timing import topic_timing
 from paad_data.recording import open_recording
 
 
@@ -43,6 +44,8 @@ def inspect_recording(
         out = RecordingPass(path, config, msg_dirs).run(None)
     except PaadError as err:
         summary["extract"] = {"ok": False, "error": str(err)}
+        if config.health.enabled and info.message_count:
+            summary["health"] = _timing(path, config, msg_dirs)
         return summary
     summary["autonomous_s"] = round(out.autonomous_s, 3)
     summary["disengagements"] = len(out.disengagements)
@@ -55,4 +58,16 @@ def inspect_recording(
     }
     if out.n_samples == 0:
         summary["extract"]["error"] = "no samples: every tick is dropped"
+    if out.health is not None:
+        summary["health"] = out.health
     return summary
+
+
+def _timing(path: Path, config: ExtractConfig, msg_dirs: Sequence[Path]) -> dict[str, Any]:
+    """Every topic's timing health, where the extraction pass could not run; an error
+    in this second read is reported in its place."""
+    try:
+        with open_recording(path, msg_dirs) as rec:
+            return topic_timing(rec, config.health)
+    except PaadError as err:
+        return {"error": str(err), "findings": [], "streams": {}}

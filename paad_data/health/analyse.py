@@ -68,7 +68,13 @@ def stream_report(stream: str, stamp: I64, receive: I64, time: I64, cfg: HealthC
     stats.update(first_ns=int(t[0]), last_ns=int(t[-1]), period_s=_s(period),
                  rate_hz=round((len(t) - 1) * _NS / span_ns, 3) if span_ns > 0 else None)
     steps = np.diff(t)
-    gap_at = np.flatnonzero(steps > cfg.gap_factor * period) if period else np.zeros(0, int)
+    # Gaps and stamp problems mean something for a stream published at a rate (a sensor,
+    # a controller), not for events such as /rosout: 90 % of its steps within 2 periods.
+    periodic = bool(len(steps) >= 2 and period > 0
+                    and np.percentile(steps, 90) <= 2 * period)
+    stats["periodic"] = periodic
+    limit = max(cfg.gap_factor * period, cfg.gap_min_s * _NS)
+    gap_at = np.flatnonzero(steps > limit) if periodic else np.zeros(0, int)
     stats["largest_gap_s"] = _s(steps.max()) if len(steps) else 0.0
     stats["gaps"] = len(gap_at)
     stats["gap_list"] = [[int(t[i]), int(t[i + 1])] for i in gap_at[:MAX_LISTED]]
@@ -85,9 +91,9 @@ def stream_report(stream: str, stamp: I64, receive: I64, time: I64, cfg: HealthC
         if p99 > cfg.latency_s * _NS:
             findings.append(_finding("latency", stream, p99 / _NS, "s",
                                      p99 > cfg.latency_fail_s * _NS))
-    findings += _stamp_findings(stream, (stamp[has], receive[has], time[has]), period, cfg,
-                                stats)
-    return stats, findings
+    stamp_found = _stamp_findings(stream, (stamp[has], receive[has], time[has]), period, cfg,
+                                  stats)
+    return stats, findings + (stamp_found if periodic else [])
 
 
 def _stamp_findings(stream: str, times: tuple[I64, I64, I64], period: int,

@@ -4,6 +4,7 @@
 Each recording gets a ground-truth sidecar (``truth_path``, ``read_truth``).
 """
 
+from paad_data.synth.faults import Fault
 from paad_data.synth.generate import (
     day_date,
     recording_name,
@@ -21,6 +22,7 @@ __all__ = [
     "MSGTYPES",
     "RATES_HZ",
     "TOPICS",
+    "Fault",
     "Knobs",
     "day_date",
     "read_truth",

@@ -15,7 +15,7 @@ import os
 import shutil
 import tempfile
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from zoneinfo import ZoneInfo
@@ -26,6 +26,7 @@ import numpy.typing as npt
 from paad_data.errors import UsageError
 from paad_data.synth import messages as m
 from paad_data.synth.camera import CameraRenderer
+from paad_data.synth.faults import Fault, FaultInjector
 from paad_data.synth.lidar import N_BEAMS, cast_scans
 from paad_data.synth.robot import (
     CAMERA_EVERY,
@@ -90,8 +91,10 @@ def recording_name(fmt: str, start_ns: int) -> str:
 def write_recording(
     path: Path, *, fmt: str, seed: int, minutes: float, day_index: int = 0,
     start_ns: int | None = None, recording_index: int = 0, knobs: Knobs | None = None,
+    faults: Sequence[Fault] = (),
 ) -> Path:
-    """Write one recording at ``path`` (a file, or a folder for ROS2) and its sidecar.
+    """Write one recording at ``path`` (a file, or a folder for ROS2) and its sidecar;
+    ``faults`` are injected into its streams and listed in the sidecar (``synth.faults``).
 
     The recording appears under its final name only once complete (it is written in a
     temporary folder beside it first). Returns ``path``.
@@ -107,7 +110,7 @@ def write_recording(
     try:
         truth = _write(tmp / path.name, fmt=fmt, seed=seed, minutes=minutes,
                        day_index=day_index, recording_index=recording_index,
-                       start_ns=start_ns, knobs=knobs)
+                       start_ns=start_ns, knobs=knobs, faults=tuple(faults))
         write_truth(truth_path(tmp / path.name), truth)
         truth_path(tmp / path.name).replace(truth_path(path))
         (tmp / path.name).replace(path)
@@ -118,13 +121,14 @@ def write_recording(
 
 def synthesize(
     out_dir: Path, *, days: int, recordings_per_day: int, minutes: float, fmt: str, seed: int,
-    knobs: Knobs | None = None, workers: int | None = None,
+    knobs: Knobs | None = None, workers: int | None = None, faults: Sequence[Fault] = (),
 ) -> list[Path]:
     """Write ``days`` x ``recordings_per_day`` recordings into ``out_dir``; their paths.
 
     Recordings are independent (each a pure function of its seed, day and index), so up to
     ``workers`` processes write them at once (default: one per CPU core when the total is
     over a minute of recording, else one); the files do not depend on ``workers``.
+    ``faults`` go into every recording (``write_recording``).
     """
     _check(fmt, minutes)
     if days < 1 or recordings_per_day < 1:
@@ -137,7 +141,7 @@ def synthesize(
             if path.exists() or truth_path(path).exists():
                 raise UsageError(f"{path}: already exists; remove it or choose another output "
                                  "folder")
-            jobs.append(_Job(path, fmt, seed, minutes, day, start, rec, knobs))
+            jobs.append(_Job(path, fmt, seed, minutes, day, start, rec, knobs, tuple(faults)))
     if workers is None:
         workers = _cores() if len(jobs) * minutes > 1.0 else 1
     workers = max(1, min(workers, len(jobs)))
@@ -173,12 +177,14 @@ class _Job:
     start_ns: int
     recording_index: int
     knobs: Knobs | None
+    faults: tuple[Fault, ...] = ()
 
 
 def _write_job(job: _Job) -> Path:
     return write_recording(job.path, fmt=job.fmt, seed=job.seed, minutes=job.minutes,
                            day_index=job.day_index, start_ns=job.start_ns,
-                           recording_index=job.recording_index, knobs=job.knobs)
+                           recording_index=job.recording_index, knobs=job.knobs,
+                           faults=job.faults)
 
 
 def _start_method() -> str:
@@ -207,7 +213,7 @@ def _check(fmt: str, minutes: float) -> None:
 
 def _write(
     path: Path, *, fmt: str, seed: int, minutes: float, day_index: int, recording_index: int,
-    start_ns: int, knobs: Knobs,
+    start_ns: int, knobs: Knobs, faults: tuple[Fault, ...] = (),
 ) -> dict[str, object]:
     streams = np.random.SeedSequence([seed, day_index, recording_index]).spawn(6)
     rng_field, rng_events, rng_noise, rng_occ, rng_cam, rng_sensor = (
@@ -226,6 +232,7 @@ def _write(
     occ_at = _occlusion_lookup(drive.occlusions, n_ticks)
     scans = _ScanBlocks(field, drive, ticks[m.LIDAR], occ_at, rng_sensor)
     frames = _FrameBlocks(camera, drive, ticks[m.CAMERA], occ_at)
+    injector = FaultInjector(faults, start_ns) if faults else None
     with open_writer(path, fmt) as writer:
         for role_i, idx in order:
             role = m.ROLES[role_i]
@@ -239,15 +246,21 @@ def _write(
                 payload = plan_xy(*believed_pose(drive, k))
             else:
                 payload = int(drive.mode[k])
-            writer.write(m.Outgoing(role, idx, int(tick_ns[k]), int(logs[role][idx]), payload))
+            stamp = int(tick_ns[k])
+            if injector is not None:
+                stamp, payload = injector.apply(role, stamp, payload)
+            writer.write(m.Outgoing(role, idx, stamp, int(logs[role][idx]), payload))
     local = dt.datetime.fromtimestamp(start_ns / 1e9, tz=FIELD_TZ)
-    return build_truth(
+    truth = build_truth(
         name=path.name, fmt=fmt, seed=seed, day_index=day_index,
         recording_index=recording_index, day=local.date().isoformat(), start_ns=start_ns,
         duration_ns=n_ticks * 1_000_000_000 // SIM_RATE_HZ, tick_ns=tick_ns,
         mode_log_ns=logs[m.MODE], drive=drive, style=style, knobs=knobs,
         counts={role: len(ticks[role]) for role in m.ROLES},
     )
+    if injector is not None:  # the key only where faults were asked for: the same sidecar else
+        truth["faults"] = injector.truth(start_ns)
+    return truth
 
 
 class _ScanBlocks:
