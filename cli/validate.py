@@ -19,17 +19,25 @@ def validate(
         False, "--checksums", help="Print a sha256 of each array's decoded contents, per shard."
     ),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout."),
+    health: bool = typer.Option(
+        False, "--health", help="Also gate on recording health: exit 15 when a finding passes "
+        "its fail threshold (docs/health.md)."
+    ),
 ) -> None:
     """Check DATASET against its format: every problem is listed; exit non-zero if any."""
+    from paad_data.health.gate import health_gate, require_healthy
     from paad_data.project import dataset_dir
 
     dataset = dataset_dir(dataset)
     report = validate_dataset(dataset)
     sums = array_checksums(dataset) if checksums else None
+    gate = health_gate(dataset) if health else None
     if as_json:
         data = report.to_dict()
         if sums is not None:
             data["checksums"] = sums
+        if gate is not None:
+            data["health"] = gate.to_dict()
         typer.echo(json.dumps(data, indent=2))
     else:
         for line in report.warnings:
@@ -47,7 +55,27 @@ def validate(
                 highlight=False,
                 soft_wrap=True,
             )
+        if gate is not None:
+            _show_health(gate)
     require_valid(report)
+    if gate is not None:
+        require_healthy(gate)
+
+
+def _show_health(gate: object) -> None:
+    from paad_data.health.gate import HealthGate
+    from paad_data.health.report import finding_text
+
+    assert isinstance(gate, HealthGate)
+    for shard, line in gate.summaries.items():
+        console.print(f"{shard}: health: {line}", highlight=False, soft_wrap=True)
+        for f in gate.failures.get(shard, []):
+            err_console.print(f"[red]health fail:[/] {shard}: {finding_text(f)}",
+                              highlight=False, soft_wrap=True)
+    for shard in gate.unmeasured:
+        err_console.print(f"[yellow]warning:[/] {shard}: no health measured (extracted before "
+                          "it, or with health.enabled = false); extract again with --force",
+                          highlight=False, soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:

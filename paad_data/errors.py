@@ -105,3 +105,10 @@ class IncompleteRunError(PaadError):
         super().__init__(message)
         self.completed = tuple(completed)
         self.failed = tuple(failed)
+
+
+class HealthGateError(PaadError):
+    """A dataset whose recordings have health findings past their ``fail`` thresholds
+    (``paad-data validate --health``, a CI gate; docs/health.md)."""
+
+    exit_code = 15

@@ -15,6 +15,7 @@ import numpy as np
 import paad_data
 from paad_data import names
 from paad_data.errors import DatasetError
+from paad_data.health.report import sample_flags
 from paad_data.store import layout
 from paad_data.store.atomic import replace_file
 
@@ -55,6 +56,7 @@ def shard_rows(dataset: Path, shard: str) -> dict[str, Any]:
         names.COL_ANOMALOUS: anomalous,
         names.COL_FIRST_FAILURE: first,
         names.COL_RECORDING_START: np.full(n, attrs[names.ATTR_START_NS], dtype=np.int64),
+        names.COL_HEALTH: sample_flags(stamps, attrs.get(names.ATTR_HEALTH)),
     }
 
 
@@ -66,6 +68,7 @@ def index_schema() -> Any:
         (names.COL_STAMP, pa.int64()), (names.COL_RECORDING, pa.string()),
         (names.COL_DAY, pa.string()), (names.COL_ANOMALOUS, pa.bool_()),
         (names.COL_FIRST_FAILURE, pa.int8()), (names.COL_RECORDING_START, pa.int64()),
+        (names.COL_HEALTH, pa.string()),
     ])
 
 

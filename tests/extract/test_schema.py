@@ -36,4 +36,8 @@ def test_extracted_dataset_follows_the_schema(tmp_path) -> None:
     jsonschema.Draft202012Validator({"$ref": "#/$defs/index", "$defs": schema["$defs"]}).validate(
         columns
     )
-    assert list(columns) == list(names.INDEX_COLUMNS)
+    assert list(columns) == [*names.INDEX_COLUMNS, names.COL_HEALTH]
+    # The test bag repeats its LiDAR scan: flagged, as the shard's findings say.
+    kinds = {f["kind"] for f in shard["attributes"][names.ATTR_HEALTH]["findings"]}
+    assert set(table[names.COL_HEALTH].to_pylist()) <= {"", *kinds}
+    assert "lidar_frozen" in kinds

@@ -1,0 +1,106 @@
+"""The findings reach every surface: the index's health column, ``inspect --json``, the
+extraction's summary line, ``validate --health`` (a distinct exit code), and the optional
+drops; datasets made before health stay readable."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+from health_support import FAULTS, KNOBS, Extracted, health
+
+from paad_data import names
+from paad_data.config import ExtractConfig, HealthConfig
+from paad_data.errors import HealthGateError
+from paad_data.extract.run import extract
+from paad_data.store import layout
+from paad_data.store.index import write_index
+from paad_data.synth import write_recording
+
+
+def test_index_flags_the_samples_inside_each_span(faulty: Extracted) -> None:
+    table = pq.read_table(layout.index_path(faulty.dataset))
+    stamps = np.asarray(table[names.COL_STAMP].to_pylist(), dtype=np.int64)
+    flags = table[names.COL_HEALTH].to_pylist()
+    frozen = next(f for f in health(faulty)["findings"] if f["kind"] == "camera_frozen")
+    inside = (stamps >= frozen["start_ns"]) & (stamps < frozen["end_ns"])
+    assert inside.sum() >= 10  # 5.5 s at 3 Hz
+    assert all("camera_frozen" in flags[i] for i in np.flatnonzero(inside))
+    assert all("camera_frozen" not in flags[i] for i in np.flatnonzero(~inside))
+    assert {"", "camera_frozen", "lidar_blinded", "plan_stale"} <= set(flags)
+
+
+def test_drop_option_drops_and_counts_the_flagged_samples(faulty: Extracted,
+                                                          tmp_path: Path) -> None:
+    config = ExtractConfig(health=HealthConfig(drop_frozen_camera=True))
+    assert config.sha256() != ExtractConfig().sha256()  # it changes the data
+    (result,) = extract([faulty.path], tmp_path / "ds", config, workers=1)
+    flagged = [f for f in pq.read_table(layout.index_path(faulty.dataset))[
+        names.COL_HEALTH].to_pylist() if "camera_frozen" in f]
+    assert result.drops["health_camera_frozen"] == len(flagged)
+    assert result.n_samples == faulty.attrs[names.ATTR_N_SAMPLES] - len(flagged)
+    kept = pq.read_table(layout.index_path(tmp_path / "ds"))[names.COL_HEALTH].to_pylist()
+    assert not any("camera_frozen" in f for f in kept)
+
+
+def test_thresholds_do_not_change_the_config_hash() -> None:
+    loose = ExtractConfig(health=HealthConfig(frozen_camera_s=3.0, gap_factor=5.0))
+    off = ExtractConfig(health=HealthConfig(enabled=False))
+    assert loose.sha256() == ExtractConfig().sha256() == off.sha256()
+
+
+def test_inspect_json_has_the_findings(faulty: Extracted, cli) -> None:  # type: ignore[no-untyped-def]
+    got = cli("inspect", "--json", faulty.path)
+    assert got.code == 0, got.err
+    (report,) = json.loads(got.out)
+    assert report["health"]["findings"] == health(faulty)["findings"]
+    text = cli("inspect", faulty.path)
+    assert "health: 4 findings: camera frozen 5.5 s at" in text.out
+    assert "finding: lidar blinded 3.2 s at" in text.out
+
+
+def test_extract_summary_line_names_the_findings(tmp_path: Path, cli) -> None:  # type: ignore[no-untyped-def]
+    rec = write_recording(tmp_path / "r.bag", fmt="bag", seed=5, minutes=0.5, knobs=KNOBS,
+                          faults=FAULTS[:1])
+    got = cli("extract", rec, "-o", tmp_path / "ds", "--workers", "1")
+    assert got.code == 0, got.err
+    line = next(x for x in got.out.splitlines() if x.startswith(str(rec)))
+    assert "1 finding: camera frozen 5.5 s at " in line and "(fail)" in line
+    again = cli("extract", rec, "-o", tmp_path / "ds")  # unchanged: read from the shard
+    assert "unchanged" in again.out and "1 finding: camera frozen 5.5 s" in again.out
+
+
+def test_validate_health_is_a_ci_gate(faulty: Extracted, clean: Extracted, cli) -> None:  # type: ignore[no-untyped-def]
+    bad = cli("validate", "--health", faulty.dataset)
+    assert bad.code == HealthGateError.exit_code == 15
+    assert "health fail:" in bad.err and "camera frozen 5.5 s" in bad.err
+    assert "past their fail threshold" in bad.error_line()
+    assert cli("validate", faulty.dataset).code == 0  # without --health: only the format
+    good = cli("validate", "--health", "--json", clean.dataset)
+    assert good.code == 0
+    assert json.loads(good.out)["health"]["ok"] is True
+
+
+def test_dataset_made_before_health_stays_readable(clean: Extracted, tmp_path: Path,
+                                                   cli) -> None:  # type: ignore[no-untyped-def]
+    old = tmp_path / "old"
+    shutil.copytree(clean.dataset, old)
+    (shard,) = (p for p in layout.shards_dir(old).iterdir() if p.suffix == ".zarr")
+    meta_file = shard / "zarr.json"
+    meta = json.loads(meta_file.read_text())
+    del meta["attributes"][names.ATTR_HEALTH]
+    meta_file.write_text(json.dumps(meta))
+    # an index without the column, as earlier versions wrote it
+    table = pq.read_table(layout.index_path(old)).drop_columns([names.COL_HEALTH])
+    pq.write_table(table, layout.index_path(old))
+    assert cli("validate", old).code == 0
+    got = cli("validate", "--health", old)
+    assert got.code == 0 and "no health measured" in got.err
+    write_index(old)  # rebuilt: the column comes back, empty
+    assert set(pq.read_table(layout.index_path(old))[names.COL_HEALTH].to_pylist()) == {""}
+    assert dataclasses.asdict(ExtractConfig.from_dict(meta["attributes"]["config"])) == \
+        dataclasses.asdict(ExtractConfig())
