@@ -2,7 +2,8 @@
 
 It lists the source recordings (hashes, days, topics), the extraction config, the
 datapoints and anomalies per day and the split folders, and shows a timeline of each
-recording's autonomous and manual periods and disengagements, and a preview grid. The
+recording's autonomous and manual periods and disengagements, each recording's health
+(a table, and a picture of its streams), and a preview grid. The
 drive mode is not stored in the shards: it is re-read from each recording still at its
 recorded path (same size); otherwise the timeline shows what the shard knows (the
 datapoints kept, and the disengagements their labels imply), and says so.
@@ -26,6 +27,8 @@ from paad_data.errors import PaadError
 from paad_data.recording import open_recording
 from paad_data.sample.builder import read_drive_mode
 from paad_data.store import layout
+from paad_data.health import report as health_report
+from paad_data.viz import health as health_figure
 from paad_data.viz import plot, preview, timeline
 
 log = logging.getLogger(__name__)
@@ -211,8 +214,45 @@ def _config_section(shards: list[ShardFacts]) -> list[str]:
     return out
 
 
+def _health_section(shards: list[ShardFacts], pictures: dict[str, str]) -> list[str]:
+    """Per recording: its findings (failing ones counted), each stream's rate and largest
+    gap, the share of ticks each stream cost; then each recording's picture."""
+    rows = []
+    for f in shards:
+        rec = (f.attrs.get(names.ATTR_RECORDING) or {}).get("name", f.shard)
+        h = f.attrs.get(names.ATTR_HEALTH)
+        if not h:
+            rows.append([str(rec), "not measured (extracted before health, or with it off)",
+                         "-", "-", "-", "-", "-"])
+            continue
+        cells = []
+        for role in ("camera", "lidar", "plan", "mode"):
+            st = h["streams"].get(role) or {}
+            cost = ((h.get("ticks") or {}).get("roles") or {}).get(role, {})
+            cells.append(f"{st.get('rate_hz') or '-'} Hz, gap {st.get('largest_gap_s', '-')} s"
+                         f", stale {100 * cost.get('stale_fraction', 0):.1f} %")
+        fails = len(health_report.failing(h))
+        rows.append([str(rec), health_report.summary_line(h, most=6) or "-",
+                     str(fails), *cells])
+    out = _table(["recording", "findings", "fail", "camera", "lidar", "plan", "mode"], rows)
+    out += ["Thresholds and what to do about each finding: docs/health.md. Per stream: its "
+            "rate, largest gap between messages, and the share of 3 Hz ticks dropped because "
+            "it was stale.", ""]
+    for f in shards:
+        if f.shard in pictures:
+            rec = (f.attrs.get(names.ATTR_RECORDING) or {}).get("name", f.shard)
+            out += [_figure_link(f"health of {rec}", f"{names.CARD_DIR}/{pictures[f.shard]}"),
+                    ""]
+    if pictures:
+        out += ["Per stream: grey where messages flowed, black gaps, coloured spans where it "
+                "was frozen, black, blinded or unchanged; red triangles where its stamps jump; "
+                "bottom row: the 3 Hz ticks dropped, by reason.", ""]
+    return out
+
+
 def card_markdown(dataset: Path, shards: list[ShardFacts], sources: dict[str, str],
-                  *, has_preview: bool, timeline_file: str = names.CARD_TIMELINE) -> str:
+                  *, has_preview: bool, timeline_file: str = names.CARD_TIMELINE,
+                  health_pictures: dict[str, str] | None = None) -> str:
     """The card's text (pure, given what was read)."""
     meta = layout.read_dataset_meta(dataset)
     n = sum(len(f.stamps_ns) for f in shards)
@@ -241,7 +281,8 @@ def card_markdown(dataset: Path, shards: list[ShardFacts], sources: dict[str, st
                      "skipped messages", "shard"], rows)
     lines += ["Recorded paths:", ""]
     lines += [f"- `{(f.attrs.get(names.ATTR_RECORDING) or {}).get('path')}`" for f in shards]
-    lines += ["", "## Topics", "", *_topics_section(shards), "## Extraction config", "",
+    lines += ["", "## Recording health", "", *_health_section(shards, health_pictures or {})]
+    lines += ["## Topics", "", *_topics_section(shards), "## Extraction config", "",
               *_config_section(shards), "## Splits", "", *_splits_section(dataset),
               "## Timeline", "",
               _figure_link("autonomous and manual periods", f"{names.CARD_DIR}/{timeline_file}"),
@@ -293,8 +334,18 @@ def write_card(dataset: Path, *, n_preview: int = 8, seed: int = 0,
         preview_png = folder / names.CARD_PREVIEW
         preview.preview_dataset(dataset, preview_png, n=n_preview, which=preview.Which.MIXED,
                                 seed=seed, cols=2, scale=0.75)
+    pictures = {}
+    for f in shards:
+        h = f.attrs.get(names.ATTR_HEALTH)
+        if h and h.get("streams"):
+            target = plot.with_format(folder / f"health-{f.shard}.png", figure_format)
+            rec = (f.attrs.get(names.ATTR_RECORDING) or {}).get("name", f.shard)
+            health_figure.save_health_figure(
+                h, int(f.attrs.get(names.ATTR_START_NS, 0)), target,
+                title=f"{rec}: {health_report.summary_line(h, most=2)}")
+            pictures[f.shard] = target.name
     text = card_markdown(dataset, shards, sources, has_preview=preview_png is not None,
-                         timeline_file=timeline_file.name)
+                         timeline_file=timeline_file.name, health_pictures=pictures)
     readme = dataset / names.CARD_FILE
     tmp = readme.with_name(f"{names.TMP_PREFIX}{readme.name}")
     tmp.write_text(text, encoding="utf-8")
