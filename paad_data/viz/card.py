@@ -24,10 +24,10 @@ from paad_data import names
 from paad_data.align.labels import disengagements
 from paad_data.config import ExtractConfig, config_to_toml
 from paad_data.errors import PaadError
+from paad_data.health import report as health_report
 from paad_data.recording import open_recording
 from paad_data.sample.builder import read_drive_mode
 from paad_data.store import layout
-from paad_data.health import report as health_report
 from paad_data.viz import health as health_figure
 from paad_data.viz import plot, preview, timeline
 
