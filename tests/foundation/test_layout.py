@@ -11,8 +11,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = ROOT / "paad_data"
-STAGES = ("recording", "align", "render", "sample", "extract", "store", "interop", "split",
-          "model", "replay", "deploy", "viz", "synth")
+STAGES = ("recording", "align", "render", "sample", "health", "extract", "store", "interop",
+          "split", "model", "replay", "deploy", "viz", "synth")
 
 
 def _modules() -> dict[str, Path]:
