@@ -3,7 +3,7 @@
 Per message it keeps three integers (header stamp, receive time, the time alignment uses)
 and runs one cheap content check per role: a camera frame is compared with the previous
 one by length, then by bytes (a frozen driver republishes the same file); a frame much
-smaller than the recent ones is decoded at 1/8 scale to see whether it is black or
+smaller than the recent ones (or tiny for its size) is decoded at 1/8 scale to see whether it is black or
 saturated; a LaserScan is looked at through 16 evenly spaced beams, counted exactly only
 when these show a blinded or repeated scan; a plan is compared with the previous one by
 its points' bytes. Runs of such messages become spans as they end, so extraction can ask
@@ -23,11 +23,15 @@ import numpy as np
 from paad_data.config import HealthConfig
 from paad_data.health import analyse
 from paad_data.recording.raw import RawScan
+from paad_data.store.frames import frame_size
 
 _NS = 1_000_000_000
 _PROBES = 16  # beams looked at per scan before counting them all
 _SCAN_FLOATS_AT = 32  # RawScan.at + this: the first range (after 7 floats and the count)
 _RANGE_MAX_AT = 24
+# A black or white 320 x 240 JPEG at quality 85 holds about 0.02 bytes per pixel; a camera
+# picture 0.2 or more.
+_TINY_BYTES_PER_PX = 0.06
 
 
 class Runs:
@@ -116,6 +120,7 @@ class Monitor:
         self._frame_len = -1
         self._mean_len = 0.0
         self._black = self._bright = False
+        self._tiny_len = -1.0
         self._scan_probe: tuple[float, ...] | None = None
         self._scan: tuple[Any, int, int] | None = None  # the last scan: bytes, first, count
         self._plan_bytes: bytes | None = None
@@ -157,9 +162,14 @@ class Monitor:
         self._frame, self._frame_len = data, n
         mean = self._mean_len
         dark = self._black or self._bright
-        # A black or saturated JPEG is far smaller than the frames before it: only such a
-        # frame (or the first, or one after a dark one) is decoded, at 1/8 scale.
-        if not same and (mean == 0.0 or n < 0.5 * mean or dark):
+        if self._tiny_len < 0:  # the first frame: how small a dark one would be
+            size = frame_size(data) if isinstance(view, memoryview | bytes) else None
+            self._tiny_len = _TINY_BYTES_PER_PX * size[0] * size[1] if size else 0.0
+        # A black or saturated JPEG is far smaller than the frames before it (and tiny
+        # for its size): only such a frame, or one after a dark one, is decoded, at 1/8
+        # scale, grey. A raw Image is looked at every time (a strided view, no decode).
+        raw = not isinstance(view, memoryview | bytes)
+        if not same and (raw or n < 0.5 * mean or n < self._tiny_len or dark):
             self._black, self._bright = self._dark_frame(data, view)
             dark = self._black or self._bright
         elif not same:
@@ -171,10 +181,10 @@ class Monitor:
 
     def _dark_frame(self, data: Any, view: Any) -> tuple[bool, bool]:
         """Whether a frame is black, and whether it is saturated (from a thumbnail)."""
-        import cv2
-
         self.frames_decoded += 1
         if isinstance(view, memoryview | bytes):
+            import cv2
+
             gray = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_REDUCED_GRAYSCALE_8)
         else:
             gray = np.frombuffer(data, np.uint8)[::64]

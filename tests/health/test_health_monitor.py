@@ -93,3 +93,14 @@ def test_flapping_needs_enough_changes_within_the_window(changes: int) -> None:
                    n_ticks=0, drop_runs=[], end_ns=6 * _NS)
     flaps = [f for f in h["findings"] if f["kind"] == "mode_flapping"]
     assert len(flaps) == (changes >= 3)
+
+
+def test_a_camera_black_from_the_start_is_found() -> None:
+    mon = Monitor(HealthConfig(frozen_camera_s=100.0), {"camera": "/cam"})
+    rng = np.random.default_rng(1)
+    for i in range(60):  # dark sensor noise: not identical frames, all tiny
+        frame = _jpeg(rng.integers(0, 6, (240, 320, 3), dtype=np.uint8))
+        mon.observe("camera", i * P, i * P, i * P, frame)
+    (found,) = _report(mon)
+    assert found["kind"] == "camera_black" and found["start_ns"] == 0
+    assert found["end_ns"] == 60 * P  # open at the end: one period past the last frame
