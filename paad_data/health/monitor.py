@@ -3,12 +3,12 @@
 Per message it keeps three integers (header stamp, receive time, the time alignment uses)
 and runs one cheap content check per role: a camera frame is compared with the previous
 one by length, then by bytes (a frozen driver republishes the same file); a frame much
-smaller than the recent ones (or tiny for its size) is decoded at 1/8 scale to see whether it is black or
-saturated; a LaserScan is looked at through 16 evenly spaced beams, counted exactly only
-when these show a blinded or repeated scan; a plan is compared with the previous one by
-its points' bytes. Runs of such messages become spans as they end, so extraction can ask
-``flagged_kind`` about a tick while it streams. Everything else is computed at the end from
-the arrays (``paad_data.health.analyse``).
+smaller than the recent ones (or tiny for its size) is decoded at 1/8 scale to see
+whether it is black or saturated; a LaserScan is looked at through 16 evenly spaced
+beams, counted exactly only when these show a blinded or repeated scan; a plan is
+compared with the previous one by its points' bytes. Runs of such messages become spans
+as they end, so extraction can ask ``flagged_kind`` about a tick while it streams.
+Everything else is computed at the end from the arrays (``paad_data.health.analyse``).
 """
 
 from __future__ import annotations
