@@ -104,3 +104,14 @@ def test_dataset_made_before_health_stays_readable(clean: Extracted, tmp_path: P
     assert set(pq.read_table(layout.index_path(old))[names.COL_HEALTH].to_pylist()) == {""}
     assert dataclasses.asdict(ExtractConfig.from_dict(meta["attributes"]["config"])) == \
         dataclasses.asdict(ExtractConfig())
+
+
+def test_health_table_is_printed_and_checked(tmp_path: Path, cli) -> None:  # type: ignore[no-untyped-def]
+    printed = cli("extract", "--print-config")
+    assert "[health]\nenabled = true\n" in printed.out
+    assert "drop_frozen_camera = false" in printed.out
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[health]\nfrozen_camera_s = -1\n", encoding="utf-8")
+    got = cli("inspect", "--config", bad, tmp_path)
+    assert got.code == 3
+    assert "health.frozen_camera_s: -1 is less than or equal to the minimum" in got.error_line()
