@@ -144,7 +144,7 @@ class RecordingPass:
         if self.config.health.enabled:
             self.monitor = Monitor(self.config.health,
                                    {role: rt.topic for role, rt in out.topics.items()})
-            reader.observe = self.monitor.observe
+            reader.observe = self.monitor.observers()
             aligner.ages = {role: [] for role in ("camera", "lidar", "plan", "mode")}
             aligner.drop_runs = []
         status = Progress(self.path.name, total_messages=sum(

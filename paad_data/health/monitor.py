@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import bisect
 import struct
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -32,6 +32,7 @@ _RANGE_MAX_AT = 24
 # A black or white 320 x 240 JPEG at quality 85 holds about 0.02 bytes per pixel; a camera
 # picture 0.2 or more.
 _TINY_BYTES_PER_PX = 0.06
+_INF = float("inf")
 
 
 class Runs:
@@ -98,8 +99,25 @@ class StreamLog:
         self.time: list[int] = []
 
 
+def _observer(log: StreamLog, check: Callable[[int, Any], None] | None
+              ) -> Callable[[int, int, int | None, Any], None]:
+    stamp, receive, time = log.stamp.append, log.receive.append, log.time.append
+
+    def observe(stamp_ns: int, receive_ns: int, time_ns: int | None, view: Any) -> None:
+        stamp(stamp_ns)
+        receive(receive_ns)
+        if time_ns is None:
+            time(-1)
+            return
+        time(time_ns)
+        if check is not None:
+            check(time_ns, view)
+
+    return observe
+
+
 class Monitor:
-    """Watches one recording's four roles; ``observe`` is the sample stage's hook."""
+    """Watches one recording's four roles; ``observers`` are the sample stage's hooks."""
 
     def __init__(self, config: HealthConfig, topics: dict[str, str]) -> None:
         self.config = config
@@ -115,6 +133,10 @@ class Monitor:
             "plan_stale": Runs(round(c.stale_plan_s * _NS)),
         }
         self._drop = [(kind, self.runs[kind]) for kind, on in c.drops().items() if on]
+        r = self.runs
+        self._cam_frozen, self._cam_black = r["camera_frozen"], r["camera_black"]
+        self._cam_bright, self._blinded = r["camera_saturated"], r["lidar_blinded"]
+        self._lidar_frozen = r["lidar_frozen"]
         self._checks = {"camera": self._camera, "lidar": self._lidar, "plan": self._plan}
         self._frame: Any = None
         self._frame_len = -1
@@ -127,21 +149,21 @@ class Monitor:
         self._probes: dict[tuple[int, bool], struct.Struct] = {}
         self.frames_decoded = 0  # thumbnails decoded for the black/saturated check
 
+    def observers(self) -> dict[str, Callable[[int, int, int | None, Any], None]]:
+        """Per role, the hook the sample stage calls with each message it read: header
+        stamp, receive time, its time (None: a duplicate) and its view. One closure per
+        role, with its lists' appends bound: it runs for every message."""
+        out = {}
+        for role, log in self.logs.items():
+            out[role] = _observer(log, self._checks.get(role))
+        return out
+
     def observe(self, role: str, stamp_ns: int, receive_ns: int, time_ns: int | None,
                 view: Any) -> None:
-        """One message, as the sample stage read it (``time_ns`` None: a duplicate)."""
-        log = self.logs.get(role)
-        if log is None:
-            return
-        log.stamp.append(stamp_ns)
-        log.receive.append(receive_ns)
-        if time_ns is None:
-            log.time.append(-1)
-            return
-        log.time.append(time_ns)
-        check = self._checks.get(role)
-        if check is not None:
-            check(time_ns, view)
+        """One message (the slow, general form of ``observers``)."""
+        if role in self.logs:
+            _observer(self.logs[role], self._checks.get(role))(stamp_ns, receive_ns,
+                                                                time_ns, view)
 
     def flagged_kind(self, tick_ns: int) -> str | None:
         """The kind of a span (so far) holding this tick whose samples the config drops."""
@@ -153,36 +175,38 @@ class Monitor:
     # -- content checks, one per role ------------------------------------------------
 
     def _camera(self, time_ns: int, view: Any) -> None:
-        data = view if isinstance(view, memoryview | bytes) else None
-        if data is None:  # a raw Image: compare its pixels
-            data = np.ascontiguousarray(view.data, dtype=np.uint8).tobytes()
+        raw = type(view) is not memoryview and not isinstance(view, bytes)
+        # A raw Image: compare its pixels.
+        data = np.ascontiguousarray(view.data, dtype=np.uint8).tobytes() if raw else view
         n = len(data)
         same = n == self._frame_len and bytes(data) == bytes(self._frame)
-        self.runs["camera_frozen"].step(time_ns, same)
+        frozen = self._cam_frozen
+        if same or frozen.open_ns is not None:  # a closed run's step(False) does nothing
+            frozen.step(time_ns, same)
         self._frame, self._frame_len = data, n
         mean = self._mean_len
         dark = self._black or self._bright
         if self._tiny_len < 0:  # the first frame: how small a dark one would be
-            size = frame_size(data) if isinstance(view, memoryview | bytes) else None
+            size = None if raw else frame_size(data)
             self._tiny_len = _TINY_BYTES_PER_PX * size[0] * size[1] if size else 0.0
         # A black or saturated JPEG is far smaller than the frames before it (and tiny
         # for its size): only such a frame, or one after a dark one, is decoded, at 1/8
         # scale, grey. A raw Image is looked at every time (a strided view, no decode).
-        raw = not isinstance(view, memoryview | bytes)
         if not same and (raw or n < 0.5 * mean or n < self._tiny_len or dark):
-            self._black, self._bright = self._dark_frame(data, view)
+            self._black, self._bright = self._dark_frame(data, raw)
             dark = self._black or self._bright
         elif not same:
             self._black = self._bright = dark = False
-        self.runs["camera_black"].step(time_ns, self._black)
-        self.runs["camera_saturated"].step(time_ns, self._bright)
+        if dark or self._cam_black.open_ns is not None or self._cam_bright.open_ns is not None:
+            self._cam_black.step(time_ns, self._black)
+            self._cam_bright.step(time_ns, self._bright)
         if not dark:
             self._mean_len = float(n) if mean == 0.0 else 0.9 * mean + 0.1 * n
 
-    def _dark_frame(self, data: Any, view: Any) -> tuple[bool, bool]:
+    def _dark_frame(self, data: Any, raw: bool) -> tuple[bool, bool]:
         """Whether a frame is black, and whether it is saturated (from a thumbnail)."""
         self.frames_decoded += 1
-        if isinstance(view, memoryview | bytes):
+        if not raw:
             import cv2
 
             gray = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_REDUCED_GRAYSCALE_8)
@@ -207,20 +231,27 @@ class Monitor:
             range_max = float(view.range_max)
         probe_s = self._probe(n, little)
         probe = probe_s.unpack_from(data, first) if probe_s is not None else ()
-        bad = len(probe) - sum(map(range_max.__gt__, probe))
         blinded = False
-        if not probe or bad >= len(probe) // 2:  # maybe blinded: count every beam
-            ranges = np.frombuffer(data, "<f4" if little else ">f4", n, first)
-            good = int(np.count_nonzero(ranges < range_max))
-            blinded = n > 0 and (n - good) >= self.config.blinded_fraction * n
-        self.runs["lidar_blinded"].step(time_ns, blinded)
+        # Every probe a finite range below range_max (max; and sum, which NaN poisons):
+        # the usual case, decided in two C calls.
+        if not probe or not (max(probe) < range_max and sum(probe) < _INF):
+            bad = len(probe) - sum(map(range_max.__gt__, probe))
+            if not probe or bad >= len(probe) // 2:  # maybe blinded: count every beam
+                ranges = np.frombuffer(data, "<f4" if little else ">f4", n, first)
+                good = int(np.count_nonzero(ranges < range_max))
+                blinded = n > 0 and (n - good) >= self.config.blinded_fraction * n
+        runs = self._blinded
+        if blinded or runs.open_ns is not None:
+            runs.step(time_ns, blinded)
         same = False
         last = self._scan
         if probe == self._scan_probe and not blinded and last is not None and last[2] == n:
             same = bytes(data[first:first + 4 * n]) == bytes(last[0][last[1]:last[1] + 4 * n])
         self._scan = (data, first, n)
         self._scan_probe = probe
-        self.runs["lidar_frozen"].step(time_ns, same)
+        runs = self._lidar_frozen
+        if same or runs.open_ns is not None:
+            runs.step(time_ns, same)
 
     def _probe(self, n: int, little: bool) -> struct.Struct | None:
         key = (n, little)

@@ -137,9 +137,9 @@ class MessageReader:
         self.trackers = {role: StampTracker(src) for role, src in sources.items()}
         self._raw = RawReader(rec, config.camera.n_path_points)
         self._n_beams = t.lidar.n_beams
-        # Called with (role, header stamp, receive time, time or None for a duplicate,
-        # view) for every message read: the recording-health monitor's hook.
-        self.observe: Callable[[str, int, int, int | None, Any], None] | None = None
+        # Per role, called with (header stamp, receive time, time or None for a
+        # duplicate, view) for every message read: the recording-health monitor's hooks.
+        self.observe: dict[str, Callable[[int, int, int | None, Any], None]] | None = None
 
     def read(self, raw: RawMessage) -> tuple[str, int, Any] | None:
         role = self.role_of[raw.topic]
@@ -154,7 +154,7 @@ class MessageReader:
         if tracker.fallback is not had_fallback:
             self._fell_back(role, raw.topic, raw.log_time_ns, tracker)
         if self.observe is not None:
-            self.observe(role, stamp_ns, raw.log_time_ns, time_ns, view)
+            self.observe[role](stamp_ns, raw.log_time_ns, time_ns, view)
         if time_ns is None:
             self.skips["duplicate_message"] += 1
             return None
