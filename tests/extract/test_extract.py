@@ -109,7 +109,7 @@ def test_labels_follow_the_disengagement(plain) -> None:
 def test_index_agrees_with_the_shards(plain) -> None:
     bag, dataset, (result,) = plain
     table = pq.read_table(layout.index_path(dataset))
-    assert table.column_names == list(names.INDEX_COLUMNS)
+    assert table.column_names == [*names.INDEX_COLUMNS, names.COL_HEALTH]
     g = one_shard(dataset)
     labels = g[names.ARR_LABEL][:]
     assert table.num_rows == result.n_samples

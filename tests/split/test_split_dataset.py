@@ -18,7 +18,7 @@ from paad_data import names
 from paad_data.errors import DatasetError, SplitError, UsageError
 from paad_data.store.layout import split_dir
 
-SPLIT_COLUMNS = [*names.INDEX_COLUMNS, names.COL_FLIP, names.COL_WEIGHT]
+SPLIT_COLUMNS = [*names.INDEX_COLUMNS, names.COL_HEALTH, names.COL_FLIP, names.COL_WEIGHT]
 
 
 def cli(monkeypatch: pytest.MonkeyPatch, *args: str) -> int:
