@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import cv2
 import numpy as np
@@ -33,8 +34,10 @@ _WIDTH_BUCKETS = np.array([1, 2, 3, 5, 8, 12, 18, 27, 40])
 _N_SHADES = 4  # stem, leaf, dark leaf, weed
 _N_NOISE = 8
 _NOISE_OFFSET = 12
-# One cv2.polylines call: colour, line width, the polylines.
-_Group = tuple[tuple[int, int, int], int, list[npt.NDArray[np.int32]]]
+# One cv2.polylines call: colour, line width, the polylines. They are one array (m, points,
+# 2), which cv2 takes as the sequence of its m rows, as it takes a list of them (without a
+# Python object per polyline).
+_Group = tuple[tuple[int, int, int], int, Sequence[npt.NDArray[np.int32]]]
 
 
 class CameraRenderer:
@@ -57,6 +60,7 @@ class CameraRenderer:
         ]
         self._base = _background(style, camera, rng)
         self._wall_corners = _wall_corners(field)
+        self._strokes = _Drawable.of(field, camera, draft)
         # Sensor noise, added per frame from a small bank; its mean is taken off the base.
         noise = rng.normal(0.0, 7.0, (_N_NOISE, camera.height_px, camera.width_px, 1))
         noise = np.repeat(noise, 3, axis=3) + rng.normal(0.0, 2.0, (*noise.shape[:3], 3))
@@ -126,8 +130,7 @@ class CameraRenderer:
         f = self._cam.focal_px
         u = self._cam.cx_px - f * left / safe
         v = self._cam.cy_px - f * up / safe
-        # np.clip's result, without its Python overhead on small arrays.
-        return ahead, np.minimum(np.maximum(u, -9000), 9000), np.minimum(np.maximum(v, -9000), 9000)
+        return ahead, _clip_px(u), _clip_px(v)
 
     def _wall_polygons(self, views: _Views) -> list[list[npt.NDArray[np.int32]]]:
         """Per view: far rows (and near rows beyond the stroke window) as foliage walls."""
@@ -142,38 +145,91 @@ class CameraRenderer:
 
     def _stroke_groups(self, views: _Views) -> list[list[_Group]]:
         """Per view: the plants as (colour, line width, polylines), far to near, one group
-        per (line width, shade)."""
-        fld = self._field
+        per (line width, shade).
+
+        The views of a block see nearly the same strokes, so the depth of every stroke of
+        the block's windows is computed from every view at once (a dense (views, strokes,
+        3) array, by broadcasting); the pixels are computed for the strokes seen only. The
+        arithmetic of each value is that of ``_project``, so the pixels are the same.
+        """
+        st = self._strokes
         n = len(views.cx)
-        lo = np.searchsorted(fld.base_x, views.cx + WINDOW_M[0])
-        hi = np.searchsorted(fld.base_x, views.cx + WINDOW_M[1])
-        sizes = hi - lo
-        which = np.repeat(np.arange(n), sizes)
-        stroke = np.arange(int(sizes.sum())) - np.repeat(np.cumsum(sizes) - sizes - lo, sizes)
-        ahead, u, v = self._project(fld.points[stroke], views, which)
-        depth = np.add.reduce(ahead, axis=1) / 3
-        seen = (ahead > NEAR_M).all(axis=1) & (depth <= fld.view_m[stroke])
-        if self._draft:
-            seen &= fld.shade[stroke] == 0
-        stroke, which, depth = stroke[seen], which[seen], depth[seen]
-        width_px = self._cam.focal_px * fld.width_m[stroke] / depth
+        lo = np.searchsorted(st.base_x, views.cx + WINDOW_M[0])
+        hi = np.searchsorted(st.base_x, views.cx + WINDOW_M[1])
+        a, b = int(lo.min()), int(hi.max())
+        cx, cy = views.cx[:, None, None], views.cy[:, None, None]
+        c, s = views.cos[:, None, None], views.sin[:, None, None]
+        dx = st.x[None, a:b] - cx
+        dy = st.y[None, a:b] - cy
+        ahead = c * dx + s * dy
+        depth = np.add.reduce(ahead, axis=2) / 3
+        j = np.arange(a, b)
+        seen = (ahead > NEAR_M).all(axis=2) & (depth <= st.view_m[a:b])
+        seen &= (j >= lo[:, None]) & (j < hi[:, None])
+        which, stroke = np.nonzero(seen)
+        ahead, dx, dy, depth = ahead[seen], dx[seen], dy[seen], depth[seen]
+        stroke += a
+        left = -views.sin[which, None] * dx + views.cos[which, None] * dy
+        safe = np.maximum(ahead, 1e-3)
+        u = _clip_px(self._cam.cx_px - self._cam.focal_px * left / safe)
+        v = _clip_px(self._cam.cy_px - st.f_up[stroke] / safe)
+        width_px = st.f_width[stroke] / depth
         bucket = np.searchsorted(_WIDTH_BUCKETS, width_px).clip(0, len(_WIDTH_BUCKETS) - 1)
         n_keys = len(self._colours)
-        key = which * n_keys + bucket * _N_SHADES + fld.shade[stroke]
+        key = which * n_keys + bucket * _N_SHADES + st.shade[stroke]
         order = np.argsort(key, kind="stable")
-        pts = np.stack([u[seen], v[seen]], axis=2).round().astype(np.int32)[order]
+        pts = np.stack([u, v], axis=2).round().astype(np.int32)[order]
+        # Stems are straight: base and top suffice (half the segments to draw).
+        ends = np.ascontiguousarray(pts[:, ::2])
         sizes_k = np.bincount(key, minlength=n * n_keys)
         bounds = np.concatenate([[0], np.cumsum(sizes_k)]).tolist()
         out: list[list[_Group]] = [[] for _ in range(n)]
         for slot in np.flatnonzero(sizes_k).tolist():
             k, group = divmod(slot, n_keys)
             b, shade = divmod(group, _N_SHADES)
-            lines = pts[bounds[slot] : bounds[slot + 1]]
-            # Stems are straight: base and top suffice (half the segments to draw).
-            if shade == 0:
-                lines = np.ascontiguousarray(lines[:, ::2])
-            out[k].append((self._colours[group], int(_WIDTH_BUCKETS[b]), list(lines)))
+            lines = (ends if shade == 0 else pts)[bounds[slot] : bounds[slot + 1]]
+            out[k].append((self._colours[group], int(_WIDTH_BUCKETS[b]),
+                           cast("Sequence[npt.NDArray[np.int32]]", lines)))
         return out
+
+
+@dataclass(frozen=True)
+class _Drawable:
+    """The strokes the camera can draw (``Field`` order, by base X), as it needs them: a
+    stroke whose ``view_m`` is 0 is never drawn (its depth is above ``NEAR_M``), and the
+    draft camera draws stems only. ``x``, ``y`` (K, 3) are the points' world X and Y;
+    ``f_up`` the focal length times their height above the camera, ``f_width`` the focal
+    length times the stroke's width (the products ``_project`` forms first)."""
+
+    base_x: F64
+    x: F64
+    y: F64
+    f_up: F64
+    f_width: F64
+    view_m: F64
+    shade: npt.NDArray[np.int64]
+
+    @staticmethod
+    def of(field: Field, cam: CameraConfig, draft: bool) -> _Drawable:
+        keep = field.view_m > 0
+        if draft:
+            keep &= field.shade == 0
+        pts = field.points[keep]
+        return _Drawable(
+            base_x=field.base_x[keep],
+            x=np.ascontiguousarray(pts[:, :, 0]),
+            y=np.ascontiguousarray(pts[:, :, 1]),
+            f_up=cam.focal_px * (pts[:, :, 2] - cam.height_m),
+            f_width=cam.focal_px * field.width_m[keep],
+            view_m=field.view_m[keep],
+            shade=field.shade[keep],
+        )
+
+
+def _clip_px(a: F64) -> F64:
+    """``a`` clipped to +-9000 pixels (np.clip's result, without its overhead on small
+    arrays)."""
+    return np.minimum(np.maximum(a, -9000), 9000)
 
 
 @dataclass(frozen=True)
