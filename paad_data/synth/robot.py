@@ -105,28 +105,34 @@ def plan_xy(y_belief_m: float, psi_rad: float) -> F64:
     The plan leaves the robot along its heading and rejoins the centre line the robot
     believes in (at lateral offset ``-y_belief_m`` from itself) ``PLAN_BLEND_M`` ahead.
     """
-    s = np.linspace(0.0, PLAN_STEP_M * (PLAN_POINTS + 2), 96)
-    lat = _hermite(s, y_belief_m, psi_rad)
+    s = _PLAN_S
+    # Believed lateral position along the plan: a cubic from (y0, slope tan psi) to (0, 0).
+    slope = math.tan(max(-1.2, min(1.2, psi_rad)))
+    lat = y_belief_m * _PLAN_H00 + PLAN_BLEND_M * slope * _PLAN_H10
     d_x, d_y = s, lat - y_belief_m
     c, sn = math.cos(psi_rad), math.sin(psi_rad)
     xr = c * d_x + sn * d_y
     yr = -sn * d_x + c * d_y
     arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(xr), np.diff(yr)))])
-    want = PLAN_STEP_M * np.arange(1, PLAN_POINTS + 1)
+    want = _PLAN_WANT
     px = np.interp(want, arc, xr)
     py = np.interp(want, arc, yr)
-    eps = 0.01
-    yaw = np.arctan2(np.interp(want + eps, arc, yr) - py, np.interp(want + eps, arc, xr) - px)
+    yaw = np.arctan2(np.interp(_PLAN_WANT_EPS, arc, yr) - py,
+                     np.interp(_PLAN_WANT_EPS, arc, xr) - px)
     return np.stack([px, py, yaw], axis=1)
 
 
-def _hermite(s: F64, y0: float, psi: float) -> F64:
-    """Believed lateral position along the plan: a cubic from (y0, slope tan psi) to (0, 0)."""
-    tau = np.clip(s / PLAN_BLEND_M, 0.0, 1.0)
-    slope = math.tan(max(-1.2, min(1.2, psi)))
-    h00 = 2 * tau**3 - 3 * tau**2 + 1
-    h10 = tau**3 - 2 * tau**2 + tau
-    return np.asarray(y0 * h00 + PLAN_BLEND_M * slope * h10, dtype=np.float64)
+# What every plan shares, computed once: the arc parameter of its 96 samples and their
+# cubic Hermite basis h00, h10, and the arc lengths of its points (and 1 cm beyond each,
+# for the yaw).
+_PLAN_S = np.linspace(0.0, PLAN_STEP_M * (PLAN_POINTS + 2), 96)
+_TAU = np.clip(_PLAN_S / PLAN_BLEND_M, 0.0, 1.0)
+_PLAN_H00 = 2 * _TAU**3 - 3 * _TAU**2 + 1
+_PLAN_H10 = _TAU**3 - 2 * _TAU**2 + _TAU
+_PLAN_WANT = PLAN_STEP_M * np.arange(1, PLAN_POINTS + 1)
+_PLAN_WANT_EPS = _PLAN_WANT + 0.01
+for _a in (_PLAN_S, _PLAN_H00, _PLAN_H10, _PLAN_WANT, _PLAN_WANT_EPS):
+    _a.flags.writeable = False
 
 
 def _lookahead_curvature(y_belief: float, psi: float) -> float:
