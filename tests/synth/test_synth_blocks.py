@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from paad_data.synth import Knobs, generate, synthesize
+from paad_data.synth import camera as camera_module
 from paad_data.synth.camera import CameraRenderer
 from paad_data.synth.lidar import ANGLES, LIDAR_AHEAD_M, N_BEAMS, WINDOW_M, cast_scan, cast_scans
 from paad_data.synth.robot import Occlusion
@@ -75,6 +76,45 @@ def test_frames_rendered_in_a_block_equal_frames_rendered_one_by_one() -> None:
         x, y, psi = (float(v) for v in pose)
         np.testing.assert_array_equal(block[k], camera.render(x, y, psi, k, occlusions[k]))
     assert block[0].std() > 10 and not np.array_equal(block[0], block[1])
+
+
+@pytest.mark.parametrize("draft", [False, True])
+def test_stroke_groups_equal_every_stroke_projected_on_its_own(draft: bool) -> None:
+    """The block's broadcast projection draws the very polylines that projecting every
+    stroke of the field from each view (``_project``, one stroke per row) gives."""
+    field, style = _field()
+    poses = _poses(12, seed=6)
+    camera = CameraRenderer(field, style, np.random.default_rng(5), draft=draft)
+    psi = poses[:, 2]
+    cos = np.array([math.cos(p) for p in psi.tolist()])
+    sin = np.array([math.sin(p) for p in psi.tolist()])
+    views = camera_module._Views(poses[:, 0] + camera_module.CAMERA_AHEAD_M * cos,
+                                 poses[:, 1] + camera_module.CAMERA_AHEAD_M * sin, cos, sin)
+    groups = camera._stroke_groups(views)
+    lo_m, hi_m = camera_module.WINDOW_M
+    for k in range(len(poses)):
+        strokes = np.flatnonzero((field.base_x >= views.cx[k] + lo_m)
+                                 & (field.base_x < views.cx[k] + hi_m))
+        which = np.full(len(strokes), k)
+        ahead, u, v = camera._project(field.points[strokes], views, which)
+        depth = np.add.reduce(ahead, axis=1) / 3
+        seen = (ahead > camera_module.NEAR_M).all(axis=1) & (depth <= field.view_m[strokes])
+        if draft:
+            seen &= field.shade[strokes] == 0
+        width_px = camera._cam.focal_px * field.width_m[strokes][seen] / depth[seen]
+        bucket = np.searchsorted(camera_module._WIDTH_BUCKETS, width_px).clip(0, 8)
+        shade = field.shade[strokes][seen]
+        pts = np.stack([u[seen], v[seen]], axis=2).round().astype(np.int32)
+        want = []  # in drawing order: by (width bucket, shade)
+        for b, sh in sorted(set(zip(bucket.tolist(), shade.tolist(), strict=True))):
+            lines = pts[(bucket == b) & (shade == sh)]
+            want.append((camera._colours[b * 4 + sh], int(camera_module._WIDTH_BUCKETS[b]),
+                         lines[:, ::2] if sh == 0 else lines))
+        assert len(groups[k]) == len(want) > 3
+        for (colour, width, lines), (colour_w, width_w, lines_w) in zip(groups[k], want,
+                                                                          strict=True):
+            assert (colour, width) == (colour_w, width_w)
+            np.testing.assert_array_equal(np.asarray(lines), lines_w)
 
 
 @pytest.mark.parametrize("start", ["fork", "spawn"])
