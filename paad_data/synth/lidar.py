@@ -83,10 +83,13 @@ def cast_scans(
     ranges = np.full(n * N_BEAMS, np.inf)
     total = int(count.sum())
     if total:
-        # Each pair's beams first[i] .. last[i], as indices into the block's ranges.
+        # Each pair's beams first[i] .. last[i], as indices into the block's ranges. The
+        # pairs' values are repeated as rows of one array (one np.repeat, not four); the
+        # indices stay exact as float64 (below 2**53).
         start = scan * N_BEAMS + first - (np.cumsum(count) - count)
-        at = np.repeat(start, count) + np.arange(total)
-        bearing, d, r = np.repeat(bearing, count), np.repeat(dist, count), np.repeat(r, count)
+        rows = np.repeat(np.stack([bearing, dist, r, start], axis=1), count, axis=0)
+        bearing, d, r = rows[:, 0], rows[:, 1], rows[:, 2]
+        at = rows[:, 3].astype(np.int64) + np.arange(total)
         delta = _tiled_angles(n)[at] - bearing
         along = d * np.cos(delta)
         across2 = (d * np.sin(delta)) ** 2
