@@ -9,7 +9,6 @@ block at a time (``cast_scans``), element for element as one at a time.
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Sequence
 
@@ -61,17 +60,16 @@ def cast_scans(
     ly = poses[:, 1] + LIDAR_AHEAD_M * np.array([math.sin(p) for p in psi.tolist()])
     lo = np.searchsorted(field.circ_x, lx + WINDOW_M[0])
     hi = np.searchsorted(field.circ_x, lx + WINDOW_M[1])
-    # Every (scan, circle in the block's windows) pair, by broadcasting: the windows of a
-    # block nearly coincide. Those in their scan's window, scan-major, are cast.
-    a, b = int(lo.min()), int(hi.max())
-    dx = field.circ_x[None, a:b] - lx[:, None]
-    dy = field.circ_y[None, a:b] - ly[:, None]
-    r = np.broadcast_to(field.circ_r[a:b], dx.shape)
+    # Every (scan, circle in its window) pair, scan-major.
+    sizes = hi - lo
+    scan = np.repeat(np.arange(n), sizes)
+    circle = np.arange(int(sizes.sum())) - np.repeat(np.cumsum(sizes) - sizes - lo, sizes)
+    dx = field.circ_x[circle] - lx[scan]
+    dy = field.circ_y[circle] - ly[scan]
+    r = field.circ_r[circle]
     dist = np.hypot(dx, dy)
-    circle = np.arange(a, b)
-    ok = (dist > r + RANGE_MIN_M) & (circle >= lo[:, None]) & (circle < hi[:, None])
-    scan = np.nonzero(ok)[0]
-    dist, r = dist[ok], r[ok]
+    ok = dist > r + RANGE_MIN_M
+    dist, r, scan = dist[ok], r[ok], scan[ok]
     bearing = np.arctan2(dy[ok], dx[ok]) - psi[scan]
     bearing = (bearing + math.pi) % (2 * math.pi) - math.pi
     half = np.arcsin(r / dist)
@@ -83,18 +81,15 @@ def cast_scans(
     ranges = np.full(n * N_BEAMS, np.inf)
     total = int(count.sum())
     if total:
-        # Each pair's beams first[i] .. last[i], as indices into the block's ranges. The
-        # pairs' values are repeated as rows of one array (one np.repeat, not four); the
-        # indices stay exact as float64 (below 2**53).
-        start = scan * N_BEAMS + first - (np.cumsum(count) - count)
-        rows = np.repeat(np.stack([bearing, dist, r, start], axis=1), count, axis=0)
-        bearing, d, r = rows[:, 0], rows[:, 1], rows[:, 2]
-        at = rows[:, 3].astype(np.int64) + np.arange(total)
-        delta = _tiled_angles(n)[at] - bearing
+        owner = np.repeat(np.arange(len(count)), count)
+        offset = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
+        beam = first[owner] + offset
+        delta = ANGLES[beam] - bearing[owner]
+        d = dist[owner]
         along = d * np.cos(delta)
         across2 = (d * np.sin(delta)) ** 2
-        hit = along - np.sqrt(np.maximum(r**2 - across2, 0.0))
-        np.minimum.at(ranges, at, hit)
+        hit = along - np.sqrt(np.maximum(r[owner] ** 2 - across2, 0.0))
+        np.minimum.at(ranges, scan[owner] * N_BEAMS + beam, hit)
     out = ranges.reshape(n, N_BEAMS)
     _far_rows(out, field, ly, psi)
     for k, active in enumerate(occlusions):
@@ -106,14 +101,6 @@ def cast_scans(
     out[hit_any] = out[hit_any].clip(RANGE_MIN_M, None)
     out[out > RANGE_MAX_M] = np.inf
     return out.astype(np.float32)
-
-
-@functools.cache
-def _tiled_angles(n: int) -> F64:
-    """``ANGLES`` repeated for ``n`` scans, (n * 1081,): the angle of a flat beam index."""
-    angles = np.tile(ANGLES, n)
-    angles.flags.writeable = False
-    return angles
 
 
 def _far_rows(ranges: F64, field: Field, ly: F64, psi_rad: F64) -> None:
