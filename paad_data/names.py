@@ -118,3 +118,10 @@ CARD_PREVIEW: Final = "preview.png"
 REPLAY_SCORES_FILE: Final = "scores.csv"
 REPLAY_REPORT_FILE: Final = "report.json"
 REPLAY_TIMELINE_DIR: Final = "timelines"  # timelines/<recording name>.png
+
+# A dataset on object storage (docs/dataset-format.md, "On object storage"): a shard counts
+# only once its manifest, written last, lists every object of it with size and sha256.
+MANIFEST_SUFFIX: Final = ".zarr.manifest.json"
+MANIFEST_FORMAT: Final = 1
+# Where a local copy of a remote dataset keeps the manifests of the shards it holds.
+MIRROR_STATE_DIR: Final = ".paad-remote"

@@ -25,6 +25,7 @@ from paad_data.config import ExtractConfig
 from paad_data.errors import MissingExtraError, UsageError
 from paad_data.extract.pipeline import Progress, ProgressFn
 from paad_data.extract.shard import ExtractResult, extract_recording
+from paad_data.storage.location import Location, basename, is_url
 
 log = logging.getLogger(__name__)
 
@@ -39,7 +40,7 @@ class Job:
     """One recording to extract: its slot in the results, its path, the shard it replaces."""
 
     slot: int
-    path: Path
+    path: Location  # a Path, or a recording's URL
     replaces: str | None
 
 
@@ -47,7 +48,7 @@ class Job:
 class Failure:
     """A recording that failed on every attempt, with the last attempt's error."""
 
-    recording: Path
+    recording: Location
     error: str
     exception: BaseException | None = None  # the error itself, where it ran here
 
@@ -78,7 +79,7 @@ class Executor(Protocol):
     """Runs extraction jobs somewhere and returns what completed and what failed."""
 
     def run(
-        self, jobs: Sequence[Job], dataset: Path, config: ExtractConfig,
+        self, jobs: Sequence[Job], dataset: Location, config: ExtractConfig,
         msg_dirs: tuple[Path, ...], progress: ProgressFn | None,
     ) -> RunOutcome: ...
 
@@ -93,7 +94,7 @@ def require_distributed() -> Any:
 
 
 def _extract_task(
-    path: Path, dataset: Path, config: ExtractConfig, *, msg_dirs: tuple[Path, ...],
+    path: Location, dataset: Location, config: ExtractConfig, *, msg_dirs: tuple[Path, ...],
     replaces: str | None, topic: str | None,
 ) -> ExtractResult:
     """One Dask task: one recording into its own shard; progress goes out as worker events."""
@@ -127,7 +128,7 @@ class LocalExecutor:
         self.workers = workers
 
     def run(
-        self, jobs: Sequence[Job], dataset: Path, config: ExtractConfig,
+        self, jobs: Sequence[Job], dataset: Location, config: ExtractConfig,
         msg_dirs: tuple[Path, ...], progress: ProgressFn | None,
     ) -> RunOutcome:
         """Every job, in order or in the pool; a failure does not stop the others."""
@@ -158,7 +159,8 @@ class LocalExecutor:
         return RunOutcome(results, failures)
 
 
-def _pool_task(args: tuple[Path, Path, ExtractConfig, tuple[Path, ...], str | None, Any]
+def _pool_task(args: tuple[Location, Location, ExtractConfig, tuple[Path, ...], str | None,
+                          Any]
                ) -> ExtractResult:
     path, dataset, config, msg_dirs, replaces, queue = args
     progress = queue.put if queue is not None else None
@@ -169,7 +171,7 @@ def _pool_task(args: tuple[Path, Path, ExtractConfig, tuple[Path, ...], str | No
 
 
 def _run_pool(
-    jobs: Sequence[Job], dataset: Path, config: ExtractConfig, *,
+    jobs: Sequence[Job], dataset: Location, config: ExtractConfig, *,
     msg_dirs: tuple[Path, ...], n_workers: int, progress: ProgressFn | None,
 ) -> list[tuple[Job, ExtractResult | Exception]]:
     """Each job's result or error, from ``n_workers`` spawned processes."""
@@ -233,7 +235,7 @@ class DaskExecutor:
         require_distributed()
 
     def run(
-        self, jobs: Sequence[Job], dataset: Path, config: ExtractConfig,
+        self, jobs: Sequence[Job], dataset: Location, config: ExtractConfig,
         msg_dirs: tuple[Path, ...], progress: ProgressFn | None,
     ) -> RunOutcome:
         """Submit one task per job, gather as they complete; failures do not stop the rest."""
@@ -277,20 +279,20 @@ class DaskExecutor:
                              ) from err
 
     def _gather(
-        self, client: Any, distributed: Any, jobs: Sequence[Job], dataset: Path,
+        self, client: Any, distributed: Any, jobs: Sequence[Job], dataset: Location,
         config: ExtractConfig, *, msg_dirs: tuple[Path, ...], progress: ProgressFn | None,
     ) -> RunOutcome:
         topic = None
         if progress is not None:
             topic = f"paad-extract-{uuid.uuid4().hex}"
             client.subscribe_topic(topic, _relay(progress))
-        dataset = dataset.resolve()
+        dataset = _absolute(dataset)
         futures = {}
         for job in jobs:
             future = client.submit(
-                _extract_task, job.path.resolve(), dataset, config, msg_dirs=msg_dirs,
+                _extract_task, _absolute(job.path), dataset, config, msg_dirs=msg_dirs,
                 replaces=job.replaces, topic=topic, retries=self.retries, pure=False,
-                key=f"{TASK_PREFIX}{job.slot}-{uuid.uuid4().hex[:8]}-{job.path.name}",
+                key=f"{TASK_PREFIX}{job.slot}-{uuid.uuid4().hex[:8]}-{_name(job.path)}",
             )
             futures[future.key] = (job, future)
         results: dict[int, ExtractResult] = {}
@@ -333,6 +335,15 @@ def _relay(progress: ProgressFn) -> Callable[[tuple[float, dict[str, Any]]], Non
             log.debug("progress event %r not shown", msg, exc_info=True)
 
     return handle
+
+
+def _absolute(location: Location) -> Location:
+    """A local path made absolute (workers have their own working folder); a URL as is."""
+    return location if is_url(location) else Path(location).resolve()
+
+
+def _name(location: Location) -> str:
+    return basename(location) if isinstance(location, str) else location.name
 
 
 def _exception(future: Any) -> BaseException:

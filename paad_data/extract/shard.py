@@ -11,16 +11,20 @@ import shutil
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import paad_data
 from paad_data import names
 from paad_data.config import ExtractConfig
 from paad_data.errors import EmptyRecordingError
 from paad_data.extract.pipeline import Outcome, ProgressFn, RecordingPass
+from paad_data.storage.location import Location, is_url
 from paad_data.store import layout
 from paad_data.store.hashing import RecordingHash
 from paad_data.store.install import install_shard
+
+if TYPE_CHECKING:
+    from paad_data.recording.remote import Origin
 
 log = logging.getLogger(__name__)
 _NS = 1_000_000_000
@@ -33,7 +37,7 @@ HELPER_MIN_BYTES = 64 * 1024 * 1024
 class ExtractResult:
     """One recording's result; ``up_to_date`` when it was already extracted and left alone."""
 
-    recording: Path
+    recording: Location  # a Path, or the URL of a recording on object storage
     shard: str
     n_samples: int
     drops: dict[str, int] = field(default_factory=dict)
@@ -55,6 +59,16 @@ def size_mtime(path: Path) -> tuple[int, int]:
     return sum(s.st_size for s in stats), max((s.st_mtime_ns for s in stats), default=0)
 
 
+def recording_key(location: Location) -> str:
+    """How a shard's ``recording`` attribute names its recording: the absolute path, or
+    the URL without user, password or query."""
+    if is_url(location):
+        from paad_data.storage.location import redact
+
+        return redact(str(location))
+    return str(Path(location).resolve())
+
+
 def shard_name(path: Path, sha256: str) -> str:
     """The recording's name plus a short content hash: deterministic, unique per content."""
     stem = re.sub(r"[^A-Za-z0-9_.-]", "_", path.name).strip(".") or "recording"
@@ -69,22 +83,30 @@ def recording_day(start_ns: int, name: str, config: ExtractConfig) -> str:
 
 
 def extract_recording(
-    path: Path,
-    dataset: Path,
+    path: Location,
+    dataset: Location,
     config: ExtractConfig,
     msg_dirs: Sequence[Path] = (),
     *,
     progress: ProgressFn | None = None,
     replaces: str | None = None,
     helper_process: bool | None = None,
+    origin: Origin | None = None,
 ) -> ExtractResult:
     """Extract one recording into ``dataset/shards``; ``replaces`` is its old shard, if any.
 
     ``helper_process``: run the per-sample work in a second process (see
     ``paad_data.extract.helper``); None: when this process may use two cores or more and
     the recording is large enough to repay the helper's start (``HELPER_MIN_BYTES``).
-    Callers that already run one recording per core pass False."""
-    path = Path(path)
+    Callers that already run one recording per core pass False. A recording or dataset
+    on object storage goes through ``extract.remote``; ``origin``: where a staged
+    recording came from (its shard's ``recording`` attribute)."""
+    if is_url(path) or is_url(dataset):
+        from paad_data.extract.remote import extract_remote_recording
+
+        return extract_remote_recording(path, dataset, config, msg_dirs, progress=progress,
+                                        replaces=replaces, helper_process=helper_process)
+    path, dataset = Path(path), Path(dataset)
     if helper_process is None:
         helper_process = (os.name == "posix" and usable_cores() >= 2
                           and size_mtime(path)[0] >= HELPER_MIN_BYTES)
@@ -103,7 +125,7 @@ def extract_recording(
         sha = hasher.hexdigest()
         _require_samples(path, out)
         assert runner.writer is not None
-        runner.writer.close(_attrs(path, sha, out, config))
+        runner.writer.close(_attrs(path, sha, out, config, origin))
     except BaseException:
         hasher.cancel()  # a failed recording is not read on in the background
         if runner.writer is not None:  # e.g. no samples: its writer thread or process ends
@@ -117,7 +139,8 @@ def extract_recording(
     name = shard_name(path, sha)
     install_shard(dataset, tmp, name, replaces)
     log.info("%s: %d samples into shard %s", path, out.n_samples, name)
-    return ExtractResult(path, name, out.n_samples, dict(sorted(out.drops.items())),
+    return ExtractResult(origin.url if origin else path, name, out.n_samples,
+                         dict(sorted(out.drops.items())),
                          dict(sorted(out.skips.items())))
 
 
@@ -138,15 +161,17 @@ def _empty_message(path: Path, out: Outcome) -> str:
             "autonomous_value")
 
 
-def _attrs(path: Path, sha: str, out: Outcome, config: ExtractConfig) -> dict[str, Any]:
-    size, mtime = size_mtime(path)
+def _attrs(path: Path, sha: str, out: Outcome, config: ExtractConfig,
+           origin: Origin | None = None) -> dict[str, Any]:
+    size, mtime = (origin.size, origin.mtime_ns) if origin else size_mtime(path)
+    where = recording_key(origin.url) if origin else str(path.resolve())
     topics: dict[str, Any] = {r: {"topic": t.topic, "type": t.msgtype}
                               for r, t in out.topics.items()}
     if config.camera.intrinsics == "camera-info":
         c = out.camera
         topics["camera_info"] = {"focal_px": c.focal_px, "cx_px": c.cx_px, "cy_px": c.cy_px}
     return {
-        names.ATTR_RECORDING: {"path": str(path.resolve()), "name": path.name, "size": size,
+        names.ATTR_RECORDING: {"path": where, "name": path.name, "size": size,
                                "sha256": sha, "mtime_ns": mtime},
         names.ATTR_DAY: recording_day(out.info.start_ns, path.name, config),
         names.ATTR_START_NS: out.info.start_ns,

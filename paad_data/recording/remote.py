@@ -1,0 +1,174 @@
+"""Recordings on object storage: found under a URL prefix, read with ranged requests
+where the format has an index (a standalone MCAP with a summary), else staged to a local
+scratch folder first, within a size bound.
+
+Ranged reads: the MCAP reader takes a seekable fsspec file (``RemoteFile``), reads the
+footer and summary, then only the chunks it needs. Extraction reads every chunk and
+hashes every byte for the shard's name, so it stages the recording once instead
+(docs/performance.md compares both).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import shutil
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+from paad_data.recording.detect import METADATA_FILE, STORAGE_SUFFIXES, TRUTH_SUFFIX
+from paad_data.storage.errors import StorageError
+from paad_data.storage.fs import filesystem, translate
+from paad_data.storage.location import basename, redact
+
+log = logging.getLogger(__name__)
+
+RECORDING_SUFFIXES = (".bag", ".mcap", ".db3", *STORAGE_SUFFIXES)
+# A stage leaves this much of its file system free, and takes at most PAAD_STAGE_MAX_BYTES.
+STAGE_MARGIN_BYTES = 1 << 30
+STAGE_LIMIT_ENV = "PAAD_STAGE_MAX_BYTES"
+# Ranged reads: fsspec's read-ahead block (each request at least this long).
+BLOCK_BYTES = 1 << 20
+
+
+@dataclass(frozen=True)
+class Origin:
+    """Where a staged recording came from: its URL, size and modification time (the
+    shard's ``recording`` attribute, and what the next run compares)."""
+
+    url: str
+    size: int
+    mtime_ns: int
+
+
+def _mtime_ns(info: dict[str, Any]) -> int:
+    stamp = info.get("LastModified") or info.get("mtime") or info.get("updated") or 0
+    if hasattr(stamp, "timestamp"):
+        return int(stamp.timestamp() * 1_000_000_000)
+    try:
+        return int(float(stamp) * 1_000_000_000)
+    except (TypeError, ValueError):
+        return 0
+
+
+def origin(url: str) -> Origin:
+    """Size and modification time of a remote recording (a folder: summed, latest)."""
+    fs, path = filesystem(url)
+    with translate(url):
+        infos = (list(fs.find(path, detail=True).values()) if fs.isdir(path)
+                 else [fs.info(path)])
+    size = sum(int(i.get("size") or 0) for i in infos)
+    return Origin(url, size, max((_mtime_ns(i) for i in infos), default=0))
+
+
+def find_remote(url: str) -> list[str]:
+    """The recordings under ``url``: the object itself, a ROS2 bag folder, or every
+    recording file and ROS2 folder below a prefix."""
+    fs, path = filesystem(url)
+    with translate(url):
+        if not fs.isdir(path):
+            fs.info(path)  # a missing object raises here
+            return [url]
+        files = sorted(str(k) for k in fs.find(path))
+    if not files:
+        raise StorageError(f"{redact(url)}: no recordings under this prefix")
+    bags = sorted({k.rsplit("/", 1)[0] for k in files if k.endswith("/" + METADATA_FILE)})
+    found = [str(fs.unstrip_protocol(b)) for b in bags]
+    for key in files:
+        if any(key.startswith(b + "/") for b in bags):
+            continue
+        if key.endswith(RECORDING_SUFFIXES) and not key.endswith(TRUTH_SUFFIX):
+            found.append(str(fs.unstrip_protocol(key)))
+    return sorted(found)
+
+
+def stage_limit(scratch: Path) -> int:
+    """The most a stage may download into ``scratch``: what leaves the margin free, and
+    at most ``PAAD_STAGE_MAX_BYTES`` where set."""
+    free = shutil.disk_usage(scratch).free - STAGE_MARGIN_BYTES
+    given = os.environ.get(STAGE_LIMIT_ENV)
+    return min(free, int(given)) if given else free
+
+
+def stage(url: str, scratch: Path) -> tuple[Path, Origin]:
+    """Download the recording at ``url`` into ``scratch`` (its own name kept, so shard
+    and index names are those of a local copy); the caller removes ``scratch``."""
+    found = origin(url)
+    limit = stage_limit(scratch)
+    if found.size > limit:
+        raise StorageError(
+            f"{redact(url)}: {found.size / 1e9:.1f} GB to stage, over the {limit / 1e9:.1f} "
+            f"GB allowed in {scratch} (free space, or {STAGE_LIMIT_ENV}); point TMPDIR at a "
+            "larger disk")
+    fs, path = filesystem(url)
+    folder = scratch / hashlib.sha1(url.encode()).hexdigest()[:12]  # noqa: S324
+    folder.mkdir(parents=True, exist_ok=True)
+    target = folder / basename(url)
+    with translate(url):
+        if fs.isdir(path):
+            fs.get(path, str(target), recursive=True)
+        else:
+            fs.get_file(path, str(target))
+    log.info("%s: staged %d bytes in %s", redact(url), found.size, target)
+    return target, found
+
+
+class RemoteFile:
+    """A remote file seen as a path by the recording readers: ``open("rb")`` gives a
+    seekable fsspec file whose reads are ranged requests; ``bytes_read`` counts them."""
+
+    def __init__(self, url: str) -> None:
+        self.url = url
+        self.name = basename(url)
+        self._fs, self._path = filesystem(url)
+        self._opened: list[Any] = []
+
+    def open(self, mode: str = "rb") -> IO[bytes]:
+        with translate(self.url):
+            handle = self._fs.open(self._path, mode, block_size=BLOCK_BYTES,
+                                   cache_type="readahead")
+        self._opened.append(handle)
+        return handle  # type: ignore[no-any-return]
+
+    @property
+    def bytes_read(self) -> int:
+        """Bytes fetched from the store so far by every handle opened."""
+        total = 0
+        for handle in self._opened:
+            cache = getattr(handle, "cache", None)
+            total += int(getattr(cache, "total_requested_bytes", 0) or 0)
+        return total
+
+    def is_file(self) -> bool:
+        return True
+
+    def __str__(self) -> str:
+        return redact(self.url)
+
+
+def head(url: str, n: int = 16) -> bytes:
+    fs, path = filesystem(url)
+    with translate(url):
+        return bytes(fs.cat_file(path, start=0, end=n))
+
+
+def locations(given: Sequence[str | Path]) -> list[str | Path]:
+    """Recordings named by ``given``: local ones through ``find_recordings``, URLs by
+    ``find_remote``."""
+    from paad_data.recording.detect import find_recordings
+    from paad_data.storage.location import as_location, is_url
+
+    local: list[Path] = []
+    remote: list[str] = []
+    for item in given:
+        where = as_location(item)
+        if is_url(where):
+            remote.extend(find_remote(str(where)))
+        else:
+            local.append(Path(where))
+    out: list[str | Path] = list(find_recordings(local)) if local else []
+    out.extend(sorted(set(remote)))
+    return out

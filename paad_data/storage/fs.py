@@ -1,0 +1,182 @@
+"""The fsspec filesystem of a URL, opened with the storage options of ``paad.toml``, and
+the back ends' errors turned into one-line ``StorageError``s that name the URL.
+
+Credentials come from each cloud's own environment and config files (``AWS_*``,
+``~/.aws``, ``GOOGLE_APPLICATION_CREDENTIALS``); an S3-compatible endpoint from
+``AWS_ENDPOINT_URL`` or ``[storage.s3] endpoint_url`` in ``paad.toml``. paad.toml takes no
+secrets (``storage.schema.json`` refuses them), so nothing secret is written anywhere.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import functools
+import json
+import os
+import tomllib
+from collections.abc import Iterator
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from paad_data import names
+from paad_data.errors import ConfigError, MissingExtraError
+from paad_data.storage.errors import (
+    StorageAuthError,
+    StorageError,
+    StorageNotFoundError,
+    StorageUnreachableError,
+)
+from paad_data.storage.location import redact, scheme_of
+
+# The package each scheme needs, and the extra that installs it.
+PACKAGES = {"s3": "s3fs", "s3a": "s3fs", "gs": "gcsfs", "gcs": "gcsfs", "http": "aiohttp",
+            "https": "aiohttp", "az": "adlfs", "abfs": "adlfs"}
+# Names of environment variables whose values must never appear in a message.
+_SECRET_ENV = ("AWS_SECRET_ACCESS_KEY", "AWS_SESSION_TOKEN", "AWS_ACCESS_KEY_ID",
+               "GOOGLE_OAUTH_ACCESS_TOKEN", "AZURE_STORAGE_KEY")
+_UNREACHABLE_ERRNOS = {errno.ECONNREFUSED, errno.EHOSTUNREACH, errno.ENETUNREACH,
+                       errno.ETIMEDOUT, errno.ECONNRESET}
+
+
+def project_options(scheme: str, cwd: Path | None = None) -> dict[str, Any]:
+    """``[storage.<scheme>]`` of the ``paad.toml`` in ``cwd``, checked against its schema."""
+    project = (Path.cwd() if cwd is None else cwd) / names.PROJECT_CONFIG_FILE
+    if not project.is_file():
+        return {}
+    try:
+        data = tomllib.loads(project.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{project}: not valid TOML: {err}") from None
+    section = data.get("storage", {})
+    if not section:
+        return {}
+    import jsonschema
+
+    schema = json.loads(resources.files("paad_data.schemas").joinpath(
+        "storage.schema.json").read_text(encoding="utf-8"))
+    problems = sorted(jsonschema.Draft202012Validator(schema).iter_errors(section),
+                      key=lambda e: list(map(str, e.path)))
+    if problems:
+        where = ".".join(str(p) for p in problems[0].path) or "(top level)"
+        raise ConfigError(f"{project}: [storage] {where}: {problems[0].message} (credentials "
+                          "belong in the cloud's own environment or config files)")
+    options: dict[str, Any] = dict(section.get(scheme, {}))
+    return options
+
+
+def storage_options(url: str) -> dict[str, Any]:
+    """What fsspec is given for ``url``: paad.toml's options, listings never cached (other
+    processes write the same store)."""
+    scheme = scheme_of(url)
+    options = project_options(scheme)
+    if scheme in ("s3", "s3a"):
+        endpoint = options.pop("endpoint_url", None)
+        if endpoint:
+            options.setdefault("client_kwargs", {})["endpoint_url"] = endpoint
+        options.setdefault("use_listings_cache", False)
+    return options
+
+
+def filesystem(url: str) -> tuple[Any, str]:
+    """``(fs, path)`` for ``url``: the fsspec filesystem and the path within it."""
+    with translate(url):
+        return _filesystem(url)
+
+
+@functools.lru_cache(maxsize=32)
+def _cached(scheme: str, options: str) -> Any:
+    import fsspec
+
+    return fsspec.filesystem(scheme, **json.loads(options))
+
+
+def _filesystem(url: str) -> tuple[Any, str]:
+    scheme = scheme_of(url)
+    try:
+        import fsspec
+    except ImportError as err:  # pragma: no cover - fsspec comes with the cloud extra
+        raise MissingExtraError("fsspec", "cloud") from err
+    try:
+        fsspec.get_filesystem_class(scheme)
+        fs = _cached(scheme, json.dumps(storage_options(url), sort_keys=True))
+    except ImportError as err:
+        raise MissingExtraError(PACKAGES.get(scheme, f"the fsspec back end for {scheme}://"),
+                                "cloud") from err
+    except ValueError as err:  # fsspec: "Protocol not known"
+        raise StorageError(f"{redact(url)}: no storage back end for {scheme}:// ({err})"
+                           ) from err
+    path = fs._strip_protocol(url)
+    return fs, str(path).rstrip("/")
+
+
+def scrub(text: str) -> str:
+    """``text`` on one line, with every secret of the environment cut out."""
+    for name in _SECRET_ENV:
+        value = os.environ.get(name)
+        if value and len(value) >= 4:
+            text = text.replace(value, "***")
+    return " ".join(text.split())
+
+
+def _reason(err: BaseException) -> str:
+    text = str(err) or type(err).__name__
+    return scrub(text)
+
+
+def _is_unreachable(err: BaseException) -> bool:
+    seen: set[int] = set()
+    current: BaseException | None = err
+    while current is not None and id(current) not in seen:
+        seen.add(id(current))
+        name = type(current).__name__
+        if name in ("EndpointConnectionError", "ConnectTimeoutError", "ClientConnectorError",
+                    "ServerTimeoutError", "ConnectionClosedError", "ProxyConnectionError",
+                    "gaierror", "ClientConnectionError"):
+            return True
+        if isinstance(current, ConnectionError | TimeoutError):
+            return True
+        if isinstance(current, OSError) and current.errno in _UNREACHABLE_ERRNOS:
+            return True
+        current = current.__cause__ or current.__context__
+    return False
+
+
+def _is_auth(err: BaseException) -> bool:
+    name = type(err).__name__
+    return isinstance(err, PermissionError) or name in (
+        "NoCredentialsError", "PartialCredentialsError", "RefreshWithMFAUnsupportedError",
+        "DefaultCredentialsError", "RefreshError")
+
+
+def classify(url: str, err: BaseException) -> StorageError:
+    """The ``StorageError`` that says what went wrong with ``url``, in one line."""
+    shown = redact(url)
+    if isinstance(err, StorageError):
+        return err
+    if _is_auth(err):
+        return StorageAuthError(
+            f"{shown}: access denied ({_reason(err)}); check the credentials in the "
+            "environment or the cloud's config files (AWS_PROFILE, AWS_ACCESS_KEY_ID, ...)")
+    if _is_unreachable(err):
+        return StorageUnreachableError(
+            f"{shown}: the store does not answer ({_reason(err)}); check the endpoint "
+            "(AWS_ENDPOINT_URL or [storage] in paad.toml) and the network")
+    if isinstance(err, FileNotFoundError):
+        reason = _reason(err)
+        if "bucket" in reason.lower():
+            return StorageNotFoundError(f"{shown}: {reason}; create it or fix the URL")
+        return StorageNotFoundError(f"{shown}: no such object or prefix")
+    return StorageError(f"{shown}: {type(err).__name__}: {_reason(err)}")
+
+
+@contextlib.contextmanager
+def translate(url: str) -> Iterator[None]:
+    """Run a block of store access; a back end's error leaves it as a ``StorageError``."""
+    try:
+        yield
+    except (StorageError, MissingExtraError, ConfigError):
+        raise
+    except Exception as err:
+        raise classify(url, err) from None

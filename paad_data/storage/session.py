@@ -1,0 +1,184 @@
+"""Local paths for the URLs a command is given: datasets, split files and run folders are
+pulled into a local copy before the command runs, and what it wrote is pushed back after.
+
+``Locations`` is the one resolver commands use::
+
+    with Locations() as where:
+        dataset = where.dataset(location, write=True)   # a Path, pulled if a URL
+        ...                                             # the command, on local paths
+    # on a clean exit: changed shards committed, other files uploaded, the index last
+
+A local location is returned as it is and nothing is copied.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import logging
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+
+from paad_data import names
+from paad_data.storage.dataset import RemoteDataset
+from paad_data.storage.fs import filesystem, translate
+from paad_data.storage.location import as_location, basename, is_url, redact
+
+log = logging.getLogger(__name__)
+
+
+def _snapshot(folder: Path) -> dict[str, tuple[int, int]]:
+    """Every file under ``folder`` (the mirror's own state left out): size, mtime."""
+    out = {}
+    for path in folder.rglob("*"):
+        rel = path.relative_to(folder).as_posix()
+        if path.is_file() and not rel.startswith(names.MIRROR_STATE_DIR):
+            stat = path.stat()
+            out[rel] = (stat.st_size, stat.st_mtime_ns)
+    return out
+
+
+@dataclass
+class _Pulled:
+    url: str
+    local: Path
+    store: RemoteDataset | None = None
+    before: dict[str, tuple[int, int]] = field(default_factory=dict)
+    write: bool = False
+
+
+class Locations(contextlib.ExitStack):
+    """Hands out local paths for locations; pushes written ones back on a clean exit."""
+
+    def __init__(self, scratch: Path | None = None) -> None:
+        super().__init__()
+        self._scratch = scratch
+        self._pulled: list[_Pulled] = []
+
+    def _tmp(self, name: str) -> Path:
+        if self._scratch is None:
+            self._scratch = Path(self.enter_context(
+                tempfile.TemporaryDirectory(prefix="paad-remote-")))
+        folder = self._scratch / hashlib.sha1(name.encode()).hexdigest()[:12]  # noqa: S324
+        folder.mkdir(parents=True, exist_ok=True)
+        return folder
+
+    def _within(self, url: str) -> Path | None:
+        """The local path of ``url`` where it lies inside an already pulled location."""
+        for pulled in self._pulled:
+            base = pulled.url.rstrip("/")
+            if url.rstrip("/") == base:
+                return pulled.local
+            if url.startswith(base + "/"):
+                return pulled.local / url[len(base) + 1:]
+        return None
+
+    def dataset(self, location: str | Path, *, write: bool = False,
+                cache: Path | None = None, arrays: tuple[str, ...] | None = None) -> Path:
+        """A local copy of the dataset at ``location`` (committed shards only); with
+        ``write`` what the command changes in it is committed back on exit. ``cache``:
+        keep the copy there (per URL) and download only what changed next time."""
+        where = as_location(location)
+        if not is_url(where):
+            return Path(where)
+        url = str(where)
+        store = RemoteDataset(url)
+        if cache is not None:
+            local = cache / hashlib.sha1(url.encode()).hexdigest()[:12] / basename(url)  # noqa: S324
+        else:
+            local = self._tmp(url) / (basename(url) or "dataset")
+        local.mkdir(parents=True, exist_ok=True)
+        store.pull(local, arrays=arrays)
+        self._pulled.append(_Pulled(url, local, store, _snapshot(local), write))
+        return local
+
+    def input(self, location: str | Path) -> Path:
+        """A local copy of a file or folder (a split file, a run folder, a checkpoint's
+        folder); a URL inside a dataset already pulled maps into its copy."""
+        where = as_location(location)
+        if not is_url(where):
+            return Path(where)
+        url = str(where)
+        inside = self._within(url)
+        if inside is not None:
+            return inside
+        fs, path = filesystem(url)
+        local = self._tmp(url) / (basename(url) or "input")
+        with translate(url):
+            if fs.isdir(path):
+                fs.get(path, str(local), recursive=True)
+            else:
+                fs.get_file(path, str(local))
+        self._pulled.append(_Pulled(url, local))
+        return local
+
+    def output(self, location: str | Path, *, pull: bool = False) -> Path:
+        """A local folder for output to ``location``, uploaded on exit (also after a
+        failure: a partial run folder is kept, as on a local disk); ``pull``: start from
+        what is there (``--resume``)."""
+        where = as_location(location)
+        if not is_url(where):
+            return Path(where)
+        url = str(where)
+        local = self._tmp(url) / (basename(url) or "output")
+        fs, path = filesystem(url)
+        with translate(url):
+            if pull and fs.exists(path):
+                fs.get(path, str(local), recursive=True)
+        local.mkdir(parents=True, exist_ok=True)
+        self.callback(self._upload, local, url)
+        return local
+
+    @staticmethod
+    def _upload(local: Path, url: str) -> None:
+        if not local.exists():
+            return
+        fs, path = filesystem(url)
+        files = sorted(p for p in local.rglob("*") if p.is_file())
+        with translate(url):
+            for file in files:
+                fs.put_file(str(file), f"{path}/{file.relative_to(local).as_posix()}")
+        log.info("%s: uploaded %d file(s)", redact(url), len(files))
+
+    def __exit__(self, kind: type[BaseException] | None, err: BaseException | None,
+                 tb: TracebackType | None) -> bool:
+        try:
+            if kind is None:
+                for pulled in self._pulled:
+                    if pulled.write and pulled.store is not None:
+                        commit(pulled.store, pulled.local, pulled.before)
+        finally:
+            done = super().__exit__(kind, err, tb)
+        return bool(done)
+
+
+def commit(store: RemoteDataset, mirror: Path, before: dict[str, tuple[int, int]]) -> None:
+    """Push what changed in ``mirror`` since ``before``: each changed shard committed,
+    removed shards deleted, other files uploaded, dataset.json and the index last."""
+    after = _snapshot(mirror)
+    changed = {rel for rel, stat in after.items() if before.get(rel) != stat}
+    removed = set(before) - set(after)
+    prefix = f"{names.SHARDS_DIR}/"
+
+    def shard_of(rel: str) -> str:
+        return rel[len(prefix):].split("/", 1)[0][: -len(names.SHARD_SUFFIX)]
+
+    touched = {shard_of(r) for r in changed | removed if r.startswith(prefix)}
+    for shard in sorted(touched):
+        if shard.startswith(names.TMP_PREFIX):
+            continue
+        folder = mirror / names.SHARDS_DIR / f"{shard}{names.SHARD_SUFFIX}"
+        if (folder / "zarr.json").is_file():
+            store.push_shard(folder, shard)
+        elif not folder.exists():
+            store.delete_shard(shard)
+    others = sorted(r for r in changed if not r.startswith(prefix))
+    store.delete_files(sorted(r for r in removed if not r.startswith(prefix)))
+    store.put_files(mirror, others)
+
+
+def clear(folder: Path) -> None:
+    shutil.rmtree(folder, ignore_errors=True)
