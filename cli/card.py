@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import typer
 from paad_data.cli._common import console
 
@@ -11,8 +9,8 @@ from paad_data.viz.plot import FigureFormat
 
 
 def card(
-    dataset: Path | None = typer.Argument(
-        None, help="Dataset folder (default: paad.toml's [dataset] dir, else ./dataset)."
+    dataset: str | None = typer.Argument(
+        None, help="Dataset folder or URL (default: paad.toml's [dataset] dir, else ./dataset)."
     ),
     n_preview: int = typer.Option(8, "--n", min=0, help="Datapoints in the preview (0: none)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the preview's choice of datapoints."),
@@ -25,13 +23,17 @@ def card(
     ),
 ) -> None:
     """Write DATASET/README.md (sources, config, counts per day) with card/*.png pictures."""
-    from paad_data.project import dataset_dir
+    from paad_data.cli._storage import session
 
-    dataset = dataset_dir(dataset)
+    from paad_data.project import dataset_location
+
+    where = session()
+    local = where.dataset(dataset_location(dataset), write=True)
     from paad_data.viz.card import SOURCE_RECORDING, write_card
 
-    result = write_card(dataset, n_preview=n_preview, seed=seed, reread=not no_reread,
+    result = write_card(local, n_preview=n_preview, seed=seed, reread=not no_reread,
                         figure_format=figure_format.value)
+    where.commit()
     reread = sum(1 for s in result.timeline_sources.values() if s == SOURCE_RECORDING)
     console.print(f"wrote {result.readme} (timeline: {reread} of "
                   f"{len(result.timeline_sources)} recording(s) re-read)",

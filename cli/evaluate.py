@@ -4,23 +4,23 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import typer
 from paad_data.cli._common import console
+from paad_data.cli._storage import session
 from rich.table import Table
 
 from paad_data.viz.plot import FigureFormat
 
 
 def evaluate(
-    checkpoint: Path = typer.Argument(
+    checkpoint: str = typer.Argument(
         ..., help="A checkpoint: RUN_DIR/best.pt or last.pt, or the authors' trained PAAD file."
     ),
-    split: Path = typer.Option(
+    split: str = typer.Option(
         ..., "--split", help="Split file to score, e.g. DATASET/splits/default/test.parquet."
     ),
-    dataset: Path | None = typer.Option(
+    dataset: str | None = typer.Option(
         None, "--dataset", help="Dataset folder (default: the one the run trained on; for "
         "the authors' file, the one holding the split file)."
     ),
@@ -29,7 +29,7 @@ def evaluate(
     ),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda."),
-    output: Path | None = typer.Option(
+    output: str | None = typer.Option(
         None, "-o", "--output", help="Report folder (default RUN_DIR/eval-<split name>)."
     ),
     figure_format: FigureFormat = typer.Option(
@@ -40,9 +40,14 @@ def evaluate(
     """Score SPLIT over every (datapoint, step); write predictions, PR curve, score density."""
     from paad_data.model.evaluate import evaluate as run_evaluate
     from paad_data.model.evaluate import json_safe
+    from paad_data.storage.location import default_output
 
-    result = run_evaluate(checkpoint, split, dataset=dataset, out_dir=output, device=device,
-                          figure_format=figure_format.value, arch=arch)
+    where = session()
+    data_dir = where.dataset(dataset) if dataset is not None else None
+    output = output or default_output(checkpoint, f"eval-{split.rstrip('/').rsplit('/', 1)[-1]}")
+    result = run_evaluate(where.input(checkpoint), where.input(split), dataset=data_dir,
+                          out_dir=where.output(output) if output is not None else None,
+                          device=device, figure_format=figure_format.value, arch=arch)
     if as_json:
         typer.echo(json.dumps(json_safe(result.to_dict()), indent=2))
         return

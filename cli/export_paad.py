@@ -3,25 +3,26 @@ format, CSV plus PNG images, for the reference training code."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import typer
 from paad_data.cli._common import console, err_console
 
 
 def export_paad(
-    dataset: Path | None = typer.Argument(
-        None, help="Dataset folder (default: paad.toml's [dataset] dir, else ./dataset)."
+    dataset: str | None = typer.Argument(
+        None, help="Dataset folder or URL (default: paad.toml's [dataset] dir, else ./dataset)."
     ),
-    split: Path | None = typer.Option(
+    split: str | None = typer.Option(
         None, "--split", help="Split file to export (e.g. DATASET/splits/default/train.parquet)."
     ),
-    output: Path = typer.Option(..., "--output", "-o", help="Folder to write into."),
+    output: str = typer.Option(..., "--output", "-o", help="Folder or URL to write into."),
 ) -> None:
     """Write OUTPUT/labeled_data_<split>.csv and OUTPUT/images_<split>/ (all: whole dataset)."""
-    from paad_data.project import dataset_dir
+    from paad_data.cli._storage import session
 
-    dataset = dataset_dir(dataset)
+    from paad_data.project import dataset_location
+
+    where = session()
+    local = where.dataset(dataset_location(dataset))
     from rich.progress import Progress, TextColumn, TimeElapsedColumn
 
     from paad_data.interop.exporter import export_paad as run_export
@@ -30,7 +31,7 @@ def export_paad(
                   TimeElapsedColumn(), console=err_console, transient=True) as bar:
         task = bar.add_task("export", total=None)
         result = run_export(
-            dataset, output, split_file=split,
+            local, where.output(output), split_file=where.input(split) if split else None,
             progress=lambda n: bar.update(task, completed=n) if n % 64 == 0 else None,
         )
     console.print(f"wrote {result.csv}: {result.n_rows} rows ({result.n_mirrored} mirrored), "

@@ -15,11 +15,12 @@ _INTRINSICS = ("config", "camera-info")
 
 
 def extract(
-    recordings: list[Path] = typer.Argument(
-        None, help="Recordings (ROS1 .bag, ROS2 bag folders, .mcap) or folders holding them."
+    recordings: list[str] = typer.Argument(
+        None, help="Recordings (ROS1 .bag, ROS2 bag folders, .mcap) or folders holding them; "
+        "paths or URLs (s3://, gs://, https://, ...)."
     ),
-    output: Path | None = typer.Option(
-        None, "--output", "-o", help="Dataset folder (default ./dataset, or paad.toml's)."
+    output: str | None = typer.Option(
+        None, "--output", "-o", help="Dataset folder or URL (default ./dataset, or paad.toml's)."
     ),
     config_file: Path | None = typer.Option(None, "--config", help="Extraction config (TOML)."),
     msg_dir: list[Path] = typer.Option(
@@ -51,7 +52,7 @@ def extract(
 
     from paad_data.errors import IncompleteRunError, UsageError
     from paad_data.extract.run import extract as run_extract
-    from paad_data.project import dataset_dir
+    from paad_data.project import dataset_location
 
     config = load_config(config_file)
     if print_config:
@@ -64,7 +65,7 @@ def extract(
             raise UsageError(f"--intrinsics {intrinsics}: use one of {', '.join(_INTRINSICS)}")
         camera = dataclasses.replace(config.camera, intrinsics=intrinsics)  # type: ignore[arg-type]
         config = dataclasses.replace(config, camera=camera)
-    dataset = dataset_dir(output)
+    dataset = dataset_location(output)
     started = time.perf_counter()
     incomplete: IncompleteRunError | None = None
     with _ProgressView() as view:

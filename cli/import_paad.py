@@ -11,10 +11,10 @@ from paad_data import names
 
 
 def import_paad(
-    csv_file: Path = typer.Argument(..., help="The published CSV (labeled_data_*.csv)."),
-    images_dir: Path = typer.Argument(..., help="Folder of the images the CSV names."),
-    output: Path | None = typer.Option(
-        None, "--output", "-o", help="Dataset folder (default ./dataset, or paad.toml's)."
+    csv_file: str = typer.Argument(..., help="The published CSV (labeled_data_*.csv)."),
+    images_dir: str = typer.Argument(..., help="Folder of the images the CSV names."),
+    output: str | None = typer.Option(
+        None, "--output", "-o", help="Dataset folder or URL (default ./dataset, or paad.toml's)."
     ),
     split_name: str | None = typer.Option(
         None, "--split-name",
@@ -29,21 +29,25 @@ def import_paad(
     ),
 ) -> None:
     """Import CSV_FILE and IMAGES_DIR as one shard; bad rows are reported by line number."""
+    from paad_data.cli._storage import session
     from rich.progress import Progress, TextColumn, TimeElapsedColumn
 
     from paad_data.config import load_config
     from paad_data.interop.importer import import_paad as run_import
-    from paad_data.project import dataset_dir
+    from paad_data.project import dataset_location
 
-    dataset = dataset_dir(output)
+    where = session()
+    dataset = where.dataset(dataset_location(output), write=True)
+    csv_path, images = where.input(csv_file), where.input(images_dir)
     with Progress(TextColumn("{task.description}"), TextColumn("{task.completed} rows"),
                   TimeElapsedColumn(), console=err_console, transient=True) as bar:
-        task = bar.add_task(csv_file.name, total=None)
+        task = bar.add_task(csv_path.name, total=None)
         result = run_import(
-            csv_file, images_dir, dataset, split_name=split_name, skip_bad=skip_bad,
+            csv_path, images, dataset, split_name=split_name, skip_bad=skip_bad,
             config=load_config(config_file),
             progress=lambda n: bar.update(task, completed=n) if n % 64 == 0 else None,
         )
+    where.commit()
     line = (f"{result.csv}: {result.n_samples} datapoints ({result.n_anomalous} anomalous) "
             f"into shard {result.shard}, day {result.day} (placeholder)")
     if result.skipped_lines:

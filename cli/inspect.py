@@ -14,25 +14,29 @@ from paad_data.errors import PaadError
 
 
 def inspect(
-    recordings: list[Path] = typer.Argument(..., help="Recordings or folders holding them."),
+    recordings: list[str] = typer.Argument(
+        ..., help="Recordings or folders holding them; paths or URLs (s3://, https://, ...)."),
+    full: bool = typer.Option(
+        False, "--full", help="For a remote MCAP: also read every chunk to tell what extraction "
+        "would make of it (by default only its summary is read, with ranged requests)."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list on stdout."),
     config_file: Path | None = typer.Option(None, "--config", help="Extraction config (TOML)."),
     msg_dir: list[Path] = typer.Option([], "--msg-dir", help="Folder of .msg definitions."),
 ) -> None:
     """Summarise each recording without writing anything; a broken one gives one error line."""
     from paad_data.errors import UsageError
-    from paad_data.extract.inspect import inspect_recording
-    from paad_data.recording import find_recordings
+    from paad_data.extract.inspect import inspect_location
+    from paad_data.recording.remote import locations
 
     config = load_config(config_file)
-    paths = find_recordings(recordings)
+    paths = locations(recordings)
     if not paths:
         raise UsageError("no recordings found in " + ", ".join(map(str, recordings)))
     reports: list[dict[str, Any]] = []
     failed: list[int] = []
     for path in paths:
         try:
-            report = inspect_recording(path, config, msg_dir)
+            report = inspect_location(path, config, msg_dir, full=full)
         except PaadError as err:
             failed.append(err.exit_code)
             reports.append({"path": str(path), "error": str(err)})
@@ -60,9 +64,12 @@ def _show(r: dict[str, Any]) -> None:
     console.print(table)
     for w in r["warnings"]:
         console.print(f"  warning: {w}", highlight=False, soft_wrap=True)
+    if "bytes_read" in r:
+        console.print(f"  read {r['bytes_read']:,} of {r['size']:,} bytes", highlight=False)
     ex = r["extract"]
     if "roles" not in ex:
-        console.print(f"  extract would fail: {ex['error']}", highlight=False, soft_wrap=True)
+        verdict = "extract would fail" if ex["ok"] is False else "extract"
+        console.print(f"  {verdict}: {ex['error']}", highlight=False, soft_wrap=True)
         return
     console.print(
         f"  autonomous {r['autonomous_s']:.1f} s, {r['disengagements']} disengagement(s)",

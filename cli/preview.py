@@ -10,11 +10,11 @@ from paad_data.cli._common import console
 
 
 def preview(
-    target: Path = typer.Argument(
-        ..., help="A dataset folder, or a recording (with --at SECONDS)."
+    target: str = typer.Argument(
+        ..., help="A dataset folder, or a recording (with --at SECONDS); a path or a URL."
     ),
     output: Path = typer.Option(..., "--output", "-o", help="Picture to write (.png)."),
-    split: Path | None = typer.Option(None, "--split", help="Draw from this split file."),
+    split: str | None = typer.Option(None, "--split", help="Draw from this split file."),
     n: int = typer.Option(16, "--n", help="How many datapoints."),
     anomalous: bool = typer.Option(False, "--anomalous", help="Only anomalous datapoints."),
     normal: bool = typer.Option(False, "--normal", help="Only normal datapoints."),
@@ -32,17 +32,21 @@ def preview(
     ),
 ) -> None:
     """Draw datapoints: camera image with the path (green to red by label), LiDAR from above."""
+    from paad_data.cli._storage import session
+
     from paad_data.config import load_config
     from paad_data.errors import UsageError
     from paad_data.viz.preview import Which, preview_dataset
 
+    where = session()
     if at is not None:
+        source = where.recording(target)
         from paad_data import names
         from paad_data.viz.frame import preview_frame
 
-        if target.is_dir() and (target / names.INDEX_FILE).is_file():
+        if source.is_dir() and (source / names.INDEX_FILE).is_file():
             raise UsageError(f"{target} is a dataset: --at takes a recording")
-        frame = preview_frame(target, at, output, config=load_config(config_file),
+        frame = preview_frame(source, at, output, config=load_config(config_file),
                               msg_dirs=msg_dir, scale=scale)
         t_s = (frame.tick_ns - frame.start_ns) / 1e9
         console.print(f"wrote {output}: the datapoint at {t_s:.2f} s of {target}",
@@ -50,11 +54,12 @@ def preview(
         return
     if anomalous and normal:
         raise UsageError("--anomalous and --normal exclude each other")
-    if target.is_file():
+    folder = where.dataset(target)
+    if folder.is_file():
         raise UsageError(f"{target} is a file: a recording needs --at SECONDS")
     which = Which.ANOMALOUS if anomalous else Which.NORMAL if normal else Which.ANY
-    result = preview_dataset(target, output, split_file=split, n=n, which=which, seed=seed,
-                             cols=cols, scale=scale)
+    result = preview_dataset(folder, output, split_file=where.input(split) if split else None,
+                             n=n, which=which, seed=seed, cols=cols, scale=scale)
     console.print(f"wrote {result.path}: {len(result.rows)} datapoints, "
                   f"{result.size[0]} x {result.size[1]} px", highlight=False, soft_wrap=True)
 

@@ -16,10 +16,11 @@ from paad_data.viz.plot import FigureFormat
 
 
 def replay(
-    recordings: list[Path] = typer.Argument(
-        ..., help="Recordings (ROS1 .bag, ROS2 bag folders, .mcap) or folders holding them."
+    recordings: list[str] = typer.Argument(
+        ..., help="Recordings (ROS1 .bag, ROS2 bag folders, .mcap) or folders holding them; "
+        "paths or URLs."
     ),
-    checkpoint: Path | None = typer.Option(
+    checkpoint: str | None = typer.Option(
         None, "--checkpoint", help="RUN_DIR/best.pt of a train run (or give --model)."
     ),
     model: Path | None = typer.Option(
@@ -60,8 +61,8 @@ def replay(
     threads: int = typer.Option(
         1, "--threads", help="torch CPU threads for the model (1 is fastest for the tiny one)."
     ),
-    output: Path = typer.Option(
-        Path("replay"), "--output", "-o", help="Folder for scores.csv, report.json, timelines/."
+    output: str = typer.Option(
+        "replay", "--output", "-o", help="Folder or URL for scores.csv, report.json, timelines/."
     ),
     figure_format: FigureFormat = typer.Option(
         FigureFormat.PNG, "--figure-format",
@@ -70,7 +71,10 @@ def replay(
 ) -> None:
     """Replay RECORDINGS through the model of --checkpoint (or --model); report detections
     per recording."""
+    from paad_data.cli._storage import session
+
     from paad_data.config import load_config
+    from paad_data.recording.remote import locations
     from paad_data.replay.report import ReplaySettings
     from paad_data.replay.run import replay as run_replay
 
@@ -79,6 +83,10 @@ def replay(
                               baseline=baseline, select=select)
     settings.check()
     config = load_config(config_file) if config_file is not None else None
+    where = session()
+    local = [where.recording(r) for r in locations(recordings)]
+    out_dir = where.output(output)
+    weights = where.input(checkpoint) if checkpoint is not None else None
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                TextColumn("steps"), TimeElapsedColumn())
     with Progress(*columns, console=err_console, transient=True) as bar:
@@ -89,7 +97,7 @@ def replay(
                 tasks[name] = bar.add_task(name, total=total)
             bar.update(tasks[name], completed=done)
 
-        result = run_replay(recordings, output, settings, checkpoint=checkpoint, config=config,
+        result = run_replay(local, out_dir, settings, checkpoint=weights, config=config,
                             msg_dirs=msg_dir, device=device, threads=threads,
                             progress=progress, figure_format=figure_format.value,
                             model=model, mcap=mcap)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import typer
@@ -44,8 +43,8 @@ def summary_table(title: str, summary: dict[str, Any]) -> Table:
 
 
 def split(
-    dataset: Path | None = typer.Argument(
-        None, help="Dataset folder (default: paad.toml's [dataset] dir, else ./dataset)."
+    dataset: str | None = typer.Argument(
+        None, help="Dataset folder or URL (default: paad.toml's [dataset] dir, else ./dataset)."
     ),
     by_day: bool = typer.Option(False, "--by-day", help="Split by recording day (required)."),
     test_days: str | None = typer.Option(None, "--test-days", help="Test days, D1,D2,..."),
@@ -60,14 +59,18 @@ def split(
     seed: int = typer.Option(0, "--seed", help="Seed of the normal under-sampling."),
     folds: bool = typer.Option(False, "--folds", help="Leave-one-day-out: one folder per day."),
     name: str = typer.Option(names.DEFAULT_SPLIT_NAME, "--name", help="Split folder name."),
-    output: Path | None = typer.Option(
-        None, "-o", "--output", help="Splits folder (default DATASET/splits); writes OUTPUT/NAME."
+    output: str | None = typer.Option(
+        None, "-o", "--output", help="Splits folder or URL (default DATASET/splits); writes "
+        "OUTPUT/NAME."
     ),
 ) -> None:
     """Write DATASET/splits/NAME/{train,test,val}.parquet and summary.json: no day in two splits."""
-    from paad_data.project import dataset_dir
+    from paad_data.cli._storage import session
 
-    dataset = dataset_dir(dataset)
+    from paad_data.project import dataset_location
+
+    where = session()
+    local = where.dataset(dataset_location(dataset), write=True)
     if not by_day:
         raise UsageError("only day splits are supported: add --by-day")
     request = SplitRequest(
@@ -79,9 +82,10 @@ def split(
         seed=seed,
         folds=folds,
         name=name,
-        splits_dir=output,
+        splits_dir=where.output(output) if output is not None else None,
     )
-    result = split_dataset(dataset, request)
+    result = split_dataset(local, request)
+    where.commit()
     for sub, summary in result.summaries.items():
         folder = result.folder / sub if sub else result.folder
         console.print(summary_table(str(folder), summary))

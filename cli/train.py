@@ -16,10 +16,10 @@ from paad_data.viz.plot import FigureFormat
 
 
 def train(
-    dataset: Path | None = typer.Option(
-        None, "--dataset", help="Dataset folder (default ./dataset, or paad.toml's)."
+    dataset: str | None = typer.Option(
+        None, "--dataset", help="Dataset folder or URL (default ./dataset, or paad.toml's)."
     ),
-    split: Path | None = typer.Option(
+    split: str | None = typer.Option(
         None, "--split", help="Split folder with train.parquet and test.parquet "
         "(default DATASET/splits/default)."
     ),
@@ -87,11 +87,15 @@ def train(
     cache_mb: int = typer.Option(
         4096, "--cache-mb", min=1, help="Memory for cached chunks with --shuffle uniform (MB)."
     ),
-    resume: Path | None = typer.Option(
+    resume: str | None = typer.Option(
         None, "--resume", help="Continue the run in this folder (to --epochs, if given)."
     ),
-    output: Path | None = typer.Option(
-        None, "-o", "--output", help="Run folder (default ./runs/<YYYYmmdd-HHMMSS>)."
+    output: str | None = typer.Option(
+        None, "-o", "--output", help="Run folder or URL (default ./runs/<YYYYmmdd-HHMMSS>)."
+    ),
+    cache: Path | None = typer.Option(
+        None, "--cache", help="With a dataset URL: keep its shards here and download only "
+        "what changed next time (default: a temporary copy for the run)."
     ),
     figure_format: FigureFormat = typer.Option(
         FigureFormat.PNG, "--figure-format",
@@ -101,17 +105,21 @@ def train(
     """Train PAAD; after each epoch, score the test (or val) split; keep best.pt and last.pt."""
     import dataclasses
 
+    from paad_data.cli._storage import session
+
     from paad_data.model.device import place
     from paad_data.model.distributed import ranks_from_env
     from paad_data.model.network import ARCHS, MODALITIES, ModelConfig
     from paad_data.model.train import default_run_dir, resume_config
     from paad_data.model.train import train as run_train
     from paad_data.model.train_config import RECIPES, TrainConfig, default_recipe
+    from paad_data.project import dataset_location
 
     main = ranks_from_env(os.environ).is_main  # under torchrun, rank 0 alone prints
+    where = session()
     if resume is not None:
-        config = resume_config(resume, epochs)
-        run_dir = resume
+        run_dir = where.output(resume, pull=True)
+        config = resume_config(run_dir, epochs)
         if main:
             console.print(f"resuming {run_dir} at epoch {_done(run_dir) + 1} of "
                           f"{config.epochs}", highlight=False)
@@ -127,10 +135,10 @@ def train(
         if not mods or set(mods) - set(MODALITIES) or len(set(mods)) != len(mods):
             raise UsageError(f"--modalities {modalities}: give camera, lidar or camera,lidar "
                              "(the path is always used)")
-        data_dir = dataset if dataset is not None else _default_dataset()
+        data_dir = where.dataset(dataset_location(dataset), cache=cache)
         config = TrainConfig.from_recipe(
             recipe, dataset=data_dir.resolve(),
-            split=(split if split is not None else
+            split=(where.input(split) if split is not None else
                    data_dir / names.SPLITS_DIR / names.DEFAULT_SPLIT_NAME).resolve(),
             model=ModelConfig(arch=arch, modalities=mods,  # type: ignore[arg-type]
                               fusion=fusion,  # type: ignore[arg-type]
@@ -153,7 +161,7 @@ def train(
                     f"paad-data: no GPU in use: the {arch} architecture's ResNet-18 runs on "
                     "the CPU (an epoch of a real dataset takes hours; --arch tiny trains the "
                     "small CPU variant)", highlight=False, soft_wrap=True)
-        run_dir = output if output is not None else default_run_dir()
+        run_dir = where.output(output) if output is not None else default_run_dir()
         if (run_dir / "last.pt").exists():
             raise UsageError(f"{run_dir}: already holds a run; use --resume {run_dir} or "
                              "another -o")
@@ -187,12 +195,6 @@ def _describe(config: Any) -> str:
             f"{config.batch_size}, Adam {config.lr:g} (weight decay {config.weight_decay:g}), "
             f"alpha {alpha} on the summed step BCE, {frozen}"
             f"{', bf16 training' if config.amp else ''}")
-
-
-def _default_dataset() -> Path:
-    from paad_data.project import default_dataset_dir
-
-    return default_dataset_dir()
 
 
 def _done(run_dir: Path) -> int:

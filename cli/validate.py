@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import typer
 from paad_data.cli._common import console, err_console
@@ -12,8 +11,8 @@ from paad_data.store.validate import array_checksums, require_valid, validate_da
 
 
 def validate(
-    dataset: Path | None = typer.Argument(
-        None, help="Dataset folder (default: paad.toml's [dataset] dir, else ./dataset)."
+    dataset: str | None = typer.Argument(
+        None, help="Dataset folder or URL (default: paad.toml's [dataset] dir, else ./dataset)."
     ),
     checksums: bool = typer.Option(
         False, "--checksums", help="Print a sha256 of each array's decoded contents, per shard."
@@ -21,11 +20,13 @@ def validate(
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout."),
 ) -> None:
     """Check DATASET against its format: every problem is listed; exit non-zero if any."""
-    from paad_data.project import dataset_dir
+    from paad_data.cli._storage import session
 
-    dataset = dataset_dir(dataset)
-    report = validate_dataset(dataset)
-    sums = array_checksums(dataset) if checksums else None
+    from paad_data.project import dataset_location
+
+    local = session().dataset(dataset_location(dataset))
+    report = validate_dataset(local)
+    sums = array_checksums(local) if checksums else None
     if as_json:
         data = report.to_dict()
         if sums is not None:
@@ -42,7 +43,7 @@ def validate(
                     typer.echo(f"{info['sha256']}  {shard}/{name}")
         if report.ok:
             console.print(
-                f"{dataset}: ok: {report.shards} shard(s), {report.samples} sample(s), "
+                f"{dataset or local}: ok: {report.shards} shard(s), {report.samples} sample(s), "
                 f"{len(report.split_folders)} split folder(s)",
                 highlight=False,
                 soft_wrap=True,

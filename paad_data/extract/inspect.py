@@ -24,21 +24,7 @@ def inspect_recording(
     config = config or ExtractConfig()
     with open_recording(path, msg_dirs) as rec:
         info = rec.info
-    duration = info.duration_s
-    topics = [
-        {"topic": t.name, "type": t.msgtype, "count": t.count,
-         "rate_hz": round(t.count / duration, 2) if duration > 0 else None,
-         "message_encoding": t.message_encoding, "schema_encoding": t.schema_encoding}
-        for t in info.topics.values()
-    ]
-    summary: dict[str, Any] = {
-        "path": str(path), "format": info.format, "profile": info.profile,
-        "messages": info.message_count,
-        "duration_s": round(duration, 3), "start_ns": info.start_ns,
-        "start_day": recording_day(info.start_ns, path.name, config) if info.message_count
-        else None,
-        "topics": topics, "warnings": list(info.warnings),
-    }
+    summary = _describe(str(path), info, path.name, config)
     try:
         out = RecordingPass(path, config, msg_dirs).run(None)
     except PaadError as err:
@@ -55,4 +41,55 @@ def inspect_recording(
     }
     if out.n_samples == 0:
         summary["extract"]["error"] = "no samples: every tick is dropped"
+    return summary
+
+
+def _describe(shown: str, info: Any, name: str, config: ExtractConfig) -> dict[str, Any]:
+    """What the recording's index says: format, topics, counts, times, warnings."""
+    duration = info.duration_s
+    topics = [
+        {"topic": t.name, "type": t.msgtype, "count": t.count,
+         "rate_hz": round(t.count / duration, 2) if duration > 0 else None,
+         "message_encoding": t.message_encoding, "schema_encoding": t.schema_encoding}
+        for t in info.topics.values()
+    ]
+    return {
+        "path": shown, "format": info.format, "profile": info.profile,
+        "messages": info.message_count,
+        "duration_s": round(duration, 3), "start_ns": info.start_ns,
+        "start_day": recording_day(info.start_ns, name, config) if info.message_count
+        else None,
+        "topics": topics, "warnings": list(info.warnings),
+    }
+
+
+def inspect_location(
+    location: Path | str, config: ExtractConfig | None = None, msg_dirs: Sequence[Path] = (),
+    *, full: bool = False,
+) -> dict[str, Any]:
+    """``inspect_recording`` for a path or a URL. A remote MCAP with a summary is read with
+    ranged requests (``bytes_read`` and ``size`` say how much), and what extraction would
+    make of it is left out unless ``full``; other remote recordings are staged first."""
+    import tempfile
+
+    from paad_data.recording.remote import origin, ranged_mcap, stage
+    from paad_data.storage.location import is_url, redact
+
+    if not is_url(location):
+        return inspect_recording(Path(location), config, msg_dirs)
+    url = str(location)
+    opened = None if full else ranged_mcap(url, msg_dirs)
+    if opened is None:
+        with tempfile.TemporaryDirectory(prefix="paad-inspect-") as tmp:
+            local, found = stage(url, Path(tmp))
+            summary = inspect_recording(local, config, msg_dirs)
+        summary.update(path=redact(url), size=found.size, bytes_read=found.size)
+        return summary
+    store, remote = opened
+    with store as rec:
+        info = rec.info
+    summary = _describe(redact(url), info, remote.name, config or ExtractConfig())
+    summary["extract"] = {"ok": None, "error": "not run: reading every chunk of a remote "
+                          "recording; give --full"}
+    summary.update(size=origin(url).size, bytes_read=remote.bytes_read)
     return summary

@@ -172,3 +172,29 @@ def locations(given: Sequence[str | Path]) -> list[str | Path]:
     out: list[str | Path] = list(find_recordings(local)) if local else []
     out.extend(sorted(set(remote)))
     return out
+
+
+def ranged_mcap(url: str, msg_dirs: Sequence[Path] = ()) -> tuple[Any, RemoteFile] | None:
+    """A standalone MCAP at ``url`` opened for ranged reads, with its ``RemoteFile`` (whose
+    ``bytes_read`` tells what the reads cost); None where the object is no MCAP file."""
+    from paad_data.recording.detect import MCAP_MAGIC
+    from paad_data.recording.mcap_store import McapStore
+
+    fs, path = filesystem(url)
+    with translate(url):
+        if fs.isdir(path):
+            return None
+    if not head(url).startswith(MCAP_MAGIC):
+        return None
+    remote = RemoteFile(url)
+    try:
+        with translate(url):
+            store = McapStore(remote, [remote], tuple(Path(d) for d in msg_dirs))  # type: ignore[arg-type, list-item]
+    except Exception as err:
+        from paad_data.errors import PaadError, RecordingError
+        from paad_data.recording.reader import describe
+
+        if isinstance(err, PaadError):
+            raise
+        raise RecordingError(f"{redact(url)}: cannot be read ({describe(err)})") from err
+    return store, remote

@@ -69,3 +69,12 @@ def parent(url: str) -> str:
 def text(location: Location) -> str:
     """A location as the user wrote it (URLs redacted), for messages."""
     return redact(location) if isinstance(location, str) else str(location)
+
+
+def default_output(beside: str, name: str) -> str | None:
+    """For an input at a URL, the URL of ``name`` beside it (a report folder written next
+    to a checkpoint); None for a local input, whose command has its own default."""
+    if not is_url(beside):
+        return None
+    stem = name.rsplit(".", 1)[0] if name.endswith(".parquet") else name
+    return join(parent(beside), stem)

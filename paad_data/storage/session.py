@@ -6,7 +6,8 @@ pulled into a local copy before the command runs, and what it wrote is pushed ba
     with Locations() as where:
         dataset = where.dataset(location, write=True)   # a Path, pulled if a URL
         ...                                             # the command, on local paths
-    # on a clean exit: changed shards committed, other files uploaded, the index last
+        where.commit()  # changed shards committed, other files uploaded, the index last
+    # on exit: output folders uploaded, scratch copies removed
 
 A local location is returned as it is and nothing is copied.
 """
@@ -20,7 +21,6 @@ import shutil
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import TracebackType
 
 from paad_data import names
 from paad_data.storage.dataset import RemoteDataset
@@ -143,16 +143,21 @@ class Locations(contextlib.ExitStack):
                 fs.put_file(str(file), f"{path}/{file.relative_to(local).as_posix()}")
         log.info("%s: uploaded %d file(s)", redact(url), len(files))
 
-    def __exit__(self, kind: type[BaseException] | None, err: BaseException | None,
-                 tb: TracebackType | None) -> bool:
-        try:
-            if kind is None:
-                for pulled in self._pulled:
-                    if pulled.write and pulled.store is not None:
-                        commit(pulled.store, pulled.local, pulled.before)
-        finally:
-            done = super().__exit__(kind, err, tb)
-        return bool(done)
+    def recording(self, location: str | Path) -> Path:
+        """A local recording: a URL is staged into the scratch folder (size-bounded)."""
+        from paad_data.recording.remote import stage
+
+        where = as_location(location)
+        if not is_url(where):
+            return Path(where)
+        return stage(str(where), self._tmp(str(where)))[0]
+
+    def commit(self) -> None:
+        """Push what the command changed in the datasets opened with ``write``."""
+        for pulled in self._pulled:
+            if pulled.write and pulled.store is not None:
+                commit(pulled.store, pulled.local, pulled.before)
+                pulled.before = _snapshot(pulled.local)
 
 
 def commit(store: RemoteDataset, mirror: Path, before: dict[str, tuple[int, int]]) -> None:
