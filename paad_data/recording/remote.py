@@ -67,7 +67,11 @@ def origin(url: str) -> Origin:
 def find_remote(url: str) -> list[str]:
     """The recordings under ``url``: the object itself, a ROS2 bag folder, or every
     recording file and ROS2 folder below a prefix."""
+    from paad_data.storage.dataset import check_bucket
+
     fs, path = filesystem(url)
+    if not url.startswith("memory:"):
+        check_bucket(url, fs, path)
     with translate(url):
         if not fs.isdir(path):
             fs.info(path)  # a missing object raises here

@@ -23,7 +23,7 @@ from typing import Any
 from paad_data import names
 from paad_data.errors import DatasetError
 from paad_data.storage.errors import StorageError
-from paad_data.storage.fs import filesystem, translate
+from paad_data.storage.fs import classify, filesystem, translate
 from paad_data.storage.location import READ_ONLY_SCHEMES, redact, scheme_of
 
 log = logging.getLogger(__name__)
@@ -97,12 +97,11 @@ class RemoteDataset:
 
     # -- reading ------------------------------------------------------------------------
     def check_reachable(self) -> None:
-        """Raise the StorageError of the store (no credentials, no bucket, no endpoint)."""
-        bucket = self.root.split("/", 1)[0]
-        with self._translate():
-            if scheme_of(self.url) != "memory" and not self.fs.exists(bucket):
-                raise FileNotFoundError(f"bucket {bucket} does not exist")
-            self.fs.ls(self.root) if self.fs.exists(self.root) else None
+        """Raise the StorageError of the store (no credentials, no bucket, no endpoint):
+        listing the bucket is the one request every back end answers with its reason."""
+        if scheme_of(self.url) == "memory":
+            return
+        check_bucket(self.url, self.fs, self.root)
 
     def exists(self, rel: str) -> bool:
         with self._translate():
@@ -203,6 +202,7 @@ class RemoteDataset:
 
         Files already in ``mirror`` whose manifest entry is unchanged are kept; shards no
         longer committed are removed, so ``mirror`` never holds more than the store."""
+        self.check_reachable()
         manifests = self.manifests()
         state = mirror / names.MIRROR_STATE_DIR
         state.mkdir(parents=True, exist_ok=True)
@@ -263,3 +263,15 @@ class RemoteDataset:
                     rel = str(key)[len(self.root) + 1:]
                     (mirror / rel).parent.mkdir(parents=True, exist_ok=True)
                     self.fs.get_file(str(key), str(mirror / rel))
+
+
+def check_bucket(url: str, fs: Any, root: str) -> None:
+    """List the bucket of ``root``: a StorageError for bad credentials, a missing bucket or
+    an endpoint that does not answer (``exists`` would say False to all three)."""
+    bucket = root.strip("/").split("/", 1)[0]
+    try:
+        fs.ls(bucket, detail=False)
+    except FileNotFoundError as err:
+        raise classify(url, FileNotFoundError(f"bucket {bucket} does not exist")) from err
+    except Exception as err:
+        raise classify(url, err) from err

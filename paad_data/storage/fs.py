@@ -14,6 +14,7 @@ import errno
 import functools
 import json
 import os
+import re
 import tomllib
 from collections.abc import Iterator
 from importlib import resources
@@ -36,6 +37,7 @@ PACKAGES = {"s3": "s3fs", "s3a": "s3fs", "gs": "gcsfs", "gcs": "gcsfs", "http": 
 # Names of environment variables whose values must never appear in a message.
 _SECRET_ENV = ("AWS_SECRET_ACCESS_KEY", "AWS_SESSION_TOKEN", "AWS_ACCESS_KEY_ID",
                "GOOGLE_OAUTH_ACCESS_TOKEN", "AZURE_STORAGE_KEY")
+_SECRET_KEY = re.compile(r"(?i)(secret|password|token|credential|^key$|access_key|session)")
 _UNREACHABLE_ERRNOS = {errno.ECONNREFUSED, errno.EHOSTUNREACH, errno.ENETUNREACH,
                        errno.ETIMEDOUT, errno.ECONNRESET}
 
@@ -56,12 +58,16 @@ def project_options(scheme: str, cwd: Path | None = None) -> dict[str, Any]:
 
     schema = json.loads(resources.files("paad_data.schemas").joinpath(
         "storage.schema.json").read_text(encoding="utf-8"))
+    for name, table in section.items() if isinstance(section, dict) else ():
+        for key in table if isinstance(table, dict) else ():
+            if _SECRET_KEY.search(str(key)):
+                raise ConfigError(f"{project}: [storage.{name}] {key}: no credentials here; "
+                                  "they belong in the cloud's own environment or config files")
     problems = sorted(jsonschema.Draft202012Validator(schema).iter_errors(section),
                       key=lambda e: list(map(str, e.path)))
     if problems:
         where = ".".join(str(p) for p in problems[0].path) or "(top level)"
-        raise ConfigError(f"{project}: [storage] {where}: {problems[0].message} (credentials "
-                          "belong in the cloud's own environment or config files)")
+        raise ConfigError(f"{project}: [storage] {where}: {scrub(problems[0].message)}")
     options: dict[str, Any] = dict(section.get(scheme, {}))
     return options
 
@@ -98,9 +104,10 @@ def _filesystem(url: str) -> tuple[Any, str]:
         import fsspec
     except ImportError as err:  # pragma: no cover - fsspec comes with the cloud extra
         raise MissingExtraError("fsspec", "cloud") from err
+    options = json.dumps(storage_options(url), sort_keys=True)
     try:
         fsspec.get_filesystem_class(scheme)
-        fs = _cached(scheme, json.dumps(storage_options(url), sort_keys=True))
+        fs = _cached(scheme, options)
     except ImportError as err:
         raise MissingExtraError(PACKAGES.get(scheme, f"the fsspec back end for {scheme}://"),
                                 "cloud") from err

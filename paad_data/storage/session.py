@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from paad_data import names
+from paad_data.errors import DatasetError
 from paad_data.storage.dataset import RemoteDataset
 from paad_data.storage.fs import filesystem, translate
 from paad_data.storage.location import as_location, basename, is_url, redact
@@ -91,7 +92,10 @@ class Locations(contextlib.ExitStack):
         else:
             local = self._tmp(url) / (basename(url) or "dataset")
         local.mkdir(parents=True, exist_ok=True)
-        store.pull(local, arrays=arrays)
+        manifests = store.pull(local, arrays=arrays)
+        if not manifests and not (local / names.DATASET_META_FILE).is_file() and not write:
+            raise DatasetError(f"{redact(url)}: no dataset here; run `paad-data extract "
+                               f"RECORDING -o {redact(url)}`")
         self._pulled.append(_Pulled(url, local, store, _snapshot(local), write))
         return local
 
