@@ -82,6 +82,9 @@ def storage_options(url: str) -> dict[str, Any]:
         if endpoint:
             options.setdefault("client_kwargs", {})["endpoint_url"] = endpoint
         options.setdefault("use_listings_cache", False)
+        # botocore's standard retries (3 attempts, backoff): a dead endpoint is reported in
+        # about a second instead of ten with the legacy default and s3fs's own loop.
+        options.setdefault("config_kwargs", {"retries": {"max_attempts": 3, "mode": "standard"}})
     return options
 
 

@@ -96,6 +96,7 @@ class Locations(contextlib.ExitStack):
         if not manifests and not (local / names.DATASET_META_FILE).is_file() and not write:
             raise DatasetError(f"{redact(url)}: no dataset here; run `paad-data extract "
                                f"RECORDING -o {redact(url)}`")
+        _require_committed(url, local, set(manifests))
         self._pulled.append(_Pulled(url, local, store, _snapshot(local), write))
         return local
 
@@ -162,6 +163,22 @@ class Locations(contextlib.ExitStack):
             if pulled.write and pulled.store is not None:
                 commit(pulled.store, pulled.local, pulled.before)
                 pulled.before = _snapshot(pulled.local)
+
+
+def _require_committed(url: str, local: Path, committed: set[str]) -> None:
+    """DatasetError where the index names a shard without a manifest: a run that was
+    replacing it was killed, and no reader may take the dataset for complete."""
+    index = local / names.INDEX_FILE
+    if not index.is_file():
+        return
+    import pyarrow.parquet as pq
+
+    named = set(pq.read_table(index, columns=[names.COL_SHARD]).column(0).to_pylist())
+    missing = sorted(named - committed)
+    if missing:
+        raise DatasetError(f"{redact(url)}: the index names {len(missing)} shard(s) not "
+                           f"committed ({missing[0]}, ...): an extraction was interrupted; "
+                           "rerun `paad-data extract`")
 
 
 def commit(store: RemoteDataset, mirror: Path, before: dict[str, tuple[int, int]]) -> None:
