@@ -70,11 +70,11 @@ def s3fs_of(s3: str):
 
 @pytest.fixture(scope="session")
 def recordings(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
-    """Four short ROS1 bags over two days (failures on both with seed 1)."""
+    """Six short ROS1 bags over two days (failures on both with seed 1)."""
     from paad_data.synth import synthesize
 
     out = tmp_path_factory.mktemp("recordings")
-    return synthesize(out, days=2, recordings_per_day=2, minutes=0.25, fmt="bag", seed=1)
+    return synthesize(out, days=2, recordings_per_day=3, minutes=0.2, fmt="bag", seed=1)
 
 
 @pytest.fixture(scope="session")

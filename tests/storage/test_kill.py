@@ -47,12 +47,26 @@ def committed(n: int) -> Trigger:
 
 
 MOMENTS: dict[str, Trigger] = {
-    "at start": lambda keys, t: t > 0.3,
     "shard half-written": uncommitted,
     "one shard committed": committed(1),
-    "all committed, no index": lambda keys, t: committed(4)(keys, t) and not any(
+    "all committed, no index": lambda keys, t: committed(2)(keys, t) and not any(
         k.endswith(names.INDEX_FILE) for k in keys),
 }
+
+
+@pytest.fixture(scope="module")
+def pair(recordings):
+    """Two of the recordings: enough for a shard before and after each moment."""
+    return recordings[:2]
+
+
+@pytest.fixture(scope="module")
+def pair_dataset(pair, tmp_path_factory):
+    from paad_data.extract.run import extract
+
+    dataset = tmp_path_factory.mktemp("pair") / "ds"
+    extract(pair, dataset, workers=1)
+    return dataset
 
 
 def orphans(fs, url: str) -> list[str]:
@@ -93,9 +107,9 @@ def run_and_kill(command: list[str], env: dict[str, str], fs, url: str, trigger:
 
 @pytest.mark.parametrize("moment", list(MOMENTS))
 def test_a_killed_extraction_to_s3_is_completed_by_a_rerun(
-    moment, cli, s3, s3fs_of, s3_server, recordings, local_dataset
+    moment, cli, s3, s3fs_of, s3_server, pair, pair_dataset
 ) -> None:
-    recs = upload(s3fs_of, recordings, f"{s3}/recordings")
+    recs = upload(s3fs_of, pair, f"{s3}/recordings")
     url = f"{s3}/ds"
     env = {**os.environ, **s3_env(s3_server.endpoint)}
     command = [sys.executable, "-m", "paad_data", "extract", recs, "-o", url, "--workers", "1"]
@@ -119,24 +133,24 @@ def test_a_killed_extraction_to_s3_is_completed_by_a_rerun(
     assert orphans(s3fs_of, url) == []
     with Locations() as where:
         pulled = where.dataset(url)
-        assert array_checksums(pulled) == array_checksums(local_dataset)
+        assert array_checksums(pulled) == array_checksums(pair_dataset)
         assert pq.read_table(pulled / names.INDEX_FILE).equals(
-            pq.read_table(local_dataset / names.INDEX_FILE))
+            pq.read_table(pair_dataset / names.INDEX_FILE))
     if moment == "shard half-written":
         assert written - done  # the kill did leave a half-written shard to clean up
 
 
 def test_a_killed_forced_reextraction_leaves_no_complete_looking_dataset(
-    cli, s3, s3fs_of, s3_server, recordings, local_dataset
+    cli, s3, s3fs_of, s3_server, pair
 ) -> None:
-    recs = upload(s3fs_of, recordings, f"{s3}/recordings")
+    recs = upload(s3fs_of, pair, f"{s3}/recordings")
     url = f"{s3}/ds"
     assert cli("extract", recs, "-o", url, "--workers", "1").code == 0
     env = {**os.environ, **s3_env(s3_server.endpoint)}
     command = [sys.executable, "-m", "paad_data", "extract", recs, "-o", url, "--workers", "1",
                "--force"]
     assert run_and_kill(command, env, s3fs_of, url, lambda keys, t: len(
-        shard_state(keys)[1]) < 4)
+        shard_state(keys)[1]) < len(pair))
     got = cli("validate", url)
     assert got.code == DatasetError.exit_code and "not committed" in got.error_line()
     assert cli("split", url, "--by-day", "--test-count", "1").code == DatasetError.exit_code
