@@ -24,7 +24,8 @@ from typing import Any, Protocol
 from paad_data.config import ExtractConfig
 from paad_data.errors import MissingExtraError, UsageError
 from paad_data.extract.pipeline import Progress, ProgressFn
-from paad_data.extract.shard import ExtractResult, extract_recording
+from paad_data.extract.remote import extract_any as extract_recording
+from paad_data.extract.shard import ExtractResult
 from paad_data.storage.location import Location, basename, is_url
 
 log = logging.getLogger(__name__)

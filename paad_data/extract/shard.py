@@ -83,8 +83,8 @@ def recording_day(start_ns: int, name: str, config: ExtractConfig) -> str:
 
 
 def extract_recording(
-    path: Location,
-    dataset: Location,
+    path: Path,
+    dataset: Path,
     config: ExtractConfig,
     msg_dirs: Sequence[Path] = (),
     *,
@@ -98,14 +98,9 @@ def extract_recording(
     ``helper_process``: run the per-sample work in a second process (see
     ``paad_data.extract.helper``); None: when this process may use two cores or more and
     the recording is large enough to repay the helper's start (``HELPER_MIN_BYTES``).
-    Callers that already run one recording per core pass False. A recording or dataset
-    on object storage goes through ``extract.remote``; ``origin``: where a staged
-    recording came from (its shard's ``recording`` attribute)."""
-    if is_url(path) or is_url(dataset):
-        from paad_data.extract.remote import extract_remote_recording
-
-        return extract_remote_recording(path, dataset, config, msg_dirs, progress=progress,
-                                        replaces=replaces, helper_process=helper_process)
+    Callers that already run one recording per core pass False. ``origin``: where a
+    staged recording came from (its shard's ``recording`` attribute); recordings and
+    datasets on object storage go through ``extract.remote.extract_any``."""
     path, dataset = Path(path), Path(dataset)
     if helper_process is None:
         helper_process = (os.name == "posix" and usable_cores() >= 2

@@ -1,0 +1,80 @@
+"""What an extraction has to do: the complete shards by recording, which recordings are
+unchanged since their shard, a job for each of the others; and the run's outcome."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from paad_data import names
+from paad_data.config import ExtractConfig
+from paad_data.errors import IncompleteRunError
+from paad_data.extract.executors import Failure, Job
+from paad_data.extract.shard import ExtractResult, recording_key, size_mtime
+from paad_data.storage.location import Location, is_url, text
+from paad_data.store import layout
+from paad_data.store.hashing import recording_sha256
+from paad_data.store.index import complete_shards
+
+log = logging.getLogger(__name__)
+
+
+def existing_shards(dataset: Path) -> dict[str, tuple[str, dict[str, Any]]]:
+    """Complete shards by recording path: ``{path: (shard, attrs)}``."""
+    found: dict[str, tuple[str, dict[str, Any]]] = {}
+    for shard in complete_shards(dataset):
+        try:
+            attrs = layout.shard_attrs(dataset, shard)
+            found[str(attrs[names.ATTR_RECORDING]["path"])] = (shard, attrs)
+        except Exception as err:  # a damaged shard is re-extracted, not trusted
+            log.warning("%s: unreadable shard (%s); ignored", shard, err)
+    return found
+
+
+def _up_to_date(path: Location, attrs: dict[str, Any], config: ExtractConfig) -> bool:
+    if attrs.get(names.ATTR_CONFIG_HASH) != config.sha256():
+        return False
+    rec = attrs[names.ATTR_RECORDING]
+    if is_url(path):
+        from paad_data.recording.remote import origin
+
+        found = origin(str(path))  # no hash without a download: size and time decide
+        return [rec.get("size"), rec.get("mtime_ns")] == [found.size, found.mtime_ns]
+    if [rec.get("size"), rec.get("mtime_ns")] == list(size_mtime(Path(path))):
+        return True
+    return bool(rec.get("sha256") == recording_sha256(Path(path)))
+
+
+def plan(paths: Sequence[Location], existing: dict[str, tuple[str, dict[str, Any]]],
+         config: ExtractConfig, *, force: bool) -> tuple[list[ExtractResult | None], list[Job]]:
+    """The results of the recordings left alone (unchanged since their shard), by slot,
+    and a job for each of the others (None in its slot)."""
+    results: list[ExtractResult | None] = []
+    jobs: list[Job] = []
+    for path in paths:
+        known = existing.get(recording_key(path))
+        if known is not None and not force and _up_to_date(path, known[1], config):
+            log.info("%s: already extracted into %s; unchanged", text(path), known[0])
+            attrs = known[1]
+            results.append(ExtractResult(path, known[0], attrs[names.ATTR_N_SAMPLES],
+                                         attrs[names.ATTR_DROPS], attrs[names.ATTR_SKIPS], True))
+            continue
+        jobs.append(Job(len(results), path, known[0] if known else None))
+        results.append(None)
+    return results, jobs
+
+
+def outcome_of(dataset: Location, paths: Sequence[Location],
+               results: list[ExtractResult | None], failures: Sequence[Failure]
+               ) -> list[ExtractResult]:
+    """What completed; IncompleteRunError listing the failures, if any."""
+    done = [r for r in results if r is not None]
+    if failures:
+        lines = "; ".join(f"{f.recording}: {f.error}" for f in failures)
+        raise IncompleteRunError(
+            f"{text(dataset)}: {len(failures)} of {len(paths)} recording(s) failed, the index "
+            f"holds the other {len(done)}: {lines}; fix them and rerun (done ones are kept)",
+            completed=done, failed=failures)
+    return done

@@ -1,0 +1,54 @@
+"""Extraction into a dataset on object storage: sweep what a killed run left, plan from
+the committed shards' metadata, run the jobs (each commits its own shard), then write
+dataset.json and the index last (docs/dataset-format.md, "On object storage")."""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+from paad_data import names
+from paad_data.config import ExtractConfig
+from paad_data.extract.executors import Executor, LocalExecutor
+from paad_data.extract.pipeline import ProgressFn
+from paad_data.extract.plan import existing_shards, outcome_of, plan
+from paad_data.extract.shard import ExtractResult
+from paad_data.storage.dataset import META_ARRAYS, RemoteDataset
+from paad_data.storage.location import Location
+from paad_data.store.index import write_index
+
+
+def extract_to_store(
+    recordings: Sequence[Location], url: str, config: ExtractConfig, *,
+    msg_dirs: Sequence[Path], workers: int | None, force: bool, progress: ProgressFn | None,
+    executor: Executor | None,
+) -> list[ExtractResult]:
+    """``extract.run.extract`` for a dataset at ``url``: the same results, byte for byte."""
+    from paad_data.recording.remote import locations
+
+    store = RemoteDataset(url)
+    store.check_reachable()
+    paths = locations(recordings)
+    store.sweep()  # shards a killed run left uncommitted
+    with tempfile.TemporaryDirectory(prefix="paad-index-") as tmp:
+        mirror = Path(tmp) / "dataset"
+        had_index = store.exists(names.INDEX_FILE)
+        store.pull(mirror, arrays=META_ARRAYS)
+        results, jobs = plan(paths, existing_shards(mirror), config, force=force)
+        pool = executor if executor is not None else LocalExecutor(workers)
+        try:
+            outcome = pool.run(jobs, url, config, tuple(msg_dirs), progress)
+            for job in jobs:
+                if job.slot in outcome.results:
+                    results[job.slot] = outcome.results[job.slot]
+            failures = outcome.failures
+            if len(paths) == 1 and failures and failures[0].exception is not None:
+                raise failures[0].exception
+        finally:
+            store.sweep()  # what failed tasks left
+            manifests = store.pull(mirror, arrays=META_ARRAYS)
+            if manifests or had_index:
+                write_index(mirror)
+                store.put_files(mirror, [names.DATASET_META_FILE, names.INDEX_FILE])
+    return outcome_of(url, paths, results, failures)
