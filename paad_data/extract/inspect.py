@@ -67,18 +67,19 @@ def inspect_location(
     location: Path | str, config: ExtractConfig | None = None, msg_dirs: Sequence[Path] = (),
     *, full: bool = False,
 ) -> dict[str, Any]:
-    """``inspect_recording`` for a path or a URL. A remote MCAP with a summary is read with
-    ranged requests (``bytes_read`` and ``size`` say how much), and what extraction would
-    make of it is left out unless ``full``; other remote recordings are staged first."""
+    """``inspect_recording`` for a path or a URL. A remote MCAP (its summary) or ROS1 bag
+    (its index) is read with ranged requests (``bytes_read``, ``requests`` and ``size``
+    say how much), and what extraction would make of it is left out unless ``full``;
+    other remote recordings, and any with ``full``, are staged first."""
     import tempfile
 
-    from paad_data.recording.remote import origin, ranged_mcap, stage
+    from paad_data.recording.remote import origin, ranged, stage
     from paad_data.storage.location import is_url, redact
 
     if not is_url(location):
         return inspect_recording(Path(location), config, msg_dirs)
     url = str(location)
-    opened = None if full else ranged_mcap(url, msg_dirs)
+    opened = None if full else ranged(url, msg_dirs)
     if opened is None:
         with tempfile.TemporaryDirectory(prefix="paad-inspect-") as tmp:
             local, found = stage(url, Path(tmp))
@@ -91,5 +92,6 @@ def inspect_location(
     summary = _describe(redact(url), info, remote.name, config or ExtractConfig())
     summary["extract"] = {"ok": None, "error": "not run: reading every chunk of a remote "
                           "recording; give --full"}
-    summary.update(size=origin(url).size, bytes_read=remote.bytes_read)
+    summary.update(size=origin(url).size, bytes_read=remote.bytes_read,
+                   requests=remote.requests)
     return summary

@@ -22,7 +22,7 @@ from typing import IO, Any
 from paad_data.recording.detect import METADATA_FILE, STORAGE_SUFFIXES, TRUTH_SUFFIX
 from paad_data.storage.errors import StorageError
 from paad_data.storage.fs import filesystem, translate
-from paad_data.storage.location import basename, redact
+from paad_data.storage.location import READ_ONLY_SCHEMES, basename, redact, scheme_of
 
 log = logging.getLogger(__name__)
 
@@ -70,7 +70,7 @@ def find_remote(url: str) -> list[str]:
     from paad_data.storage.dataset import check_bucket
 
     fs, path = filesystem(url)
-    if not url.startswith("memory:"):
+    if scheme_of(url) not in ("memory", *READ_ONLY_SCHEMES):  # http(s) has no buckets
         check_bucket(url, fs, path)
     with translate(url):
         if not fs.isdir(path):
@@ -120,31 +120,57 @@ def stage(url: str, scratch: Path) -> tuple[Path, Origin]:
     return target, found
 
 
-class RemoteFile:
-    """A remote file seen as a path by the recording readers: ``open("rb")`` gives a
-    seekable fsspec file whose reads are ranged requests; ``bytes_read`` counts them."""
+@dataclass(frozen=True)
+class _Stat:
+    st_size: int
+    st_mtime_ns: int
 
-    def __init__(self, url: str) -> None:
+
+class RemoteFile:
+    """A remote file seen as a path by the recording readers (rosbags' ROS1 reader, the
+    MCAP store): ``open("rb")`` gives a seekable fsspec file whose reads are ranged
+    requests of at least ``block_bytes``; ``bytes_read`` counts what they fetched."""
+
+    def __init__(self, url: str, block_bytes: int = BLOCK_BYTES) -> None:
         self.url = url
         self.name = basename(url)
+        self.block_bytes = block_bytes
         self._fs, self._path = filesystem(url)
-        self._opened: list[Any] = []
+        self._fetched = [0, 0]  # ranged requests, bytes they returned
 
     def open(self, mode: str = "rb") -> IO[bytes]:
         with translate(self.url):
-            handle = self._fs.open(self._path, mode, block_size=BLOCK_BYTES,
+            handle = self._fs.open(self._path, mode, block_size=self.block_bytes,
                                    cache_type="readahead")
-        self._opened.append(handle)
+        cache = getattr(handle, "cache", None)
+        if cache is not None and hasattr(cache, "fetcher"):
+            fetch = cache.fetcher
+
+            def counted(start: int, end: int) -> bytes:
+                data: bytes = fetch(start, end)
+                self._fetched[0] += 1
+                self._fetched[1] += len(data)
+                return data
+
+            cache.fetcher = counted
         return handle  # type: ignore[no-any-return]
+
+    def exists(self) -> bool:
+        return True
+
+    def stat(self) -> _Stat:
+        found = origin(self.url)
+        return _Stat(found.size, found.mtime_ns)
+
+    @property
+    def requests(self) -> int:
+        """Ranged requests made so far by every handle opened."""
+        return self._fetched[0]
 
     @property
     def bytes_read(self) -> int:
         """Bytes fetched from the store so far by every handle opened."""
-        total = 0
-        for handle in self._opened:
-            cache = getattr(handle, "cache", None)
-            total += int(getattr(cache, "total_requested_bytes", 0) or 0)
-        return total
+        return self._fetched[1]
 
     def is_file(self) -> bool:
         return True
@@ -178,27 +204,41 @@ def locations(given: Sequence[str | Path]) -> list[str | Path]:
     return out
 
 
-def ranged_mcap(url: str, msg_dirs: Sequence[Path] = ()) -> tuple[Any, RemoteFile] | None:
-    """A standalone MCAP at ``url`` opened for ranged reads, with its ``RemoteFile`` (whose
-    ``bytes_read`` tells what the reads cost); None where the object is no MCAP file."""
-    from paad_data.recording.detect import MCAP_MAGIC
-    from paad_data.recording.mcap_store import McapStore
+# Ranged reads of a ROS1 bag seek to every chunk's header and index records: small
+# blocks, or each seek would fetch a whole chunk's worth of data.
+ROS1_BLOCK_BYTES = 64 * 1024
+
+
+def ranged(url: str, msg_dirs: Sequence[Path] = ()) -> tuple[Any, RemoteFile] | None:
+    """The recording at ``url`` opened for ranged reads, with its ``RemoteFile`` (whose
+    ``bytes_read`` tells what the reads cost): a standalone MCAP (its summary, then the
+    chunks asked for) or a ROS1 bag (its index, then the chunks); None for anything else
+    (a folder, a .db3), which is staged instead."""
+    from paad_data.errors import PaadError, RecordingError
+    from paad_data.recording.detect import MCAP_MAGIC, ROS1_MAGIC
+    from paad_data.recording.reader import describe
 
     fs, path = filesystem(url)
     with translate(url):
         if fs.isdir(path):
             return None
-    if not head(url).startswith(MCAP_MAGIC):
-        return None
-    remote = RemoteFile(url)
+    magic = head(url)
+    dirs = tuple(Path(d) for d in msg_dirs)
     try:
-        with translate(url):
-            store = McapStore(remote, [remote], tuple(Path(d) for d in msg_dirs))  # type: ignore[arg-type, list-item]
-    except Exception as err:
-        from paad_data.errors import PaadError, RecordingError
-        from paad_data.recording.reader import describe
+        if magic.startswith(MCAP_MAGIC):
+            from paad_data.recording.mcap_store import McapStore
 
-        if isinstance(err, PaadError):
-            raise
+            remote = RemoteFile(url)
+            with translate(url):
+                return McapStore(remote, [remote], dirs), remote  # type: ignore[arg-type, list-item]
+        if magic.startswith(ROS1_MAGIC):
+            from paad_data.recording.ros1 import Ros1Bag
+
+            remote = RemoteFile(url, ROS1_BLOCK_BYTES)
+            with translate(url):
+                return Ros1Bag(remote, dirs), remote  # type: ignore[arg-type]
+    except PaadError:
+        raise
+    except Exception as err:
         raise RecordingError(f"{redact(url)}: cannot be read ({describe(err)})") from err
-    return store, remote
+    return None

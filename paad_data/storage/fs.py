@@ -38,6 +38,7 @@ PACKAGES = {"s3": "s3fs", "s3a": "s3fs", "gs": "gcsfs", "gcs": "gcsfs", "http": 
 _SECRET_ENV = ("AWS_SECRET_ACCESS_KEY", "AWS_SESSION_TOKEN", "AWS_ACCESS_KEY_ID",
                "GOOGLE_OAUTH_ACCESS_TOKEN", "AZURE_STORAGE_KEY")
 _SECRET_KEY = re.compile(r"(?i)(secret|password|token|credential|^key$|access_key|session)")
+_QUERY = re.compile(r"([a-z][a-z0-9+.-]*://[^\s'\"?]+)\?[^\s'\"]*")
 _UNREACHABLE_ERRNOS = {errno.ECONNREFUSED, errno.EHOSTUNREACH, errno.ENETUNREACH,
                        errno.ETIMEDOUT, errno.ECONNRESET}
 
@@ -127,6 +128,7 @@ def scrub(text: str) -> str:
         value = os.environ.get(name)
         if value and len(value) >= 4:
             text = text.replace(value, "***")
+    text = _QUERY.sub(r"\1", text)  # signed URLs carry their signature in the query
     return " ".join(text.split())
 
 
@@ -153,9 +155,15 @@ def _is_unreachable(err: BaseException) -> bool:
     return False
 
 
+def _status(err: BaseException) -> int:
+    """The HTTP status of an http(s) back end's error (aiohttp's), else 0."""
+    status = getattr(err, "status", 0)
+    return status if isinstance(status, int) else 0
+
+
 def _is_auth(err: BaseException) -> bool:
     name = type(err).__name__
-    return isinstance(err, PermissionError) or name in (
+    return isinstance(err, PermissionError) or _status(err) in (401, 403) or name in (
         "NoCredentialsError", "PartialCredentialsError", "RefreshWithMFAUnsupportedError",
         "DefaultCredentialsError", "RefreshError")
 
@@ -173,7 +181,7 @@ def classify(url: str, err: BaseException) -> StorageError:
         return StorageUnreachableError(
             f"{shown}: the store does not answer ({_reason(err)}); check the endpoint "
             "(AWS_ENDPOINT_URL or [storage] in paad.toml) and the network")
-    if isinstance(err, FileNotFoundError):
+    if isinstance(err, FileNotFoundError) or _status(err) == 404:
         reason = _reason(err)
         if "bucket" in reason.lower():
             return StorageNotFoundError(f"{shown}: {reason}; create it or fix the URL")
