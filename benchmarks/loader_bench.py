@@ -16,8 +16,13 @@ Then it times delivering normalised batches of 16 to the main process:
 ``output.image = "source"`` stores a recording's JPEGs), which the loader's workers decode;
 ``--image raw`` stores decoded uint8 frames (datasets before format 3); ``both`` times each.
 
+``--s3`` also times the dataset on a local S3 server (moto on 127.0.0.1): the dataset is
+committed to a bucket as ``extract`` commits it, then ``train``'s path is timed: the pull
+into a ``--cache`` folder (cold, then warm: nothing changed), and the loader on the copy,
+beside the loader on the local disk in the same run.
+
 Usage: python benchmarks/loader_bench.py [--samples 2400] [--workers 2] [--epochs 2]
-       [--image source|raw|both]
+       [--image source|raw|both] [--s3]
 """
 
 from __future__ import annotations
@@ -246,6 +251,58 @@ def time_train_epoch(dataset: Path, split: Path, run: Path) -> None:
           f"({record.samples_per_s:,.0f} samples/s), with colour jitter, 1 worker")
 
 
+def time_s3(dataset: Path, split: Path, root: Path, workers: int, epochs: int) -> None:
+    """The loader on local disk, then pull + loader from a local S3 server, in one run."""
+    import sys
+    import uuid
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "storage"))
+    import moto_server
+
+    server = moto_server.start()
+    os.environ.update({"AWS_ENDPOINT_URL": server.endpoint, "AWS_ACCESS_KEY_ID": "bench",
+                       "AWS_SECRET_ACCESS_KEY": "bench-secret",
+                       "AWS_DEFAULT_REGION": "us-east-1"})
+    try:
+        import s3fs
+
+        from paad_data.storage.dataset import RemoteDataset
+        from paad_data.storage.session import Locations
+        from paad_data.store.index import complete_shards
+
+        bucket = f"bench-{uuid.uuid4().hex[:8]}"
+        s3fs.S3FileSystem(skip_instance_cache=True).mkdir(bucket)
+        url = f"s3://{bucket}/ds"
+        store = RemoteDataset(url)
+        t0 = time.perf_counter()
+        for shard in complete_shards(dataset):
+            store.push_shard(dataset / names.SHARDS_DIR / f"{shard}{names.SHARD_SUFFIX}", shard)
+        rels = [p.relative_to(dataset).as_posix() for p in (dataset / names.SPLITS_DIR).rglob("*")
+                if p.is_file()]
+        store.put_files(dataset, [*rels, names.DATASET_META_FILE, names.INDEX_FILE])
+        size = sum(p.stat().st_size for p in dataset.rglob("*") if p.is_file())
+        print(f"committed to {url}: {size / 1e6:,.1f} MB in {time.perf_counter() - t0:.1f} s")
+        print(f"load average before timing: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+        rates, cpu = time_chunked(dataset, split, workers, epochs, False, "threads")
+        print(f"local disk: {', '.join(f'{r:,.0f}' for r in rates)} samples/s per epoch; "
+              f"{cpu * 1e3:.2f} CPU-ms per sample")
+        cache = root / "cache"
+        for state in ("cold", "warm"):
+            t0 = time.perf_counter()
+            with Locations() as where:
+                copy = where.dataset(url, cache=cache)
+            pull = time.perf_counter() - t0
+            print(f"pull from the S3 server into --cache ({state}): {pull:.2f} s "
+                  f"({size / 1e6 / pull:,.0f} MB/s)")
+        copy_split = copy / split.relative_to(dataset)
+        rates, cpu = time_chunked(copy, copy_split, workers, epochs, False, "threads")
+        print(f"S3 server, pulled copy: {', '.join(f'{r:,.0f}' for r in rates)} samples/s per "
+              f"epoch; {cpu * 1e3:.2f} CPU-ms per sample")
+        print(f"load average after: {os.getloadavg()[0]:.1f}")
+    finally:
+        server.stop()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=2400)
@@ -259,6 +316,8 @@ def main() -> None:
                         help="how the frames are stored (default source: JPEG files)")
     parser.add_argument("--kinds", default="threads,threads+jitter,processes,processes+jitter",
                         help="comma-separated loaders to time (threads, processes, +jitter)")
+    parser.add_argument("--s3", action="store_true",
+                        help="only the loader on local disk against the local S3 server")
     parser.add_argument("--train-epoch", action="store_true",
                         help="also time one epoch of the tiny model on the train split (CPU)")
     args = parser.parse_args()
@@ -277,6 +336,9 @@ def main() -> None:
                   f"{time.perf_counter() - t0:.1f} s: {size / args.samples / 1e3:,.1f} kB "
                   "per sample")
         dataset, split = datasets[images[0]]
+        if args.s3:
+            time_s3(dataset, split, root, args.workers, args.epochs)
+            return
         table = write_reference_style(root / "reference", dataset, args.reference_samples)
         ref, ref_cpu = time_reference(table, args.workers)
         cores = os.cpu_count() or 1
