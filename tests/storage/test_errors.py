@@ -86,3 +86,20 @@ def test_secrets_in_paad_toml_are_refused(cli, tmp_path, monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)
     got = cli("validate", "s3://bucket/ds")
     assert got.code == 3 and "credentials" in got.error_line() and "abc" not in got.err
+
+
+def test_a_missing_back_end_names_its_package_and_extra(cli, monkeypatch) -> None:
+    import importlib
+
+    from paad_data.storage import fs as storage_fs
+
+    registry = importlib.import_module("fsspec.registry")  # the module, not fsspec.registry
+
+    fake = {"class": "paad_no_such_module.FileSystem", "err": "Install it"}
+    monkeypatch.setitem(registry.known_implementations, "gs", fake)
+    monkeypatch.delitem(registry._registry, "gs", raising=False)
+    storage_fs._cached.cache_clear()
+    got = cli("validate", "gs://bucket/ds")
+    assert got.code == 13
+    assert got.error_line() == ("paad-data: error: gcsfs is not installed: install it with "
+                                "`pip install 'paad-data[cloud]'`")
