@@ -14,6 +14,7 @@ the raw messages, ranged from the store against staged (download, then read loca
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import subprocess
 import sys
@@ -27,6 +28,8 @@ sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent / "tests" / "storage"))
 
 import moto_server  # noqa: E402 - the tests' local S3 server
+
+print = functools.partial(print, flush=True)  # progress as it comes
 
 
 def s3_env(endpoint: str) -> dict[str, str]:
@@ -48,11 +51,22 @@ def full_pass(rec: object) -> int:
         return sum(1 for _ in opened.raw_messages(topics))
 
 
+def extract_both(bag: Path, bucket: str, tmp: str, env: dict[str, str]) -> None:
+    local = timed_command(["extract", str(bag), "-o", f"{tmp}/ds", "--workers", "1"], env)
+    remote = timed_command(["extract", f"s3://{bucket}/recs/{bag.name}", "-o",
+                            f"s3://{bucket}/ds", "--workers", "1"], env)
+    print(f"extract {bag.name} ({bag.stat().st_size / 1e6:,.0f} MB): local -> local "
+          f"{local:.1f} s, s3:// -> s3:// {remote:.1f} s")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--recording", type=Path)
     parser.add_argument("--mcap", type=Path)
     parser.add_argument("--work", type=Path, default=Path("/tmp/bench"))
+    parser.add_argument("--full-pass", choices=("all", "mcap", "none"), default="all",
+                        help="which recordings get the full ranged and staged passes")
+    parser.add_argument("--no-extract", action="store_true", help="skip the extractions")
     args = parser.parse_args()
     from extract_bench import synth_recording
 
@@ -71,18 +85,16 @@ def main() -> None:
         fs.mkdir(bucket)
         start = time.perf_counter()
         recordings = [p for p in (bag, args.mcap) if p is not None]
+        if args.no_extract and args.mcap is not None and args.recording is None:
+            recordings = [args.mcap]  # the bag's figures come from a run with extraction
         for path in recordings:
             fs.put_file(str(path), f"{bucket}/recs/{path.name}")
-        print(f"upload of {', '.join(p.name for p in recordings)}: "
+        print(f"upload to the S3 server of {', '.join(p.name for p in recordings)}: "
               f"{time.perf_counter() - start:.1f} s")
         print(f"load average before: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
         with tempfile.TemporaryDirectory(prefix="paad-storage-bench-") as tmp:
-            local = timed_command(["extract", str(bag), "-o", f"{tmp}/ds", "--workers", "1"],
-                                  env)
-            remote = timed_command(["extract", f"s3://{bucket}/recs/{bag.name}", "-o",
-                                    f"s3://{bucket}/ds", "--workers", "1"], env)
-            print(f"extract {bag.name} ({bag.stat().st_size / 1e6:,.0f} MB): local -> local "
-                  f"{local:.1f} s, s3:// -> s3:// {remote:.1f} s")
+            if not args.no_extract:
+                extract_both(bag, bucket, tmp, env)
             for path in recordings:
                 url = f"s3://{bucket}/recs/{path.name}"
                 start = time.perf_counter()
@@ -96,6 +108,9 @@ def main() -> None:
                       f"{path.stat().st_size:,} bytes "
                       f"({remote_file.bytes_read / path.stat().st_size:.2%}) in "
                       f"{remote_file.requests} requests, {index_s:.2f} s ({n_topics} topics)")
+                if args.full_pass == "none" or (args.full_pass == "mcap"
+                                                and path.suffix != ".mcap"):
+                    continue
                 start = time.perf_counter()
                 opened = ranged(url)
                 assert opened is not None
