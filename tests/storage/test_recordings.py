@@ -19,7 +19,7 @@ def mcap(tmp_path_factory) -> Path:
     from paad_data.synth import synthesize
 
     return synthesize(tmp_path_factory.mktemp("mcap"), days=1, recordings_per_day=1,
-                      minutes=0.5, fmt="mcap", seed=2)[0]
+                      minutes=0.3, fmt="mcap", seed=2)[0]
 
 
 def inspected(cli, target: str) -> dict:
