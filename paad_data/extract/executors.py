@@ -26,7 +26,7 @@ from paad_data.errors import MissingExtraError, UsageError
 from paad_data.extract.pipeline import Progress, ProgressFn
 from paad_data.extract.remote import extract_any as extract_recording
 from paad_data.extract.shard import ExtractResult
-from paad_data.storage.location import Location, basename, is_url
+from paad_data.storage.location import Location, basename, is_url, redact
 
 log = logging.getLogger(__name__)
 
@@ -153,10 +153,10 @@ class LocalExecutor:
                     results[job.slot] = outcome
         failures = []
         for job, error in errors:
-            failures.append(Failure(job.path, f"{type(error).__name__}: {error}", error))
+            failures.append(Failure(shown(job.path), f"{type(error).__name__}: {error}", error))
             if len(jobs) > 1:
-                log.error("%s: failed: %s", job.path, failures[-1].error)
-            log.debug("%s: failure details", job.path, exc_info=error)
+                log.error("%s: failed: %s", shown(job.path), failures[-1].error)
+            log.debug("%s: failure details", shown(job.path), exc_info=error)
         return RunOutcome(results, failures)
 
 
@@ -309,8 +309,9 @@ class DaskExecutor:
                                              samples=status.samples + result.n_samples)
             else:
                 err = _exception(future)
-                failures[job.slot] = Failure(job.path, _error_text(err, retries=self.retries))
-                log.error("%s: failed: %s", job.path, failures[job.slot].error)
+                failures[job.slot] = Failure(shown(job.path),
+                                             _error_text(err, retries=self.retries))
+                log.error("%s: failed: %s", shown(job.path), failures[job.slot].error)
                 status = dataclasses.replace(status, failed=status.failed + 1)
             self._show(dataclasses.replace(status, workers=_n_workers(client)))
         if topic is not None:
@@ -341,6 +342,12 @@ def _relay(progress: ProgressFn) -> Callable[[tuple[float, dict[str, Any]]], Non
 def _absolute(location: Location) -> Location:
     """A local path made absolute (workers have their own working folder); a URL as is."""
     return location if is_url(location) else Path(location).resolve()
+
+
+def shown(location: Location) -> Location:
+    """A location as results and messages name it: a URL without user, password or query
+    (a signed URL's signature is a secret)."""
+    return redact(str(location)) if is_url(location) else location
 
 
 def _name(location: Location) -> str:

@@ -11,7 +11,7 @@ from typing import Any
 from paad_data import names
 from paad_data.config import ExtractConfig
 from paad_data.errors import IncompleteRunError
-from paad_data.extract.executors import Failure, Job
+from paad_data.extract.executors import Failure, Job, shown
 from paad_data.extract.shard import ExtractResult, recording_key, size_mtime
 from paad_data.storage.location import Location, is_url, text
 from paad_data.store import layout
@@ -58,7 +58,7 @@ def plan(paths: Sequence[Location], existing: dict[str, tuple[str, dict[str, Any
         if known is not None and not force and _up_to_date(path, known[1], config):
             log.info("%s: already extracted into %s; unchanged", text(path), known[0])
             attrs = known[1]
-            results.append(ExtractResult(path, known[0], attrs[names.ATTR_N_SAMPLES],
+            results.append(ExtractResult(shown(path), known[0], attrs[names.ATTR_N_SAMPLES],
                                          attrs[names.ATTR_DROPS], attrs[names.ATTR_SKIPS], True))
             continue
         jobs.append(Job(len(results), path, known[0] if known else None))

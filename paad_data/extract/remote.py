@@ -58,4 +58,4 @@ def extract_any(
         if replaces and replaces != result.shard:
             store.delete_shard(replaces)
         log.info("%s: shard %s committed", redact(str(dataset)), result.shard)
-        return dataclasses.replace(result, recording=path)
+        return dataclasses.replace(result, recording=redact(str(path)) if is_url(path) else path)
