@@ -18,15 +18,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import moto_server  # noqa: E402
+from s3_helpers import s3_env  # noqa: E402
 
 pytest.importorskip("s3fs", reason="s3fs is not installed (the cloud or dev extra)")
-
-
-def s3_env(endpoint: str) -> dict[str, str]:
-    return {"AWS_ENDPOINT_URL": endpoint, "AWS_ACCESS_KEY_ID": "testing-key-id",
-            "AWS_SECRET_ACCESS_KEY": "testing-secret-value", "AWS_DEFAULT_REGION": "us-east-1",
-            "AWS_SHARED_CREDENTIALS_FILE": "/nonexistent", "AWS_CONFIG_FILE": "/nonexistent",
-            "AWS_EC2_METADATA_DISABLED": "true"}
 
 
 @pytest.fixture(scope="session")
@@ -84,10 +78,3 @@ def local_dataset(recordings: list[Path], tmp_path_factory: pytest.TempPathFacto
     dataset = tmp_path_factory.mktemp("local") / "ds"
     extract(recordings, dataset, workers=1)
     return dataset
-
-
-def upload(fs, files: list[Path], url: str) -> str:
-    """Put ``files`` under ``url`` (``s3://bucket/prefix``); returns the prefix URL."""
-    for file in files:
-        fs.put_file(str(file), f"{url.removeprefix('s3://')}/{file.name}")
-    return url

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pyarrow.parquet as pq
 import pytest
-from conftest import upload
+from s3_helpers import upload
 
 pytest.importorskip("distributed")
 

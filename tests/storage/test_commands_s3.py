@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
-from conftest import upload
+from s3_helpers import upload
 
 from paad_data import names
 from paad_data.storage.session import Locations

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import moto_server
 import pytest
-from conftest import s3_env
+from s3_helpers import s3_env
 
 from paad_data.storage.errors import (
     StorageAuthError,

@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import pyarrow.parquet as pq
 import pytest
-from conftest import s3_env, upload
+from s3_helpers import s3_env, upload
 
 from paad_data import names
 from paad_data.errors import DatasetError

@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 import pytest
-from conftest import upload
+from s3_helpers import upload
 
 from paad_data.recording.remote import find_remote
 from paad_data.storage.errors import StorageError
