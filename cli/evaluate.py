@@ -15,13 +15,13 @@ from paad_data.viz.plot import FigureFormat
 
 
 def evaluate(
-    checkpoint: Path = typer.Argument(
+    checkpoint: str = typer.Argument(
         ..., help="A checkpoint: RUN_DIR/best.pt or last.pt, or the authors' trained PAAD file."
     ),
-    split: Path = typer.Option(
+    split: str = typer.Option(
         ..., "--split", help="Split file to score, e.g. DATASET/splits/default/test.parquet."
     ),
-    dataset: Path | None = typer.Option(
+    dataset: str | None = typer.Option(
         None, "--dataset", help="Dataset folder (default: the one the run trained on; for "
         "the authors' file, the one holding the split file)."
     ),
@@ -32,7 +32,7 @@ def evaluate(
     device: Literal["auto", "cpu", "cuda"] = typer.Option(
         "auto", "--device", help="Where to score (auto: a CUDA GPU where torch sees one)."
     ),
-    output: Path | None = typer.Option(
+    output: str | None = typer.Option(
         None, "-o", "--output", help="Report folder (default RUN_DIR/eval-<split name>)."
     ),
     figure_format: FigureFormat = typer.Option(

@@ -13,11 +13,12 @@ from paad_data.config import config_to_toml, load_config
 
 
 def extract(
-    recordings: list[Path] = typer.Argument(
-        None, help="Recordings (ROS1 .bag, ROS2 bag folders, .mcap) or folders holding them."
+    recordings: list[str] = typer.Argument(
+        None, help="Recordings (ROS1 .bag, ROS2 bag folders, .mcap) or folders holding them; "
+        "paths or URLs (s3://, gs://, https://, ...)."
     ),
-    output: Path | None = typer.Option(
-        None, "--output", "-o", help="Dataset folder (default ./dataset, or paad.toml's)."
+    output: str | None = typer.Option(
+        None, "--output", "-o", help="Dataset folder or URL (default ./dataset, or paad.toml's)."
     ),
     config_file: Path | None = typer.Option(None, "--config", help="Extraction config (TOML)."),
     msg_dir: list[Path] = typer.Option(
@@ -48,14 +49,14 @@ def extract(
 
     from paad_data.api import extract as run_extract
     from paad_data.errors import IncompleteRunError, UsageError
-    from paad_data.project import dataset_dir
+    from paad_data.project import dataset_location
 
     if print_config:
         typer.echo(config_to_toml(load_config(config_file)), nl=False)
         return
     if not recordings:
         raise UsageError("no recording given: `paad-data extract RECORDING... [-o DATASET]`")
-    dataset = dataset_dir(output)
+    dataset = dataset_location(output)
     started = time.perf_counter()
     incomplete: IncompleteRunError | None = None
     with _ProgressView() as view:

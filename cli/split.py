@@ -44,8 +44,8 @@ def summary_table(title: str, summary: dict[str, Any]) -> Table:
 
 
 def split(
-    dataset: Path | None = typer.Argument(
-        None, help="Dataset folder (default: paad.toml's [dataset] dir, else ./dataset)."
+    dataset: str | None = typer.Argument(
+        None, help="Dataset folder or URL (default: paad.toml's [dataset] dir, else ./dataset)."
     ),
     by_day: bool = typer.Option(False, "--by-day", help="Split by recording day (required)."),
     test_days: str | None = typer.Option(None, "--test-days", help="Test days, D1,D2,..."),
@@ -60,8 +60,9 @@ def split(
     seed: int = typer.Option(0, "--seed", help="Seed of the normal under-sampling."),
     folds: bool = typer.Option(False, "--folds", help="Leave-one-day-out: one folder per day."),
     name: str = typer.Option(names.DEFAULT_SPLIT_NAME, "--name", help="Split folder name."),
-    output: Path | None = typer.Option(
-        None, "-o", "--output", help="Splits folder (default DATASET/splits); writes OUTPUT/NAME."
+    output: str | None = typer.Option(
+        None, "-o", "--output", help="Splits folder or URL (default DATASET/splits); writes "
+        "OUTPUT/NAME."
     ),
 ) -> None:
     """Write DATASET/splits/NAME/{train,test,val}.parquet and summary.json: no day in two splits."""

@@ -14,10 +14,10 @@ from paad_data.viz.plot import FigureFormat
 
 
 def train(
-    dataset: Path | None = typer.Option(
-        None, "--dataset", help="Dataset folder (default ./dataset, or paad.toml's)."
+    dataset: str | None = typer.Option(
+        None, "--dataset", help="Dataset folder or URL (default ./dataset, or paad.toml's)."
     ),
-    split: Path | None = typer.Option(
+    split: str | None = typer.Option(
         None, "--split", help="Split folder with train.parquet and test.parquet "
         "(default DATASET/splits/default)."
     ),
@@ -91,11 +91,15 @@ def train(
     cache_mb: int = typer.Option(
         4096, "--cache-mb", min=1, help="Memory for cached chunks with --shuffle uniform (MB)."
     ),
-    resume: Path | None = typer.Option(
+    resume: str | None = typer.Option(
         None, "--resume", help="Continue the run in this folder (to --epochs, if given)."
     ),
-    output: Path | None = typer.Option(
-        None, "-o", "--output", help="Run folder (default ./runs/<YYYYmmdd-HHMMSS>)."
+    output: str | None = typer.Option(
+        None, "-o", "--output", help="Run folder or URL (default ./runs/<YYYYmmdd-HHMMSS>)."
+    ),
+    cache: Path | None = typer.Option(
+        None, "--cache", help="With a dataset URL: keep its shards here and download only "
+        "what changed next time (default: a temporary copy for the run)."
     ),
     figure_format: FigureFormat = typer.Option(
         FigureFormat.PNG, "--figure-format",
@@ -104,16 +108,19 @@ def train(
 ) -> None:
     """Train PAAD; after each epoch, score the test (or val) split; keep best.pt and last.pt."""
     from paad_data.api import train_config
+    from paad_data.cli._storage import session
     from paad_data.model.device import place
     from paad_data.model.distributed import ranks_from_env
 
     main = ranks_from_env(os.environ).is_main  # under torchrun, rank 0 alone prints
+    where = session()  # URLs: the dataset pulled, the run folder uploaded as it ends
     if resume is not None:
         from paad_data.model.train import resume_config
 
-        total = resume_config(resume, epochs).epochs
+        run_dir = where.output(resume, pull=True)
+        total = resume_config(run_dir, epochs).epochs
         if main:
-            console.print(f"resuming {resume} at epoch {_done(resume) + 1} of {total}",
+            console.print(f"resuming {resume} at epoch {_done(run_dir) + 1} of {total}",
                           highlight=False)
         config = None
     else:
@@ -125,6 +132,7 @@ def train(
             bn_frozen=bn_frozen, amp=amp, jitter=not no_jitter, workers=workers,
             loader=loader, shuffle=shuffle, cache_mb=cache_mb, epochs=epochs,
             batch_size=batch_size, lr=lr, weight_decay=weight_decay, alpha=alpha,
+            cache=cache, locations=where,
         )
         total = config.epochs
         if main:
@@ -139,9 +147,10 @@ def train(
     from paad_data.api import train as run_train
 
     started = time.perf_counter()
-    run: dict[str, Any] = {"config": config, "output": output, "resume": resume,
+    run: dict[str, Any] = {"config": config, "output": output,
+                           "resume": run_dir if resume is not None else None,
                            "epochs": epochs if resume is not None else None,
-                           "figure_format": figure_format.value}
+                           "figure_format": figure_format.value, "locations": where}
     if not main:
         run_train(**run)
         return

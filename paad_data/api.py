@@ -20,8 +20,10 @@ import numpy.typing as npt
 from paad_data import names
 from paad_data.config import ExtractConfig, load_config
 from paad_data.errors import UsageError
-from paad_data.project import dataset_dir
+from paad_data.project import dataset_location
 from paad_data.recording import open_recording
+from paad_data.storage.location import Location, as_location, is_url, redact
+from paad_data.storage.session import Locations
 
 if TYPE_CHECKING:
     import torch
@@ -80,9 +82,9 @@ def extract(
         raise UsageError("no recording given: `paad-data extract RECORDING... [-o DATASET]`")
     pool = executor if not isinstance(executor, str) else executor_for(
         executor, workers, scheduler, on_cluster_status)
-    return run_extract([Path(p) for p in items], dataset_dir(_path(dataset)), config,
-                       msg_dirs=[Path(d) for d in msg_dirs], workers=workers, force=force,
-                       progress=progress, executor=pool)
+    return run_extract([_location(p) for p in items], dataset_location(_location(dataset)),
+                       config, msg_dirs=[Path(d) for d in msg_dirs], workers=workers,
+                       force=force, progress=progress, executor=pool)
 
 
 def split(
@@ -112,12 +114,17 @@ def split(
     except ValueError:
         raise UsageError(f"balance {balance!r}: use "
                          f"{', '.join(b.value for b in Balance)}") from None
-    request = SplitRequest(
-        test_days=None if test_days is None else tuple(test_days), test_count=test_count,
-        val_days=tuple(val_days), tz=tz, balance=chosen, seed=seed, folds=folds, name=name,
-        splits_dir=_path(splits_dir),
-    )
-    return split_dataset(dataset_dir(_path(dataset)), request)
+    with Locations() as where:  # a dataset URL: pulled, split, the new files pushed back
+        local = where.dataset(dataset_location(_location(dataset)), write=True)
+        request = SplitRequest(
+            test_days=None if test_days is None else tuple(test_days), test_count=test_count,
+            val_days=tuple(val_days), tz=tz, balance=chosen, seed=seed, folds=folds,
+            name=name,
+            splits_dir=None if splits_dir is None else where.output(_location(splits_dir)),
+        )
+        result = split_dataset(local, request)
+        where.commit()
+    return result
 
 
 def train_config(
@@ -142,12 +149,19 @@ def train_config(
     loader: str = "auto",
     shuffle: str = "uniform",
     cache_mb: int = 4096,
+    cache: PathLike | None = None,
+    locations: Locations | None = None,
     **overrides: Any,
 ) -> TrainConfig:
     """The training config ``paad-data train`` runs with these options: the ``recipe``
     (default: "paper" for the paad architecture, else "scratch") with ``overrides`` of its
     numbers (``epochs``, ``batch_size``, ``lr``, ``weight_decay``, ``alpha``) on top.
-    ``split`` is the split folder (default ``DATASET/splits/default``)."""
+    ``split`` is the split folder (default ``DATASET/splits/default``).
+
+    A dataset URL (``s3://...``) is pulled into a local copy (its committed shards): kept
+    in ``cache`` (only what changed is downloaded next time), or held by ``locations``
+    (a ``paad_data.storage.session.Locations``, whose exit removes it); the config names
+    the copy."""
     from paad_data.model.device import place
     from paad_data.model.feed import LOADER_CHOICES
     from paad_data.model.network import ARCHS, FUSIONS, MODALITIES, PATH_VIEWS, ModelConfig
@@ -169,10 +183,15 @@ def train_config(
     unknown = set(overrides) - {"epochs", "batch_size", "lr", "weight_decay", "alpha"}
     if unknown:
         raise UsageError(f"train_config: unknown option(s) {', '.join(sorted(unknown))}")
-    data = dataset_dir(_path(dataset))
+    where_data = dataset_location(_location(dataset))
+    if is_url(where_data) and cache is None and locations is None:
+        raise UsageError(f"{redact(str(where_data))}: a dataset URL needs cache=DIR (the local "
+                         "copy is kept there) or locations=Locations()")
+    where = locations if locations is not None else Locations()
+    data = where.dataset(where_data, cache=_path(cache))
     config = TrainConfig.from_recipe(
         recipe, dataset=data.resolve(),
-        split=(Path(split) if split is not None
+        split=(where.input(_location(split)) if split is not None
                else data / names.SPLITS_DIR / names.DEFAULT_SPLIT_NAME).resolve(),
         model=ModelConfig(arch=arch, modalities=mods,  # type: ignore[arg-type]
                           fusion=fusion,  # type: ignore[arg-type]
@@ -195,28 +214,35 @@ def train(
     epochs: int | None = None,
     progress: Progress | None = None,
     figure_format: str = "png",
+    locations: Locations | None = None,
 ) -> TrainResult:
     """Train PAAD as ``paad-data train`` does: ``config`` from ``train_config`` (default:
     its defaults), into the run folder ``output`` (default ``./runs/<date-time>``); or,
     with ``resume``, continue the run in that folder (to ``epochs``, if given). Writes
-    best.pt, last.pt, metrics.csv, config.json and the learning curve."""
+    best.pt, last.pt, metrics.csv, config.json and the learning curve. A URL for
+    ``output`` or ``resume`` is written locally and uploaded as the run ends (by
+    ``locations``, where given, when it closes)."""
+    import contextlib
+
     from paad_data.model.train import default_run_dir, resume_config
     from paad_data.model.train import train as run_train
 
-    if resume is not None:
-        if config is not None or output is not None:
-            raise UsageError("train: give either resume or config/output, not both")
-        run_dir = Path(resume)
-        return run_train(resume_config(run_dir, epochs), run_dir, progress, resume=True,
-                         figure_format=figure_format)
-    config = config if config is not None else train_config()
-    if epochs is not None:
-        config = dataclasses.replace(config, epochs=epochs)
-    run_dir = Path(output) if output is not None else default_run_dir()
-    if (run_dir / "last.pt").exists():
-        raise UsageError(f"{run_dir}: already holds a run; use --resume {run_dir} or "
-                         "another -o")
-    return run_train(config, run_dir, progress, figure_format=figure_format)
+    with contextlib.ExitStack() as stack:
+        where = locations if locations is not None else stack.enter_context(Locations())
+        if resume is not None:
+            if config is not None or output is not None:
+                raise UsageError("train: give either resume or config/output, not both")
+            run_dir = where.output(_location(resume), pull=True)
+            return run_train(resume_config(run_dir, epochs), run_dir, progress, resume=True,
+                             figure_format=figure_format)
+        config = config if config is not None else train_config()
+        if epochs is not None:
+            config = dataclasses.replace(config, epochs=epochs)
+        run_dir = where.output(_location(output)) if output is not None else default_run_dir()
+        if (run_dir / "last.pt").exists():
+            raise UsageError(f"{output or run_dir}: already holds a run; use --resume "
+                             f"{output or run_dir} or another -o")
+        return run_train(config, run_dir, progress, figure_format=figure_format)
 
 
 def evaluate(
@@ -233,10 +259,17 @@ def evaluate(
     authors' trained PAAD file) over every (datapoint, step), as ``paad-data evaluate``
     does: F1 at 0.5 and PR-AUC overall and per day, predictions, PR curve and density."""
     from paad_data.model.evaluate import evaluate as run_evaluate
+    from paad_data.storage.location import default_output
 
-    return run_evaluate(Path(checkpoint), Path(split_file), dataset=_path(dataset),
-                        out_dir=_path(output), device=device, figure_format=figure_format,
-                        arch=arch)
+    checkpoint, split_file = _location(checkpoint), _location(split_file)
+    with Locations() as where:  # URLs: inputs pulled, the report folder uploaded
+        data_dir = None if dataset is None else where.dataset(_location(dataset))
+        out = _location(output) if output is not None else default_output(
+            str(checkpoint), f"eval-{str(split_file).rstrip('/').rsplit('/', 1)[-1]}")
+        return run_evaluate(where.input(checkpoint), where.input(split_file),
+                            dataset=data_dir,
+                            out_dir=where.output(out) if out is not None else None,
+                            device=device, figure_format=figure_format, arch=arch)
 
 
 def load_model(checkpoint: PathLike, device: str | torch.device = "cpu", *,
@@ -260,6 +293,11 @@ def predict(model: PAAD, batch: Mapping[str, Any]) -> npt.NDArray[np.float32]:
 
 def _path(value: PathLike | None) -> Path | None:
     return None if value is None else Path(value)
+
+
+def _location(value: PathLike | None) -> Location | None:
+    """A URL kept as text (``Path`` would fold its ``//``), a path as a Path."""
+    return None if value is None else as_location(value)
 
 
 def _choose(what: str, value: str, choices: Sequence[str]) -> None:

@@ -35,13 +35,27 @@ ARRAYS = (names.ARR_IMAGE, names.ARR_PATH_IMAGE, names.ARR_PATH_XY, names.ARR_LI
 _SPLIT_PARTS = (names.SPLIT_TRAIN, names.SPLIT_TEST, names.SPLIT_VAL)
 
 
-def open_dataset(path: str | Path) -> Dataset:
+def open_dataset(path: str | Path, *, cache: str | Path | None = None) -> Dataset:
     """Open the dataset at ``path`` (a folder ``paad-data extract`` wrote), read-only.
 
-    Raises ``DatasetError`` (one line, naming the folder) where there is no complete
-    dataset: no folder, or no index because an extraction did not finish.
+    ``path`` may be a URL (``s3://bucket/dataset``, ``gs://...``, ``memory://...``): its
+    committed shards are pulled into a local copy, kept in ``cache`` where given (only
+    what changed is downloaded next time), else in a scratch folder that goes with the
+    Dataset. Raises ``DatasetError`` (one line, naming the folder) where there is no
+    complete dataset: no folder, or no index because an extraction did not finish.
     """
-    return Dataset(Path(path))
+    from paad_data.storage.location import as_location, is_url
+
+    where = as_location(path)
+    if not is_url(where):
+        return Dataset(Path(where))
+    from paad_data.storage.session import Locations
+
+    pulled = Locations()
+    local = pulled.dataset(where, cache=None if cache is None else Path(cache))
+    dataset = Dataset(local)
+    dataset._keep = pulled  # the scratch copy lives as long as the Dataset
+    return dataset
 
 
 class Dataset:
@@ -60,6 +74,7 @@ class Dataset:
         self.index: Any = layout.read_index(path)  # a pyarrow Table
         self._shards: dict[str, Any] = {}
         self._cameras: dict[str, Any] = {}
+        self._keep: Any = None  # what holds a pulled copy of a remote dataset
 
     def __repr__(self) -> str:
         return (f"Dataset({str(self.path)!r}: {len(self)} samples, "

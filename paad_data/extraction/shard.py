@@ -11,7 +11,7 @@ import shutil
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import paad_data
 from paad_data import names
@@ -19,9 +19,13 @@ from paad_data.config import ExtractConfig
 from paad_data.errors import EmptyRecordingError
 from paad_data.extraction.pipeline import Outcome, ProgressFn, RecordingPass
 from paad_data.health import summary_line
+from paad_data.storage.location import Location, is_url
 from paad_data.store import layout
 from paad_data.store.hashing import RecordingHash
 from paad_data.store.install import install_shard
+
+if TYPE_CHECKING:
+    from paad_data.recording.remote import Origin
 
 log = logging.getLogger(__name__)
 _NS = 1_000_000_000
@@ -34,7 +38,7 @@ HELPER_MIN_BYTES = 64 * 1024 * 1024
 class ExtractResult:
     """One recording's result; ``up_to_date`` when it was already extracted and left alone."""
 
-    recording: Path
+    recording: Location  # a Path, or the URL of a recording on object storage
     shard: str
     n_samples: int
     drops: dict[str, int] = field(default_factory=dict)
@@ -55,6 +59,16 @@ def size_mtime(path: Path) -> tuple[int, int]:
     files = [path] if path.is_file() else [p for p in path.rglob("*") if p.is_file()]
     stats = [f.stat() for f in files]
     return sum(s.st_size for s in stats), max((s.st_mtime_ns for s in stats), default=0)
+
+
+def recording_key(location: Location) -> str:
+    """How a shard's ``recording`` attribute names its recording: the absolute path, or
+    the URL without user, password or query."""
+    if is_url(location):
+        from paad_data.storage.location import redact
+
+        return redact(str(location))
+    return str(Path(location).resolve())
 
 
 def shard_name(path: Path, sha256: str) -> str:
@@ -79,14 +93,17 @@ def extract_recording(
     progress: ProgressFn | None = None,
     replaces: str | None = None,
     helper_process: bool | None = None,
+    origin: Origin | None = None,
 ) -> ExtractResult:
     """Extract one recording into ``dataset/shards``; ``replaces`` is its old shard, if any.
 
     ``helper_process``: run the per-sample work in a second process (see
     ``paad_data.extraction.helper``); None: when this process may use two cores or more and
     the recording is large enough to repay the helper's start (``HELPER_MIN_BYTES``).
-    Callers that already run one recording per core pass False."""
-    path = Path(path)
+    Callers that already run one recording per core pass False. ``origin``: where a
+    staged recording came from (its shard's ``recording`` attribute); recordings and
+    datasets on object storage go through ``extract.remote.extract_any``."""
+    path, dataset = Path(path), Path(dataset)
     if helper_process is None:
         helper_process = (os.name == "posix" and usable_cores() >= 2
                           and size_mtime(path)[0] >= HELPER_MIN_BYTES)
@@ -105,7 +122,7 @@ def extract_recording(
         sha = hasher.hexdigest()
         _require_samples(path, out)
         assert runner.writer is not None
-        runner.writer.close(_attrs(path, sha, out, config))
+        runner.writer.close(_attrs(path, sha, out, config, origin))
     except BaseException:
         hasher.cancel()  # a failed recording is not read on in the background
         if runner.writer is not None:  # e.g. no samples: its writer thread or process ends
@@ -122,7 +139,8 @@ def extract_recording(
     health = summary_line(out.health)
     if health and out.health and out.health["findings"]:
         log.warning("%s: health: %s", path, health)
-    return ExtractResult(path, name, out.n_samples, dict(sorted(out.drops.items())),
+    return ExtractResult(origin.url if origin else path, name, out.n_samples,
+                         dict(sorted(out.drops.items())),
                          dict(sorted(out.skips.items())), health=health)
 
 
@@ -143,15 +161,17 @@ def _empty_message(path: Path, out: Outcome) -> str:
             "autonomous_value")
 
 
-def _attrs(path: Path, sha: str, out: Outcome, config: ExtractConfig) -> dict[str, Any]:
-    size, mtime = size_mtime(path)
+def _attrs(path: Path, sha: str, out: Outcome, config: ExtractConfig,
+           origin: Origin | None = None) -> dict[str, Any]:
+    size, mtime = (origin.size, origin.mtime_ns) if origin else size_mtime(path)
+    where = recording_key(origin.url) if origin else str(path.resolve())
     topics: dict[str, Any] = {r: {"topic": t.topic, "type": t.msgtype}
                               for r, t in out.topics.items()}
     if config.camera.intrinsics == "camera-info":
         c = out.camera
         topics["camera_info"] = {"focal_px": c.focal_px, "cx_px": c.cx_px, "cy_px": c.cy_px}
     return {
-        names.ATTR_RECORDING: {"path": str(path.resolve()), "name": path.name, "size": size,
+        names.ATTR_RECORDING: {"path": where, "name": path.name, "size": size,
                                "sha256": sha, "mtime_ns": mtime},
         names.ATTR_DAY: recording_day(out.info.start_ns, path.name, config),
         names.ATTR_START_NS: out.info.start_ns,
