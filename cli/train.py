@@ -107,8 +107,9 @@ def train(
     ),
 ) -> None:
     """Train PAAD; after each epoch, score the test (or val) split; keep best.pt and last.pt."""
-    from paad_data.api import train_config
     from paad_data.cli._storage import session
+
+    from paad_data.api import train_config
     from paad_data.model.device import place
     from paad_data.model.distributed import ranks_from_env
 

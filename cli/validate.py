@@ -25,6 +25,7 @@ def validate(
 ) -> None:
     """Check DATASET against its format: every problem is listed; exit non-zero if any."""
     from paad_data.cli._storage import session
+
     from paad_data.health.gate import health_gate, require_healthy
     from paad_data.project import dataset_location
 

@@ -82,7 +82,7 @@ def extract(
         raise UsageError("no recording given: `paad-data extract RECORDING... [-o DATASET]`")
     pool = executor if not isinstance(executor, str) else executor_for(
         executor, workers, scheduler, on_cluster_status)
-    return run_extract([_location(p) for p in items], dataset_location(_location(dataset)),
+    return run_extract([as_location(p) for p in items], dataset_location(_location(dataset)),
                        config, msg_dirs=[Path(d) for d in msg_dirs], workers=workers,
                        force=force, progress=progress, executor=pool)
 
@@ -120,7 +120,7 @@ def split(
             test_days=None if test_days is None else tuple(test_days), test_count=test_count,
             val_days=tuple(val_days), tz=tz, balance=chosen, seed=seed, folds=folds,
             name=name,
-            splits_dir=None if splits_dir is None else where.output(_location(splits_dir)),
+            splits_dir=None if splits_dir is None else where.output(as_location(splits_dir)),
         )
         result = split_dataset(local, request)
         where.commit()
@@ -191,7 +191,7 @@ def train_config(
     data = where.dataset(where_data, cache=_path(cache))
     config = TrainConfig.from_recipe(
         recipe, dataset=data.resolve(),
-        split=(where.input(_location(split)) if split is not None
+        split=(where.input(as_location(split)) if split is not None
                else data / names.SPLITS_DIR / names.DEFAULT_SPLIT_NAME).resolve(),
         model=ModelConfig(arch=arch, modalities=mods,  # type: ignore[arg-type]
                           fusion=fusion,  # type: ignore[arg-type]
@@ -232,13 +232,13 @@ def train(
         if resume is not None:
             if config is not None or output is not None:
                 raise UsageError("train: give either resume or config/output, not both")
-            run_dir = where.output(_location(resume), pull=True)
+            run_dir = where.output(as_location(resume), pull=True)
             return run_train(resume_config(run_dir, epochs), run_dir, progress, resume=True,
                              figure_format=figure_format)
         config = config if config is not None else train_config()
         if epochs is not None:
             config = dataclasses.replace(config, epochs=epochs)
-        run_dir = where.output(_location(output)) if output is not None else default_run_dir()
+        run_dir = where.output(as_location(output)) if output is not None else default_run_dir()
         if (run_dir / "last.pt").exists():
             raise UsageError(f"{output or run_dir}: already holds a run; use --resume "
                              f"{output or run_dir} or another -o")
@@ -261,10 +261,10 @@ def evaluate(
     from paad_data.model.evaluate import evaluate as run_evaluate
     from paad_data.storage.location import default_output
 
-    checkpoint, split_file = _location(checkpoint), _location(split_file)
+    checkpoint, split_file = as_location(checkpoint), as_location(split_file)
     with Locations() as where:  # URLs: inputs pulled, the report folder uploaded
-        data_dir = None if dataset is None else where.dataset(_location(dataset))
-        out = _location(output) if output is not None else default_output(
+        data_dir = None if dataset is None else where.dataset(as_location(dataset))
+        out = as_location(output) if output is not None else default_output(
             str(checkpoint), f"eval-{str(split_file).rstrip('/').rsplit('/', 1)[-1]}")
         return run_evaluate(where.input(checkpoint), where.input(split_file),
                             dataset=data_dir,

@@ -12,7 +12,6 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from paad_data.config import ExtractConfig
-from paad_data.errors import IncompleteRunError
 from paad_data.extraction.executors import Executor, LocalExecutor
 from paad_data.extraction.pipeline import ProgressFn
 from paad_data.extraction.plan import existing_shards, outcome_of, plan
