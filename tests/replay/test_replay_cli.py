@@ -49,14 +49,19 @@ def test_replay_command(cli, monkeypatch, capsys, caplog, known_bag, checkpoint,
 @pytest.mark.parametrize(("args", "code", "text"), [
     (["--gamma", "0"], 2, "--gamma 0.0: give a discount in (0, 1]"),
     (["--consecutive", "0"], 2, "--consecutive 0"),
-    (["--baseline", "sonar"], 2, "--baseline sonar: use one of lidar"),
+    (["--baseline", "sonar"], 2, "'sonar' is not one of 'lidar'"),
 ])
 def test_bad_options(cli, monkeypatch, capsys, known_bag, checkpoint, tmp_path, args, code,
                      text) -> None:
     got, _, stderr = cli("replay", str(known_bag), "--checkpoint",
                           str(checkpoint), "-o", str(tmp_path / "o"), *args)
     assert got == code
-    assert text in stderr and len(stderr.strip().splitlines()) == 1
+    lines = stderr.strip().splitlines()
+    if "is not one of" in text:  # a choice: click's usage error, its "Error:" line last
+        assert "Traceback" not in stderr and text in lines[-1]
+        assert lines[-1].startswith("Error: Invalid value for '--baseline'")
+    else:
+        assert text in stderr and len(lines) == 1
 
 
 def test_missing_checkpoint(cli, monkeypatch, capsys, known_bag, tmp_path) -> None:
