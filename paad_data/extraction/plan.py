@@ -11,7 +11,8 @@ from typing import Any
 from paad_data import names
 from paad_data.config import ExtractConfig
 from paad_data.errors import IncompleteRunError
-from paad_data.extraction.executors import Failure, Job, shown
+from paad_data.extraction.executors import Executor, Failure, Job, shown
+from paad_data.extraction.pipeline import ProgressFn
 from paad_data.extraction.shard import ExtractResult, recording_key, size_mtime
 from paad_data.health import summary_line
 from paad_data.storage.location import Location, is_url, text
@@ -80,3 +81,19 @@ def outcome_of(dataset: Location, paths: Sequence[Location],
             f"holds the other {len(done)}: {lines}; fix them and rerun (done ones are kept)",
             completed=done, failed=failures)
     return done
+
+
+def run_jobs(pool: Executor, jobs: list[Job], results: list[ExtractResult | None], *,
+             target: Location, config: ExtractConfig, msg_dirs: Sequence[Path],
+             progress: ProgressFn | None, single: bool) -> list[Failure]:
+    """Run ``jobs`` on ``pool`` into ``target`` (a dataset folder or URL), filling their
+    slots of ``results``; the failures. With ``single`` (one recording given), its
+    failure is raised as its own error, with its own exit code."""
+    outcome = pool.run(jobs, target, config, tuple(msg_dirs), progress)
+    for job in jobs:
+        if job.slot in outcome.results:
+            results[job.slot] = outcome.results[job.slot]
+    if single and outcome.failures and outcome.failures[0].exception is not None:
+        raise outcome.failures[0].exception
+    return list(outcome.failures)
+

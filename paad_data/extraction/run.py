@@ -14,7 +14,7 @@ from pathlib import Path
 from paad_data.config import ExtractConfig
 from paad_data.extraction.executors import Executor, LocalExecutor
 from paad_data.extraction.pipeline import ProgressFn
-from paad_data.extraction.plan import existing_shards, outcome_of, plan
+from paad_data.extraction.plan import existing_shards, outcome_of, plan, run_jobs
 from paad_data.extraction.shard import (
     HELPER_MIN_BYTES,
     ExtractResult,
@@ -70,13 +70,8 @@ def extract(
     results, jobs = plan(paths, existing_shards(dataset), config, force=force)
     pool = executor if executor is not None else LocalExecutor(workers)
     try:
-        outcome = pool.run(jobs, dataset, config, tuple(msg_dirs), progress)
-        for job in jobs:
-            if job.slot in outcome.results:
-                results[job.slot] = outcome.results[job.slot]
-        failures = outcome.failures
-        if len(paths) == 1 and failures and failures[0].exception is not None:
-            raise failures[0].exception  # one recording: its own error and exit code
+        failures = run_jobs(pool, jobs, results, target=dataset, config=config,
+                            msg_dirs=msg_dirs, progress=progress, single=len(paths) == 1)
     finally:
         # A first extraction that made nothing leaves no dataset behind; otherwise the
         # index is rebuilt from the complete shards (an earlier dataset's stay as they were).

@@ -12,7 +12,7 @@ from paad_data import names
 from paad_data.config import ExtractConfig
 from paad_data.extraction.executors import Executor, LocalExecutor
 from paad_data.extraction.pipeline import ProgressFn
-from paad_data.extraction.plan import existing_shards, outcome_of, plan
+from paad_data.extraction.plan import existing_shards, outcome_of, plan, run_jobs
 from paad_data.extraction.shard import ExtractResult
 from paad_data.storage.dataset import META_ARRAYS, RemoteDataset
 from paad_data.storage.location import Location
@@ -38,13 +38,8 @@ def extract_to_store(
         results, jobs = plan(paths, existing_shards(mirror), config, force=force)
         pool = executor if executor is not None else LocalExecutor(workers)
         try:
-            outcome = pool.run(jobs, url, config, tuple(msg_dirs), progress)
-            for job in jobs:
-                if job.slot in outcome.results:
-                    results[job.slot] = outcome.results[job.slot]
-            failures = outcome.failures
-            if len(paths) == 1 and failures and failures[0].exception is not None:
-                raise failures[0].exception
+            failures = run_jobs(pool, jobs, results, target=url, config=config,
+                                msg_dirs=msg_dirs, progress=progress, single=len(paths) == 1)
         finally:
             store.sweep()  # what failed tasks left
             manifests = store.pull(mirror, arrays=META_ARRAYS)
