@@ -161,7 +161,8 @@ def _train(config: TrainConfig, run_dir: Path, progress: Progress | None, *, res
     log.info("training on %s (arch %s, recipe %s, alpha %g on the %s of the step BCEs, "
              "%d loader %s, %d torch threads): %d train rows, %d %s rows", device,
              config.model.arch, config.recipe, config.alpha, config.bce_reduction, workers,
-             type(feed.loader).__name__, torch.get_num_threads(), len(train_rows),
+             "threads" if isinstance(feed.loader, ThreadLoader) else "processes",
+             torch.get_num_threads(), len(train_rows),
              len(eval_rows), eval_name)
     try:
         for epoch in range(len(run.history) + 1, config.epochs + 1):
