@@ -73,12 +73,24 @@ def split(
                        val_days=_days(val_days) or (), tz=tz,
                        balance=balance.value, seed=seed, folds=folds, name=name,
                        splits_dir=output)
+    shown = _shown_folder(dataset, output, name) or str(result.folder)
     for sub, summary in result.summaries.items():
-        folder = result.folder / sub if sub else result.folder
-        console.print(summary_table(str(folder), summary))
+        console.print(summary_table(f"{shown}/{sub}" if sub else shown, summary))
         for warning in summary["warnings"]:
             console.print(f"[yellow]warning:[/] {warning}")
-    console.print(f"wrote {result.folder}")
+    console.print(f"wrote {shown}", highlight=False, soft_wrap=True)
+
+
+def _shown_folder(dataset: str | None, output: str | None, name: str) -> str | None:
+    """The split folder's URL where the splits went to object storage (the local copy
+    they were written in is gone), else None."""
+    from paad_data.project import dataset_location
+    from paad_data.storage.location import is_url, join, redact
+
+    if output is not None:
+        return redact(join(output, name)) if is_url(output) else None
+    where = dataset_location(dataset)
+    return redact(join(str(where), names.SPLITS_DIR, name)) if is_url(where) else None
 
 
 def register(app: typer.Typer) -> None:

@@ -43,9 +43,12 @@ def test_the_pipeline_on_s3_gives_the_local_results(
     assert again.code == 0 and again.out.count("unchanged") == len(recordings)
 
     for where_ in (ds, local):
-        assert cli("split", where_, "--by-day", "--test-count", "1").code == 0
+        done = cli("split", where_, "--by-day", "--test-count", "1")
+        assert done.code == 0
     split_local = local / names.SPLITS_DIR / names.DEFAULT_SPLIT_NAME
     split_remote = f"{ds}/{names.SPLITS_DIR}/{names.DEFAULT_SPLIT_NAME}"
+    remote_split = cli("split", ds, "--by-day", "--test-count", "1")
+    assert f"wrote {split_remote}" in remote_split.out  # the URL, not the scratch copy
     for name in ("train.parquet", "test.parquet"):
         remote_table = pq.read_table(s3fs_of.open(f"{split_remote}/{name}".removeprefix("s3://")))
         assert remote_table.equals(pq.read_table(split_local / name))
