@@ -189,10 +189,16 @@ def train_config(
                          "copy is kept there) or locations=Locations()")
     where = locations if locations is not None else Locations()
     data = where.dataset(where_data, cache=_path(cache))
+    split_dir = data / names.SPLITS_DIR / names.DEFAULT_SPLIT_NAME
+    if split is not None:
+        split_dir = where.input(as_location(split))
+        if locations is None and is_url(as_location(split)) \
+                and not split_dir.resolve().is_relative_to(data.resolve()):
+            # A copy outside the dataset's would go with this throwaway Locations.
+            raise UsageError(f"{redact(str(split))}: a split URL outside the dataset needs "
+                             "locations=Locations() (it holds the copy while training)")
     config = TrainConfig.from_recipe(
-        recipe, dataset=data.resolve(),
-        split=(where.input(as_location(split)) if split is not None
-               else data / names.SPLITS_DIR / names.DEFAULT_SPLIT_NAME).resolve(),
+        recipe, dataset=data.resolve(), split=split_dir.resolve(),
         model=ModelConfig(arch=arch, modalities=mods,  # type: ignore[arg-type]
                           fusion=fusion,  # type: ignore[arg-type]
                           recon=recon, path_view=path_view),  # type: ignore[arg-type]
