@@ -88,12 +88,7 @@ class Dataset:
             yield self[i]
 
     def __getitem__(self, i: int) -> Sample:
-        n = len(self)
-        if not isinstance(i, int | np.integer):
-            raise TypeError(f"dataset index {i!r}: give an int position")
-        if not -n <= i < n:
-            raise IndexError(f"sample {i} of a dataset of {n}")
-        row = self.index.slice(int(i) % n, 1).to_pylist()[0]
+        row = self.index.slice(_position(i, len(self), "sample"), 1).to_pylist()[0]
         sample = self.arrays(row[names.COL_SHARD], int(row[names.COL_ROW]))
         return {**row, **sample}
 
@@ -227,12 +222,7 @@ class Subset:
             yield self[j]
 
     def __getitem__(self, j: int) -> Sample:
-        n = len(self)
-        if not isinstance(j, int | np.integer):
-            raise TypeError(f"split row {j!r}: give an int position")
-        if not -n <= j < n:
-            raise IndexError(f"row {j} of a split file of {n}")
-        row = self.table.slice(int(j) % n, 1).to_pylist()[0]
+        row = self.table.slice(_position(j, len(self), "split row"), 1).to_pylist()[0]
         sample = self.dataset.arrays(row[names.COL_SHARD], int(row[names.COL_ROW]),
                                      flip=bool(row[names.COL_FLIP]))
         return {**row, **sample}
@@ -311,6 +301,15 @@ class Subset:
                          seed=seed, device=dev, workers=workers, jitter=jitter, kind=kind,
                          order=order, cache_mb=cache_mb)
         return EpochLoader(feed)
+
+
+def _position(i: object, n: int, what: str) -> int:
+    """``i`` as a position among ``n`` (negative counts from the end)."""
+    if not isinstance(i, int | np.integer):
+        raise TypeError(f"{what} {i!r}: give an int position")
+    if not -n <= i < n:
+        raise IndexError(f"{what} {i} of {n}")
+    return int(i) % n
 
 
 def _fields(fields: tuple[str, ...] | None) -> tuple[str, ...]:

@@ -108,14 +108,8 @@ def health_figure(health: dict[str, Any], start_ns: int, *, title: str = "") -> 
                 ax.plot(xs, [y + 0.32] * len(xs), linestyle="none", marker="v", markersize=7,
                         color=plot.VERMILION, gid=f"{lane.name}:stamp_jump")
                 seen.setdefault("stamp_jump", plot.VERMILION)
-        ax.set_yticks([-float(k) for k in range(len(lanes))],
-                      [lane.name if lane.name != TICKS else "3 Hz ticks" for lane in lanes])
-        ax.set_ylim(-len(lanes) + 0.4, 0.6)
-        ax.set_xlim(0.0, end_s)
-        ax.set_xlabel("seconds from the recording's start")
-        ax.grid(axis="y", visible=False)
-        ax.spines["left"].set_visible(False)
-        ax.tick_params(axis="y", length=0)
+        plot.style_lanes(ax, [lane.name if lane.name != TICKS else "3 Hz ticks"
+                              for lane in lanes], end_s, pad=0.4)
         if title:
             ax.set_title(title, loc="left")
         handles: list[Any] = [mpatches.Patch(color=c, label=LABELS.get(k, k))

@@ -123,3 +123,18 @@ def save_figure(fig: Figure, path: Path) -> Path:
         tmp.unlink(missing_ok=True)
         raise UsageError(f"{path}: cannot write the figure ({err.strerror or err})") from err
     return path
+
+
+def style_lanes(ax: Any, labels: list[str], end_s: float, *, pad: float,
+                fontsize: float | None = None) -> None:
+    """Horizontal lanes on one time axis (the replay timeline, the health picture): lane
+    ``k`` at y = -k with its label, no y grid or spine, seconds from the start along x."""
+    extra = {} if fontsize is None else {"fontsize": fontsize}
+    ax.set_yticks([-float(k) for k in range(len(labels))], labels, **extra)
+    ax.set_ylim(-len(labels) + pad, 1.0 - pad)
+    ax.set_xlim(0.0, end_s)
+    ax.set_xlabel("seconds from the recording's start")
+    ax.grid(axis="y", visible=False)
+    ax.spines["left"].set_visible(False)
+    ax.tick_params(axis="y", length=0)
+

@@ -138,14 +138,8 @@ def timeline_figure(rows: Sequence[TimelineRow], *, title: str = "") -> Figure:
                     markersize=6, color=COLOURS["disengagement"])
         notes = {r.note for r in rows}
         shared = notes.pop() if len(notes) == 1 else ""  # said once, in the title
-        ax.set_yticks([-float(k) for k in range(len(rows))],
-                      [_row_label(r, shared) for r in rows], fontsize=8)
-        ax.set_ylim(-len(rows) + 0.45, 0.55)
-        ax.set_xlim(0.0, span_s)
-        ax.set_xlabel("seconds from the recording's start")
-        ax.grid(axis="y", visible=False)
-        ax.spines["left"].set_visible(False)
-        ax.tick_params(axis="y", length=0)
+        plot.style_lanes(ax, [_row_label(r, shared) for r in rows], span_s, pad=0.45,
+                         fontsize=8)
         if title or shared:
             ax.set_title(f"{title} ({shared})" if title and shared else title or shared,
                          loc="left")
