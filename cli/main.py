@@ -122,6 +122,9 @@ def _main(
         format="%(levelname)s: %(message)s",
         stream=sys.stderr,
     )
+    if not verbose:  # the storage libraries log their credential look-ups at INFO
+        for name in ("botocore", "aiobotocore", "s3fs", "gcsfs", "fsspec"):
+            logging.getLogger(name).setLevel(logging.WARNING)
 
 
 def _usage_error(err: BaseException) -> bool:
