@@ -19,10 +19,11 @@ def card(
     ),
     figure_format: FigureFormat = typer.Option(
         FigureFormat.PNG, "--figure-format",
-        help="File format of the timeline: png, pdf or svg (the preview is an image: PNG)."
+        help="File format of the timeline and the health plots: png, pdf or svg (the preview "
+        "is an image: PNG)."
     ),
 ) -> None:
-    """Write DATASET/README.md (sources, config, counts per day) with card/*.png pictures."""
+    """Write DATASET/README.md (sources, config, counts per day) with its pictures in card/."""
     from paad_data.cli._storage import session
 
     from paad_data.project import dataset_location

@@ -24,7 +24,7 @@ from paad_data.errors import PaadError
 # command: (module in this package, the one-line help of `paad-data --help`)
 COMMANDS: dict[str, tuple[str, str]] = {
     "card": ("card", "Write DATASET/README.md (sources, config, counts per day) with "
-             "card/*.png pictures."),
+             "its pictures in card/."),
     "demo": ("demo", "Synthesise field recordings, extract them, split by day, train "
              "briefly and evaluate."),
     "evaluate": ("evaluate", "Score SPLIT over every (datapoint, step); write predictions, "

@@ -15,7 +15,9 @@ def validate(
         None, help="Dataset folder or URL (default: paad.toml's [dataset] dir, else ./dataset)."
     ),
     checksums: bool = typer.Option(
-        False, "--checksums", help="Print a sha256 of each array's decoded contents, per shard."
+        False, "--checksums",
+        help="Print a sha256 of each array per shard: of its decoded values (of the stored "
+        "bytes for JPEG/PNG frames).",
     ),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout."),
     health: bool = typer.Option(

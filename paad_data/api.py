@@ -232,7 +232,9 @@ def train(
 
     from paad_data.model.train import default_run_dir, resume_config
     from paad_data.model.train import train as run_train
+    from paad_data.viz.plot import check_format
 
+    check_format(figure_format)
     with contextlib.ExitStack() as stack:
         where = locations if locations is not None else stack.enter_context(Locations())
         if resume is not None:
@@ -266,7 +268,9 @@ def evaluate(
     does: F1 at 0.5 and PR-AUC overall and per day, predictions, PR curve and density."""
     from paad_data.model.evaluate import evaluate as run_evaluate
     from paad_data.storage.location import default_output
+    from paad_data.viz.plot import check_format
 
+    check_format(figure_format)
     checkpoint, split_file = as_location(checkpoint), as_location(split_file)
     with Locations() as where:  # URLs: inputs pulled, the report folder uploaded
         data_dir = None if dataset is None else where.dataset(as_location(dataset))

@@ -271,6 +271,7 @@ class Subset:
         new order when ``shuffle``."""
         from paad_data.model.stream import ChunkStream
 
+        _check_sizes(batch_size=batch_size, cache_mb=cache_mb)
         return ChunkStream(self.dataset.path, self.rows, _fields(fields),
                            batch_size=batch_size, shuffle=shuffle, seed=seed, order=order,
                            cache_mb=cache_mb)
@@ -293,6 +294,8 @@ class Subset:
         from paad_data.model.device import place
         from paad_data.model.feed import EpochLoader, make_feed
 
+        _check_sizes(batch_size=batch_size, cache_mb=cache_mb,
+                     workers=0 if workers is None else workers)
         dev = device if isinstance(device, torch.device) else place(str(device),
                                                                     "resnet18").device
         chosen = _fields(fields)
@@ -310,6 +313,14 @@ def _position(i: object, n: int, what: str) -> int:
     if not -n <= i < n:
         raise IndexError(f"{what} {i} of {n}")
     return int(i) % n
+
+
+def _check_sizes(*, batch_size: int, cache_mb: int, workers: int = 0) -> None:
+    """A loader's sizes, each an int in its range (a UsageError naming the one that is not)."""
+    for name, value, low in (("batch_size", batch_size, 1), ("cache_mb", cache_mb, 0),
+                             ("workers", workers, 0)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+            raise UsageError(f"{name}={value!r}: give an int of at least {low}")
 
 
 def _fields(fields: tuple[str, ...] | None) -> tuple[str, ...]:

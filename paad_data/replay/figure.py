@@ -6,7 +6,7 @@ LiDAR baseline's."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -79,16 +79,17 @@ def _events(ax: Axes, disengagements_s: npt.NDArray[np.float64], m: Matching,
     caught = m.detected.astype(bool)
     ax.plot(disengagements_s[caught], np.full(int(caught.sum()), y["disengagement"]),
             linestyle="none", marker="v", markersize=8, color=DISENGAGE_COLOUR,
-            label="disengagement, detected")
+            label=_listed("disengagement, detected", caught.sum()))
     ax.plot(disengagements_s[~caught], np.full(int((~caught).sum()), y["disengagement"]),
             linestyle="none", marker="v", markersize=8, markerfacecolor="white",
-            color=DISENGAGE_COLOUR, label="disengagement, missed")
+            color=DISENGAGE_COLOUR, label=_listed("disengagement, missed", (~caught).sum()))
     false = m.false_alarm.astype(bool)
     ax.plot(alarms_s[~false], np.full(int((~false).sum()), y[MODEL]), linestyle="none",
             marker="|", markersize=10, markeredgewidth=1.5, color=ALARM_COLOUR,
-            label="PAAD alarm")
+            label=_listed("PAAD alarm", (~false).sum()))
     ax.plot(alarms_s[false], np.full(int(false.sum()), y[MODEL]), linestyle="none",
-            marker="x", markersize=6, color=ALARM_COLOUR, label="PAAD alarm, false")
+            marker="x", markersize=6, color=ALARM_COLOUR,
+            label=_listed("PAAD alarm, false", false.sum()))
     rows = ["disengagement", MODEL]
     if LIDAR in result.detections:
         lidar = result.detections[LIDAR]
@@ -96,9 +97,10 @@ def _events(ax: Axes, disengagements_s: npt.NDArray[np.float64], m: Matching,
         lf = lidar.matching.false_alarm.astype(bool)
         ax.plot(at[~lf], np.full(int((~lf).sum()), y[LIDAR]), linestyle="none", marker="|",
                 markersize=10, markeredgewidth=1.5, color=LIDAR_COLOUR,
-                label="LiDAR baseline alarm")
+                label=_listed("LiDAR baseline alarm", (~lf).sum()))
         ax.plot(at[lf], np.full(int(lf.sum()), y[LIDAR]), linestyle="none", marker="x",
-                markersize=6, color=LIDAR_COLOUR, label="LiDAR baseline alarm, false")
+                markersize=6, color=LIDAR_COLOUR,
+                label=_listed("LiDAR baseline alarm, false", lf.sum()))
         rows.append(LIDAR)
     labels = {"disengagement": "disengagements", MODEL: "PAAD alarms",
               LIDAR: "LiDAR alarms"}
@@ -106,7 +108,13 @@ def _events(ax: Axes, disengagements_s: npt.NDArray[np.float64], m: Matching,
     ax.set_ylim(min(y[r] for r in rows) - 0.6, y["disengagement"] + 0.6)
     ax.grid(axis="y", visible=False)
     ax.tick_params(axis="y", length=0)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.25))
+    if ax.get_legend_handles_labels()[0]:  # none where nothing happened
+        ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.25))
+
+
+def _listed(label: str, n: int | np.integer[Any]) -> str:
+    """``label`` for the legend where ``n`` events are drawn; none for no events."""
+    return label if int(n) > 0 else "_nolegend_"
 
 
 def save_timeline(path: Path, result: RecordingResult, settings: ReplaySettings) -> Path:

@@ -31,6 +31,7 @@ from paad_data.replay.stream import (
     Timing,
     stream_recording,
 )
+from paad_data.viz.plot import check_format
 
 log = logging.getLogger(__name__)
 
@@ -110,6 +111,7 @@ def replay(
     that file for one recording, else ``mcap/<recording name>.mcap``.
     """
     settings.check()
+    figure_format = check_format(figure_format).value
     paths = find_recordings(list(recordings))
     if not paths:
         raise UsageError(f"{', '.join(map(str, recordings))}: no recording found")

@@ -37,6 +37,11 @@ def require_dataset(dataset: Path) -> None:
             f"{dataset}: no dataset folder here; run `paad-data extract RECORDING -o {dataset}`"
         )
     if not index_path(dataset).is_file():
+        if not any((dataset / n).exists() for n in (names.DATASET_META_FILE, names.SHARDS_DIR)):
+            raise DatasetError(
+                f"{dataset}: not a dataset (no {names.INDEX_FILE}, {names.DATASET_META_FILE} "
+                f"or {names.SHARDS_DIR}/): give the folder `paad-data extract -o` wrote"
+            )
         raise DatasetError(
             f"{dataset}: no {names.INDEX_FILE}; the extraction did not finish: "
             "rerun `paad-data extract`"

@@ -316,6 +316,7 @@ def write_card(dataset: Path, *, n_preview: int = 8, seed: int = 0,
                reread: bool = True, figure_format: str = "png") -> CardResult:
     """Write DATASET/README.md with DATASET/card/timeline.png (or .pdf, .svg: the
     ``figure_format``) and preview.png (an image: always PNG)."""
+    plot.check_format(figure_format)
     dataset = Path(dataset)
     shards = read_shards(dataset)
     folder = dataset / names.CARD_DIR

@@ -51,6 +51,7 @@ def learning_curve_figure(
                     label=f"{eval_name} average precision (PR-AUC)")
         if eval_f1 is not None:
             bottom.plot(x, eval_f1, color=plot.GREEN, linestyle="--", linewidth=1.2,
+                        marker="s" if markers else None, markersize=3,
                         label=f"{eval_name} F1 at 0.5")
         if np.isfinite(ap).any():
             best = int(np.nanargmax(ap))
@@ -151,7 +152,7 @@ def score_densities_figure(
             ax.text(0.5, 0.97, f"upper parts cut (peaks up to {peak:.3g})", ha="center",
                     va="top", transform=ax.transAxes, fontsize=8, color=plot.GREY,
                     bbox={"facecolor": "white", "edgecolor": "none", "pad": 1.0})
-        ax.legend(loc="upper center", bbox_to_anchor=(0.5, 0.9))
+        fig.legend(loc="outside lower center", ncols=3)  # below: never over a curve
     return fig
 
 

@@ -26,7 +26,7 @@ COLOURS = {
     "lidar_blinded": plot.PURPLE, "lidar_frozen": plot.BLUE, "plan_stale": plot.ORANGE,
     "mode_flapping": plot.VERMILION,
     "stale_camera": plot.SKY, "stale_lidar": plot.PURPLE, "stale_plan": plot.ORANGE,
-    "stale_mode": plot.VERMILION, "not_autonomous": "#B0B0B0", "censored_end": "#E0E0E0",
+    "stale_mode": plot.VERMILION, "not_autonomous": "#B0B0B0", "censored_end": "#808080",
     "health_camera_frozen": plot.BLUE, "health_lidar_blinded": plot.PURPLE,
     "health_lidar_frozen": plot.BLUE, "health_plan_stale": plot.ORANGE,
 }

@@ -105,9 +105,18 @@ def figure_format(path: Path) -> FigureFormat:
                          f"{', '.join('.' + f.value for f in FigureFormat)}") from None
 
 
+def check_format(fmt: FigureFormat | str) -> FigureFormat:
+    """``fmt`` as a FigureFormat; a UsageError naming it if it is not one."""
+    try:
+        return FigureFormat(fmt)
+    except ValueError:
+        raise UsageError(f"figure format {fmt!r} is not one of "
+                         f"{', '.join(f.value for f in FigureFormat)}") from None
+
+
 def with_format(path: Path, fmt: FigureFormat | str) -> Path:
     """``path`` with the suffix of ``fmt`` (``pr_curve.png`` -> ``pr_curve.svg``)."""
-    return path.with_suffix("." + FigureFormat(fmt).value)
+    return path.with_suffix("." + check_format(fmt).value)
 
 
 def save_figure(fig: Figure, path: Path) -> Path:

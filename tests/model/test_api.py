@@ -134,3 +134,31 @@ def test_api_loader_gives_train_s_batches(cli, tiny_dataset, tmp_path, monkeypat
     other = next(iter(paad_data.open_dataset(tiny_dataset.root).split().train.loader(
         batch_size=config["batch_size"], workers=workers, device="cpu", seed=8)))
     assert not torch.equal(other["index"], mine[0]["index"])
+
+
+def test_bad_api_arguments_are_usage_errors_naming_the_value(tiny_dataset, tmp_path) -> None:
+    from paad_data.errors import UsageError
+
+    split = paad_data.open_dataset(tiny_dataset.root).split("default")
+    for kwargs, named in (({"batch_size": 0}, "batch_size=0"), ({"cache_mb": -1}, "cache_mb=-1"),
+                          ({"workers": -2}, "workers=-2"), ({"batch_size": 2.5}, "batch_size=2.5")):
+        with pytest.raises(UsageError, match=named):
+            split.train.loader(**kwargs)
+    with pytest.raises(UsageError, match="batch_size=0"):
+        split.train.torch_dataset(batch_size=0)
+    # the figure format is checked before anything is scored or written
+    with pytest.raises(UsageError, match="'jpg' is not one of png, pdf, svg"):
+        paad_data.evaluate(tmp_path / "no.pt", tiny_dataset.splits / "test.parquet",
+                           output=tmp_path / "ev", figure_format="jpg")
+    assert not (tmp_path / "ev").exists()
+    with pytest.raises(UsageError, match="'eps'"):
+        paad_data.train(output=tmp_path / "run", figure_format="eps")
+
+
+def test_open_dataset_on_a_folder_that_is_not_a_dataset(tmp_path) -> None:
+    (tmp_path / "recordings").mkdir()
+    with pytest.raises(DatasetError, match="not a dataset"):
+        paad_data.open_dataset(tmp_path / "recordings")
+    (tmp_path / "half" / names.SHARDS_DIR).mkdir(parents=True)  # an extraction cut short
+    with pytest.raises(DatasetError, match="the extraction did not finish"):
+        paad_data.open_dataset(tmp_path / "half")
