@@ -20,7 +20,7 @@ from paad_data import names
 from paad_data.errors import DatasetError, SplitError, UsageError
 from paad_data.render.projection import mirror_sample_arrays
 from paad_data.store import layout
-from paad_data.store.frames import frame_of
+from paad_data.store.frames import frame_at
 from paad_data.store.splits import SplitRows, read_split, read_split_table
 
 if TYPE_CHECKING:
@@ -141,7 +141,8 @@ class Dataset:
                                f"{n} samples")
         out: Sample = {name: np.asarray(group[name][row]) for name in ARRAYS
                        if name != names.ARR_IMAGE}
-        out[names.ARR_IMAGE] = frame_of(group[names.ARR_IMAGE][row])
+        out[names.ARR_IMAGE] = frame_at(group[names.ARR_IMAGE][row],
+                                        layout.shard_path(self.path, shard), row)
         if flip:
             image, path_image, xy, lidar = mirror_sample_arrays(
                 out[names.ARR_IMAGE], out[names.ARR_PATH_XY], out[names.ARR_LIDAR],

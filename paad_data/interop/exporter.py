@@ -21,7 +21,7 @@ from paad_data.interop.paad_csv import (
 )
 from paad_data.render.projection import mirror_sample_arrays
 from paad_data.store import layout
-from paad_data.store.frames import frame_of
+from paad_data.store.frames import damaged_frame, frame_at, frame_decodes
 from paad_data.store.splits import rows_table
 
 log = logging.getLogger(__name__)
@@ -113,11 +113,17 @@ def export_paad(
             for i, (shard, row, flip) in enumerate(zip(shards, rows, flips, strict=True)):
                 s = cache.sample(shard, int(row))
                 stored, xy, lidar = s[names.ARR_IMAGE], s[names.ARR_PATH_XY], s[names.ARR_LIDAR]
-                # A stored JPEG/PNG file is written as it is, unless the row is mirrored.
+                # A stored JPEG/PNG file is written as it is (once checked to decode),
+                # unless the row is mirrored.
+                where = layout.shard_path(dataset, shard)
                 source = None if flip else _stored_file(stored)
-                image = frame_of(stored) if source is None else None
+                if source is not None and not frame_decodes(source[0]):
+                    raise damaged_frame(where, int(row), ValueError(
+                        "the stored frame does not decode"))
+                image = frame_at(stored, where, int(row)) if source is None else None
                 if flip:
-                    image, _, xy, lidar = mirror_sample_arrays(frame_of(stored), xy, lidar,
+                    assert image is not None
+                    image, _, xy, lidar = mirror_sample_arrays(image, xy, lidar,
                                                                cache.camera(shard))
                     n_mirrored += 1
                 if shard not in original:

@@ -158,3 +158,21 @@ def frame_of(stored: Any) -> U8:
     if isinstance(stored, np.ndarray):  # a 0-d object array from zarr
         stored = stored.item()
     return decode_frame(stored)
+
+
+def frame_at(stored: Any, shard: Any, row: int) -> U8:
+    """``frame_of`` for sample ``row`` of ``shard`` (its folder): a DatasetError naming
+    both where the stored frame does not decode."""
+    try:
+        return frame_of(stored)
+    except ValueError as err:
+        raise damaged_frame(shard, row, err) from None
+
+
+def damaged_frame(shard: Any, row: int, err: Exception) -> Exception:
+    """The error for a stored frame of ``shard`` at ``row`` that does not decode."""
+    from paad_data.errors import DatasetError
+
+    return DatasetError(f"{shard}: row {row}: {err}; `paad-data validate` lists every "
+                        "damaged frame, `paad-data extract --force` rewrites the shard "
+                        "from its recording")

@@ -25,7 +25,7 @@ from paad_data.config import CameraConfig
 from paad_data.errors import DatasetError, UsageError
 from paad_data.render.projection import mirror_sample_arrays, project_path
 from paad_data.store import layout
-from paad_data.store.frames import frame_of
+from paad_data.store.frames import frame_at
 from paad_data.store.layout import shard_camera
 from paad_data.store.splits import rows_table
 
@@ -276,7 +276,7 @@ def load_datapoint(dataset: Path, group: Any, shard: str, row: int, *, flip: boo
     if not 0 <= row < n:
         raise DatasetError(f"{layout.shard_path(dataset, shard)}: row {row} beyond its {n} "
                            "samples; the split file is stale: rerun `paad-data split`")
-    image = frame_of(group[names.ARR_IMAGE][row])
+    image = frame_at(group[names.ARR_IMAGE][row], layout.shard_path(dataset, shard), row)
     xy = np.asarray(group[names.ARR_PATH_XY][row])
     lidar = np.asarray(group[names.ARR_LIDAR][row])
     label = np.asarray(group[names.ARR_LABEL][row])

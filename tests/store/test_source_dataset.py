@@ -131,22 +131,29 @@ def test_preview_and_export_read_stored_frames(pair: tuple[Path, Path, Path],
     assert all(f.suffix == ".png" for f in raw_result.images_dir.iterdir())
 
 
-def test_validate_names_a_damaged_frame(pair: tuple[Path, Path, Path], tmp_path: Path) -> None:
+def _damaged_copy(source: Path, copy: Path) -> Path:
+    """A copy of ``source`` whose row 33 (the second item of the image array's chunk 1) is
+    a JPEG cut after its headers (zeros after byte 400, the item's length kept); the
+    shard's folder returned."""
     import shutil
 
-    _, source, _ = pair
-    copy = tmp_path / "ds"
     shutil.copytree(source, copy)
-    assert validate_dataset(copy).ok
     (shard,) = layout.shards_dir(copy).glob("*.zarr")
     chunk = shard / "image" / "c" / "1"
     data = bytearray(chunk.read_bytes())
-    # Row 33's JPEG (the second item of chunk 1) cut after its headers, same item length.
     first = int.from_bytes(data[4:8], "little")
     at = 8 + first + 4
     size = int.from_bytes(data[8 + first : at], "little")
     data[at + 400 : at + size] = b"\x00" * (size - 400)
     chunk.write_bytes(bytes(data))
+    return shard
+
+
+def test_validate_names_a_damaged_frame(pair: tuple[Path, Path, Path], tmp_path: Path) -> None:
+    _, source, _ = pair
+    assert validate_dataset(source).ok
+    copy = tmp_path / "ds"
+    shard = _damaged_copy(source, copy)
     problems = validate_dataset(copy).problems
     assert any(f"{shard}/image: stored frame(s) that do not decode at row(s) 33" in p
                for p in problems), problems
@@ -186,3 +193,24 @@ def test_a_format_2_raw_dataset_is_still_read(pair: tuple[Path, Path, Path],
     extract([rec], old, force=True)
     assert _shard(old)[names.ARR_IMAGE].dtype == object
     assert json.loads((old / names.DATASET_META_FILE).read_text())["format_version"] == 3
+
+
+def test_every_reader_names_the_shard_and_row_of_a_damaged_frame(
+        pair: tuple[Path, Path, Path], tmp_path: Path) -> None:
+    import paad_data
+    from paad_data.errors import DatasetError
+
+    _, source, _ = pair
+    copy = tmp_path / "ds"
+    shard = _damaged_copy(source, copy)
+    named = f"{shard}: row 33: .*does not decode.*paad-data validate"
+    ds = paad_data.open_dataset(copy)
+    position = next(i for i, r in enumerate(ds.index.to_pylist()) if r["row"] == 33)
+    with pytest.raises(DatasetError, match=named):
+        ds[position]
+    assert ds[position - 1][names.ARR_IMAGE].shape == (240, 320, 3)  # the others still read
+    with pytest.raises(DatasetError, match=named):
+        export_paad(copy, tmp_path / "out")
+    assert not list((tmp_path / "out").glob("*.csv"))  # no export that looks complete
+    with pytest.raises(DatasetError, match=named):
+        preview_dataset(copy, tmp_path / "p.png", n=len(ds), seed=0)
