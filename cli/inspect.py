@@ -41,15 +41,24 @@ def inspect(
             failed.append(err.exit_code)
             reports.append({"path": str(path), "error": str(err)})
             if not as_json:
-                err_console.print(f"{path}: error: {err}", highlight=False, soft_wrap=True)
+                err_console.print(error_line(path, err), highlight=False, soft_wrap=True,
+                                  markup=False)
             continue
         reports.append(report)
         if not as_json:
             _show(report)
     if as_json:
         typer.echo(json.dumps(reports, indent=2))
-    if len(failed) == len(paths):  # the error's own exit code when all fail alike
-        raise typer.Exit(failed[0] if len(set(failed)) == 1 else PaadError.exit_code)
+    if failed:  # after every recording's report: the first failure's exit code
+        raise typer.Exit(failed[0])
+
+
+def error_line(path: object, err: PaadError) -> str:
+    """``paad-data: error: PATH: ...`` as every command's errors end, the path named once
+    (most errors begin with it already)."""
+    text = str(err)
+    named = text.startswith(f"{path}:") or str(path) in text.split(": ", 1)[0]
+    return f"paad-data: error: {text}" if named else f"paad-data: error: {path}: {text}"
 
 
 def _show(r: dict[str, Any]) -> None:

@@ -5,7 +5,7 @@ that ``paad-data --help`` shows, so that a command's module (and what it imports
 imported only when that command runs: ``--help`` and ``--version`` import none of them.
 Errors from the library (``PaadError``) end as one line on stderr and the error's exit
 code; usage errors get click's message, a "Try ... --help" line and exit 2; ``--debug``
-shows the traceback instead.
+also shows the traceback (before that line), with the same exit code.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from __future__ import annotations
 import importlib
 import logging
 import sys
+import traceback
 from typing import Any
 
 import typer
@@ -149,7 +150,7 @@ def run() -> None:
             sys.exit(code)
     except PaadError as err:
         if _state["debug"]:
-            raise
+            traceback.print_exc()
         typer.echo(f"paad-data: error: {err}", err=True)
         sys.exit(err.exit_code)
     except KeyboardInterrupt:
@@ -165,7 +166,8 @@ def run() -> None:
             err.show()  # type: ignore[attr-defined]
             sys.exit(err.exit_code)  # type: ignore[attr-defined]
         if _state["debug"]:
-            raise
+            traceback.print_exc()
+            sys.exit(70)
         typer.echo(f"paad-data: internal error: {type(err).__name__}: {err} "
                    "(rerun with --debug for the traceback)", err=True)
         sys.exit(70)

@@ -124,3 +124,37 @@ def paad_data_version() -> str:
     import paad_data
 
     return paad_data.__version__
+
+
+def test_inspect_reports_every_recording_then_exits_with_the_first_failure(
+        cli: Cli, tmp_path: Path) -> None:
+    from paad_data import errors
+
+    folder = tmp_path / "recs"
+    write_recording(folder / "good.bag", fmt="bag", seed=0, minutes=0.1,
+                    knobs=Knobs(draft_camera=True))
+    (folder / "a-empty.bag").write_bytes(b"")
+    (folder / "z-empty.bag").write_bytes(b"")
+    r = cli("inspect", folder)
+    assert r.code == errors.NotARecordingError.exit_code, r
+    assert "good.bag" in r.out  # the readable one is still reported
+    lines = [line for line in r.err.splitlines() if "empty.bag" in line]
+    assert len(lines) == 2, r.err
+    for line in lines:  # the convention of every error; the path once
+        assert line.startswith("paad-data: error: "), line
+        assert line.count("empty.bag") == 1 and "file is empty" in line, line
+    r = cli("inspect", folder / "a-empty.bag")
+    assert r.code == errors.NotARecordingError.exit_code
+    assert "a-empty.bag: file is empty" in r.error_line()
+
+
+def test_debug_shows_the_traceback_and_keeps_the_exit_code(cli: Cli, tmp_path: Path) -> None:
+    from paad_data import errors
+
+    empty = tmp_path / "zero.bag"
+    empty.write_bytes(b"")
+    plain = cli("extract", empty, "-o", tmp_path / "ds")
+    debug = cli("--debug", "extract", empty, "-o", tmp_path / "ds")
+    assert plain.code == debug.code == errors.NotARecordingError.exit_code != 1
+    assert "Traceback" not in plain.err and "Traceback" in debug.err
+    assert "paad-data: error: " in debug.err
