@@ -45,6 +45,19 @@ class Fault:
                              "0 <= start < end")
 
 
+def check_faults(faults: Sequence[Fault], duration_s: float, minutes: float) -> None:
+    """Refuse a fault that starts at or after the recording's end (it would change
+    nothing); one that ends after it is clipped there (the sidecar's ``clipped_at``)."""
+    for f in faults:
+        if f.start_s >= duration_s:
+            span = (f"at {f.start_s:g} s" if f.kind == "clock_jump"
+                    else f"{f.start_s:g}..{f.end_s:g} s")
+            raise UsageError(
+                f"fault {f.kind} {span}: starts at or after the end of the {duration_s:g} s "
+                f"recording (minutes={minutes:g}); give a start below {duration_s:g} s or "
+                "a longer recording")
+
+
 @dataclass
 class _State:
     fault: Fault
@@ -59,9 +72,11 @@ class _State:
 class FaultInjector:
     """Applies faults to each outgoing message's stamp and payload, in writing order."""
 
-    def __init__(self, faults: Sequence[Fault], start_ns: int) -> None:
+    def __init__(self, faults: Sequence[Fault], start_ns: int, end_ns: int | None = None
+                 ) -> None:
         self.states = [_State(f, start_ns + round(f.start_s * _NS),
                               start_ns + round(f.end_s * _NS)) for f in faults]
+        self.end_ns = end_ns  # the recording's end: a fault's span is clipped there
 
     def apply(self, role: str, stamp_ns: int, payload: Any) -> tuple[int, Any]:
         """The message's (stamp, payload) with the faults applied; ``stamp_ns`` is the
@@ -98,8 +113,9 @@ class FaultInjector:
         st.count[role] = st.count.get(role, 0) + 1
 
     def truth(self, recording_start_ns: int) -> list[dict[str, Any]]:
-        """The sidecar's ``faults``: each fault as asked, and per role the first and
-        last message it changed (simulation stamps) and how many."""
+        """The sidecar's ``faults``: each fault as asked (with ``clipped_at``, the
+        recording's end, where it ends later), and per role the first and last message it
+        changed (simulation stamps) and how many."""
         def at(ns: int) -> dict[str, float | int]:
             return {"ns": ns, "s": round((ns - recording_start_ns) / _NS, 6)}
 
@@ -111,6 +127,8 @@ class FaultInjector:
                 entry["jump_s"] = f.jump_s
             else:
                 entry["end"] = at(st.end_ns)
+                if self.end_ns is not None and st.end_ns > self.end_ns:
+                    entry["clipped_at"] = at(self.end_ns)  # the recording ended first
             entry["messages"] = {role: {"first": at(st.first[role]), "last": at(st.last[role]),
                                         "count": st.count[role]} for role in st.first}
             out.append(entry)

@@ -26,7 +26,7 @@ import numpy.typing as npt
 from paad_data.errors import UsageError
 from paad_data.synth import messages as m
 from paad_data.synth.camera import CameraRenderer
-from paad_data.synth.faults import Fault, FaultInjector
+from paad_data.synth.faults import Fault, FaultInjector, check_faults
 from paad_data.synth.lidar import N_BEAMS, cast_scans
 from paad_data.synth.robot import (
     CAMERA_EVERY,
@@ -100,6 +100,7 @@ def write_recording(
     temporary folder beside it first). Returns ``path``.
     """
     _check(fmt, minutes)
+    _check_faults(faults, minutes)
     knobs = knobs or Knobs()
     if path.exists() or truth_path(path).exists():
         raise UsageError(f"{path}: already exists; remove it or choose another output folder")
@@ -131,6 +132,7 @@ def synthesize(
     ``faults`` go into every recording (``write_recording``).
     """
     _check(fmt, minutes)
+    _check_faults(faults, minutes)
     if days < 1 or recordings_per_day < 1:
         raise UsageError(f"days={days}, recordings_per_day={recordings_per_day}: both must be >= 1")
     jobs = []
@@ -211,6 +213,15 @@ def _check(fmt: str, minutes: float) -> None:
         raise UsageError(f"minutes={minutes}: give a duration above 0 and up to a day")
 
 
+def _n_ticks(minutes: float) -> int:
+    """The simulation ticks of a recording of ``minutes``."""
+    return max(round(minutes * 60 * SIM_RATE_HZ), MODE_EVERY)
+
+
+def _check_faults(faults: Sequence[Fault], minutes: float) -> None:
+    check_faults(faults, _n_ticks(minutes) / SIM_RATE_HZ, minutes)
+
+
 def _write(
     path: Path, *, fmt: str, seed: int, minutes: float, day_index: int, recording_index: int,
     start_ns: int, knobs: Knobs, faults: tuple[Fault, ...] = (),
@@ -220,7 +231,7 @@ def _write(
         np.random.Generator(np.random.PCG64(s)) for s in streams
     )
     style = day_style(seed, day_index, knobs)
-    n_ticks = max(round(minutes * 60 * SIM_RATE_HZ), MODE_EVERY)
+    n_ticks = _n_ticks(minutes)
     drive = simulate(n_ticks, style, knobs, rng_events, rng_noise)
     drive = dataclasses.replace(drive, occlusions=draw_occlusions(n_ticks, style, knobs, rng_occ))
     field = build_field(rng_field, float(drive.x_m.max()) + 1.0, style, knobs)
@@ -232,7 +243,8 @@ def _write(
     occ_at = _occlusion_lookup(drive.occlusions, n_ticks)
     scans = _ScanBlocks(field, drive, ticks[m.LIDAR], occ_at, rng_sensor)
     frames = _FrameBlocks(camera, drive, ticks[m.CAMERA], occ_at)
-    injector = FaultInjector(faults, start_ns) if faults else None
+    injector = (FaultInjector(faults, start_ns, start_ns + n_ticks * 1_000_000_000 // SIM_RATE_HZ)
+                if faults else None)
     with open_writer(path, fmt) as writer:
         for role_i, idx in order:
             role = m.ROLES[role_i]
