@@ -104,7 +104,8 @@ class OutputConfig:
 class HealthConfig:
     """Recording health (docs/health.md): what counts as a finding, when a finding fails
     ``validate --health``, and which flagged samples extraction drops. Only the ``drop_*``
-    keys change what is written, so only they enter the config hash."""
+    keys change what is written, so only they enter the config hash; a shard measured with
+    other settings is extracted again all the same (``extraction.plan.health_changes``)."""
 
     enabled: bool = True
     gap_factor: float = 3.0  # a gap: more than this many median periods without a message

@@ -3,13 +3,14 @@ unchanged since their shard, a job for each of the others; and the run's outcome
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from paad_data import names
-from paad_data.config import ExtractConfig
+from paad_data.config import ExtractConfig, HealthConfig
 from paad_data.errors import IncompleteRunError
 from paad_data.extraction.executors import Executor, Failure, Job, shown
 from paad_data.extraction.pipeline import ProgressFn
@@ -35,6 +36,22 @@ def existing_shards(dataset: Path) -> dict[str, tuple[str, dict[str, Any]]]:
     return found
 
 
+def health_changes(attrs: dict[str, Any], config: ExtractConfig) -> list[str]:
+    """The ``[health]`` settings that differ from those a shard was measured with
+    (``name old -> new``); none for a shard from before health (no settings stored) or
+    when health is off in both. The thresholds are not in the config hash (they change
+    only the report, not the samples), so this is how a rerun knows the shard's report,
+    its index flags and ``validate --health``'s verdict would differ."""
+    stored = (attrs.get(names.ATTR_CONFIG) or {}).get("health")
+    if not isinstance(stored, dict):
+        return []
+    now = dataclasses.asdict(config.health)
+    was = dataclasses.asdict(HealthConfig()) | stored  # an option added later: its default
+    if not was.get("enabled") and not now["enabled"]:
+        return []
+    return [f"{k} {was.get(k)} -> {v}" for k, v in now.items() if was.get(k) != v]
+
+
 def _up_to_date(path: Location, attrs: dict[str, Any], config: ExtractConfig) -> bool:
     if attrs.get(names.ATTR_CONFIG_HASH) != config.sha256():
         return False
@@ -58,12 +75,18 @@ def plan(paths: Sequence[Location], existing: dict[str, tuple[str, dict[str, Any
     for path in paths:
         known = existing.get(recording_key(path))
         if known is not None and not force and _up_to_date(path, known[1], config):
-            log.info("%s: already extracted into %s; unchanged", text(path), known[0])
-            attrs = known[1]
-            results.append(ExtractResult(shown(path), known[0], attrs[names.ATTR_N_SAMPLES],
-                                         attrs[names.ATTR_DROPS], attrs[names.ATTR_SKIPS], True,
-                                         summary_line(attrs.get(names.ATTR_HEALTH))))
-            continue
+            changed = health_changes(known[1], config)
+            if not changed:
+                log.info("%s: already extracted into %s; unchanged", text(path), known[0])
+                attrs = known[1]
+                results.append(ExtractResult(
+                    shown(path), known[0], attrs[names.ATTR_N_SAMPLES], attrs[names.ATTR_DROPS],
+                    attrs[names.ATTR_SKIPS], True, summary_line(attrs.get(names.ATTR_HEALTH))))
+                continue
+            # Same samples, another report: extracted again (the only exact way to have
+            # the findings, the index's flags and validate --health as the new settings say).
+            log.info("%s: health settings changed since shard %s (%s); extracting again",
+                     text(path), known[0], ", ".join(changed))
         jobs.append(Job(len(results), path, known[0] if known else None))
         results.append(None)
     return results, jobs

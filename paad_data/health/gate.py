@@ -34,7 +34,9 @@ class HealthGate:
 
 
 def health_gate(dataset: Path) -> HealthGate:
-    """Read every complete shard's ``health`` attribute."""
+    """Read every complete shard's ``health`` attribute: the severities stored there,
+    judged at extraction with that config's thresholds (a rerun of ``extract`` with other
+    ``[health]`` settings measures the shard again; ``paad_data.extraction.plan``)."""
     gate = HealthGate(dataset)
     for shard in complete_shards(dataset):
         try:
@@ -60,4 +62,6 @@ def require_healthy(gate: HealthGate) -> None:
     raise HealthGateError(
         f"{gate.dataset}: {n} health finding(s) past their fail threshold in "
         f"{len(gate.failures)} shard(s); first: {shard}: {finding_text(found[0])}; see "
-        "docs/health.md (thresholds: the config's [health] table)")
+        "docs/health.md (the verdicts are those stored at extraction, with the thresholds "
+        "of its config's [health] table: change them and run extract again, which "
+        "re-measures the shards whose [health] settings changed)")

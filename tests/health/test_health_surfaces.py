@@ -6,11 +6,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import shutil
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
+import pytest
 from health_support import FAULTS, KNOBS, Extracted, health
 
 from paad_data import names
@@ -18,7 +20,7 @@ from paad_data.config import ExtractConfig, HealthConfig
 from paad_data.errors import HealthGateError
 from paad_data.extraction.run import extract
 from paad_data.store import layout
-from paad_data.store.index import write_index
+from paad_data.store.index import complete_shards, write_index
 from paad_data.synth import write_recording
 
 
@@ -63,7 +65,8 @@ def test_inspect_json_has_the_findings(faulty: Extracted, cli) -> None:  # type:
     assert "finding: lidar blinded 3.2 s at" in text.out
 
 
-def test_extract_summary_line_names_the_findings(tmp_path: Path, cli) -> None:  # type: ignore[no-untyped-def]
+def test_extract_summary_line_names_the_findings(tmp_path: Path, cli,  # type: ignore[no-untyped-def]
+                                                 caplog: pytest.LogCaptureFixture) -> None:
     rec = write_recording(tmp_path / "r.bag", fmt="bag", seed=5, minutes=0.5, knobs=KNOBS,
                           faults=FAULTS[:1])
     got = cli("extract", rec, "-o", tmp_path / "ds", "--workers", "1")
@@ -72,6 +75,38 @@ def test_extract_summary_line_names_the_findings(tmp_path: Path, cli) -> None:  
     assert "1 finding: camera frozen 5.5 s at " in line and "(fail)" in line
     again = cli("extract", rec, "-o", tmp_path / "ds")  # unchanged: read from the shard
     assert "unchanged" in again.out and "1 finding: camera frozen 5.5 s" in again.out
+    assert cli("validate", "--health", tmp_path / "ds").code == HealthGateError.exit_code
+    # Other thresholds: the same samples (the same config hash), another report, so the
+    # shard is measured again and every surface follows the new settings.
+    lax = tmp_path / "lax.toml"
+    lax.write_text("[health]\nfrozen_camera_fail_s = 20\n")
+    (shard,) = complete_shards(tmp_path / "ds")
+    before = layout.shard_attrs(tmp_path / "ds", shard)
+    caplog.set_level(logging.INFO, logger="paad_data.extraction.plan")
+    caplog.clear()
+    relaxed = cli("extract", rec, "-o", tmp_path / "ds", "--config", lax)
+    assert relaxed.code == 0, relaxed.err
+    line = next(x for x in relaxed.out.splitlines() if x.startswith(str(rec)))
+    assert "extracted" in line and "camera frozen 5.5 s at " in line and "(fail)" not in line
+    said = " ".join(caplog.messages)
+    assert "health settings changed" in said and "frozen_camera_fail_s 5.0 -> 20" in said
+    (shard,) = complete_shards(tmp_path / "ds")
+    after = layout.shard_attrs(tmp_path / "ds", shard)
+    assert after[names.ATTR_CONFIG_HASH] == before[names.ATTR_CONFIG_HASH]
+    assert after[names.ATTR_N_SAMPLES] == before[names.ATTR_N_SAMPLES]
+    assert [f["severity"] for f in after[names.ATTR_HEALTH]["findings"]] == ["warn"]
+    assert cli("validate", "--health", tmp_path / "ds").code == 0
+    caplog.clear()
+    same = cli("extract", rec, "-o", tmp_path / "ds", "--config", lax)  # identical: left alone
+    assert "unchanged" in same.out
+    assert not any("health settings changed" in m for m in caplog.messages)
+    # A span threshold: the findings (and so the index's flags) change too.
+    strict = tmp_path / "strict.toml"
+    strict.write_text("[health]\nfrozen_camera_s = 6.0\n")
+    assert cli("extract", rec, "-o", tmp_path / "ds", "--config", strict).code == 0
+    flags = pq.read_table(layout.index_path(tmp_path / "ds"))[names.COL_HEALTH].to_pylist()
+    assert not any("camera_frozen" in f for f in flags)
+    assert cli("validate", "--health", tmp_path / "ds").code == 0
 
 
 def test_validate_health_is_a_ci_gate(faulty: Extracted, clean: Extracted, cli) -> None:  # type: ignore[no-untyped-def]
