@@ -9,14 +9,16 @@ A shard's ``image`` array is either
   frame was a JPEG/PNG at the output size, else the frame encoded once
   (``output.image_reencode``, JPEG at ``output.jpeg_quality``).
 
-``decode_frames`` turns either into ``(n, H, W, 3)`` uint8 RGB, with the decoder
-extraction used before (cv2, BGR to RGB), so a source dataset gives the loader the same
-pixels a raw one did. Every reader of frames (the training loader, preview, the card,
-export-paad, validate) decodes here.
+``decode_frames`` turns either into ``(n, H, W, 3)`` uint8 RGB, with the pixels of the
+decoder extraction used before (cv2, BGR to RGB; plain JPEGs by simplejpeg, the same
+libjpeg-turbo decode without the BGR pass, tested to give the same pixels), so a source
+dataset gives the loader the same pixels a raw one did. Every reader of frames (the
+training loader, preview, the card, export-paad, validate) decodes here.
 """
 
 from __future__ import annotations
 
+import functools
 import struct
 from collections.abc import Sequence
 from typing import Any
@@ -32,6 +34,7 @@ _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 # JPG or DAC), which carry the frame's height and width.
 _SOF = frozenset({0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE,
                   0xCF})
+_NO_LENGTH = frozenset({0x01, *range(0xD0, 0xD9)})  # TEM, RSTn, SOI: markers without a length
 
 
 def image_kind(array: Any) -> str:
@@ -107,8 +110,42 @@ def decode_frame(data: bytes | memoryview, out: U8 | None = None, *,
                  flip: bool = False, forked: bool = False) -> U8:
     """One stored frame as RGB uint8 (into ``out`` where given), mirrored left-right with
     ``flip``. ValueError where it does not decode. ``forked`` (a forked DataLoader worker):
-    the colour order and the mirror by numpy, not by cv2, whose thread pool can deadlock in
-    a forked child (``cv2.imdecode`` itself runs on the calling thread)."""
+    the mirror by numpy, not by cv2, whose thread pool can deadlock in a forked child
+    (``cv2.imdecode`` itself runs on the calling thread).
+
+    A plain JPEG is decoded by simplejpeg straight into ``out`` (libjpeg-turbo, as in cv2,
+    with the same integer DCT and upsampling, asked for RGB: the same pixels, tested, with
+    neither cv2's copy of the frame nor its BGR to RGB pass); cv2 decodes everything else
+    (PNG, a JPEG with EXIF, which cv2 turns upright, anything simplejpeg refuses or warns
+    about, or where simplejpeg is not installed), and decides what does not decode."""
+    rgb = _simple_jpeg(np.frombuffer(data, dtype=np.uint8), None if flip else out)
+    if rgb is not None:
+        if not flip:
+            return rgb
+        return _mirrored(rgb, out, forked)
+    return _cv2_frame(data, out, flip=flip, forked=forked)
+
+
+def _mirrored(rgb: U8, out: U8 | None, forked: bool) -> U8:
+    if out is not None and out.shape != rgb.shape:
+        raise ValueError(f"a stored frame of {rgb.shape[1]} x {rgb.shape[0]}, expected "
+                         f"{out.shape[1]} x {out.shape[0]}")
+    if forked:
+        if out is None:
+            return np.ascontiguousarray(rgb[:, ::-1])
+        out[...] = rgb[:, ::-1]
+        return out
+    import cv2
+
+    if out is None:
+        return np.asarray(cv2.flip(rgb, 1), dtype=np.uint8)
+    cv2.flip(rgb, 1, dst=out)
+    return out
+
+
+def _cv2_frame(data: bytes | memoryview, out: U8 | None, *, flip: bool, forked: bool
+               ) -> U8:
+    """``decode_frame`` by cv2 (BGR, then to RGB), the decoder extraction uses."""
     import cv2
 
     buf = np.frombuffer(data, dtype=np.uint8)
@@ -130,6 +167,69 @@ def decode_frame(data: bytes | memoryview, out: U8 | None = None, *,
         return np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), dtype=np.uint8)
     cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB, dst=out)
     return out
+
+
+_SIMPLEJPEG: Any = None  # the module once imported; False where it is not installed
+
+
+@functools.cache
+def _import_simplejpeg() -> Any:
+    try:
+        import simplejpeg  # type: ignore[import-untyped]
+    except ImportError:  # pragma: no cover - a dependency; cv2 decodes without it
+        return False
+    return simplejpeg
+
+
+def _simplejpeg() -> Any:
+    """simplejpeg, imported on first use (False where it is not installed; a test sets
+    ``_SIMPLEJPEG = False`` to decode with cv2 alone)."""
+    return _import_simplejpeg() if _SIMPLEJPEG is None else _SIMPLEJPEG
+
+
+def _simple_jpeg(data: U8, out: U8 | None) -> U8 | None:
+    """The frame (``data``: its file's bytes, 1-D) decoded by simplejpeg (into ``out``
+    where given), or None: not a JPEG, an EXIF orientation cv2 would apply, a warning or
+    error (``strict``), a frame of another size than ``out``, or no simplejpeg. None
+    leaves the frame to cv2, which then gives what it gave before for that file (``out``
+    may have been written to in between)."""
+    sj = _simplejpeg()
+    if not sj or len(data) < 4 or data[0] != 0xFF or data[1] != 0xD8 or _has_exif(data):
+        return None
+    try:
+        rgb: U8 = sj.decode_jpeg(data, colorspace="RGB", strict=True, buffer=out)
+    except Exception:  # anything simplejpeg refuses or warns about, cv2 decides
+        return None
+    if out is not None and rgb.shape != out.shape:
+        return None
+    return out if out is not None else rgb
+
+
+def _has_exif(data: U8) -> bool:
+    """Whether the JPEG's header segments (before its first scan) include an APP1 Exif
+    segment, whose orientation cv2.imdecode applies; True where the headers do not parse
+    (then cv2 decides)."""
+    view = memoryview(data.data)
+    pos = 2
+    while pos + 4 <= len(view):
+        if view[pos] != 0xFF:
+            return True
+        marker = view[pos + 1]
+        if marker == 0xFF:  # fill byte
+            pos += 1
+            continue
+        if marker == 0xDA:  # start of scan: no more header segments
+            return False
+        if marker in _NO_LENGTH:
+            pos += 2
+            continue
+        length = (view[pos + 2] << 8) | view[pos + 3]
+        if marker == 0xE1 and bytes(view[pos + 4 : pos + 10]) == b"Exif\x00\x00":
+            return True
+        if marker == 0xD9 or length < 2:
+            return True
+        pos += 2 + length
+    return True
 
 
 def decode_frames(chunk: Any, rows: Sequence[int] | npt.NDArray[np.integer[Any]] | None = None,

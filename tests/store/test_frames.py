@@ -161,3 +161,118 @@ def test_an_undecodable_source_frame_falls_back_and_is_counted() -> None:
     assert row is not None and row["image"] == good and bad == [0]
     row, bad = maker.make(_job(damaged))
     assert row is None and bad == []  # remembered, not tried again
+
+
+def _cv2_reference(data: bytes, flip: bool = False) -> np.ndarray:
+    """What ``decode_frame`` gave before simplejpeg: cv2's BGR decode, to RGB, mirrored."""
+    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    assert bgr is not None
+    rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    return rgb[:, ::-1] if flip else rgb
+
+
+def _encodings() -> list[bytes]:
+    """JPEGs as cameras and encoders write them: qualities, chroma subsampling, progressive,
+    optimised Huffman tables, restart intervals, greyscale."""
+    pic = cv2.cvtColor(_picture(20), cv2.COLOR_RGB2BGR)
+    params: list[list[int]] = [[cv2.IMWRITE_JPEG_QUALITY, q] for q in (30, 75, 90, 95, 100)]
+    params += [[cv2.IMWRITE_JPEG_SAMPLING_FACTOR, factor]  # 4:1:1, 4:2:2, 4:2:0, 4:4:4
+               for factor in (0x411111, 0x211111, 0x221111, 0x111111)]
+    params += [[cv2.IMWRITE_JPEG_PROGRESSIVE, 1], [cv2.IMWRITE_JPEG_OPTIMIZE, 1],
+               [cv2.IMWRITE_JPEG_RST_INTERVAL, 4]]
+    out = []
+    for p in params:
+        ok, buf = cv2.imencode(".jpg", pic, p)
+        assert ok
+        out.append(buf.tobytes())
+    ok, grey = cv2.imencode(".jpg", cv2.cvtColor(pic, cv2.COLOR_BGR2GRAY))
+    assert ok
+    return [*out, grey.tobytes()]
+
+
+def test_simplejpeg_gives_cv2s_pixels_bit_for_bit() -> None:
+    """Plain JPEGs are decoded by simplejpeg (straight into the batch); every encoding
+    gives exactly cv2's pixels, mirrored or not, into ``out`` or not."""
+    import paad_data.store.frames as frames
+
+    out = np.empty((240, 320, 3), np.uint8)
+    for data in [*_encodings(), *(_jpeg(s) for s in range(30, 36))]:
+        assert frames._simple_jpeg(np.frombuffer(data, np.uint8), None) is not None  # used
+        for flip in (False, True):
+            want = _cv2_reference(data, flip)
+            assert np.array_equal(decode_frame(data, flip=flip), want)
+            assert np.array_equal(decode_frame(memoryview(data), flip=flip), want)
+            assert np.array_equal(decode_frame(data, flip=flip, forked=True), want)
+            out[:] = 7
+            assert decode_frame(data, out, flip=flip) is out and np.array_equal(out, want)
+
+
+def test_without_simplejpeg_cv2_decodes_the_same(monkeypatch) -> None:
+    import paad_data.store.frames as frames
+
+    files = [*_encodings()[:3], _png(21)]
+    with_it = [decode_frame(f, flip=k % 2 == 1) for k, f in enumerate(files)]
+    monkeypatch.setattr(frames, "_SIMPLEJPEG", False)
+    assert frames._simple_jpeg(np.frombuffer(files[0], np.uint8), None) is None
+    for k, f in enumerate(files):
+        assert np.array_equal(decode_frame(f, flip=k % 2 == 1), with_it[k])
+
+
+def _with_exif_orientation(data: bytes, orientation: int) -> bytes:
+    """The JPEG with an APP1 Exif segment (one IFD0 entry: Orientation) after SOI."""
+    import struct
+
+    tiff = b"MM\x00\x2a" + struct.pack(">I", 8) + struct.pack(">H", 1)
+    tiff += struct.pack(">HHIHH", 0x0112, 3, 1, orientation, 0) + struct.pack(">I", 0)
+    body = b"Exif\x00\x00" + tiff
+    return data[:2] + b"\xff\xe1" + struct.pack(">H", len(body) + 2) + body + data[2:]
+
+
+def test_an_exif_orientation_is_applied_as_cv2_applies_it() -> None:
+    import paad_data.store.frames as frames
+
+    square = cv2.imencode(".jpg", _picture(22, 240, 240))[1].tobytes()
+    turned = _with_exif_orientation(square, 6)  # rotate 90 degrees clockwise to view
+    assert frames._has_exif(np.frombuffer(turned, np.uint8))
+    assert not frames._has_exif(np.frombuffer(square, np.uint8))
+    want = _cv2_reference(turned)
+    assert not np.array_equal(want, _cv2_reference(square))  # cv2 does turn it
+    assert np.array_equal(decode_frame(turned), want)
+    out = np.empty((240, 240, 3), np.uint8)
+    assert np.array_equal(decode_frame(turned, out, flip=True), want[:, ::-1])
+
+
+def test_damaged_jpegs_decode_or_fail_as_cv2_decides() -> None:
+    """Truncated and corrupted JPEGs (which libjpeg often decodes with a warning, greying
+    what is missing): decode_frame gives cv2's pixels where cv2 decodes, and refuses where
+    cv2 refuses; a frame of another size is refused into ``out``."""
+    rng = np.random.default_rng(3)
+    out = np.empty((240, 320, 3), np.uint8)
+    decoded = refused = 0
+    for seed in range(4):
+        data = _jpeg(40 + seed)
+        cases = [data[:cut] for cut in rng.integers(100, len(data), 15)]
+        for _ in range(30):
+            damaged = bytearray(data)
+            at = int(rng.integers(0, len(data)))
+            damaged[at] = int(rng.integers(0, 256))
+            cases.append(bytes(damaged))
+        for case in cases:
+            if _full_decodes(case):
+                want = _cv2_reference(case)
+                if want.shape != out.shape:
+                    with pytest.raises(ValueError, match="expected"):
+                        decode_frame(case, out)
+                    continue
+                assert np.array_equal(decode_frame(case, out), want)
+                assert np.array_equal(decode_frame(case, flip=True), want[:, ::-1])
+                decoded += 1
+            else:
+                with pytest.raises(ValueError, match="does not decode"):
+                    decode_frame(case, out)
+                refused += 1
+    assert decoded > 20 and refused > 5
+    with pytest.raises(ValueError, match="expected"):
+        decode_frame(_jpeg(7, 240, 160), out)
+    with pytest.raises(ValueError, match="expected"):
+        decode_frame(_jpeg(7, 480, 640), out, flip=True)
