@@ -7,11 +7,13 @@ Normalisation (REFERENCE.md): image with the ImageNet mean and std, LiDAR clippe
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 import torch
 
 from paad_data import names
@@ -46,13 +48,19 @@ KEY_NORMALISED = "normalised"  # present in batches that loader workers normalis
 
 def normalise_batch(
     batch: dict[str, torch.Tensor], jitter: Jitter | None = None,
-    generator: torch.Generator | None = None,
+    generator: torch.Generator | None = None, *, image_done: bool = False,
 ) -> dict[str, torch.Tensor]:
-    """The batch with its inputs normalised where they are (used in loader workers)."""
-    inputs = prepare(batch, torch.device("cpu"), jitter, generator)
+    """The batch with its inputs normalised where they are (used in loader workers).
+
+    ``image_done``: the batch's image is already normalised (``normalise_frame``, by the
+    loader as it gathered the frames) and is kept as it is; only without jitter."""
+    if image_done and jitter is not None:
+        raise ValueError("a jittered batch's image is normalised here, after the jitter")
+    rest = {k: v for k, v in batch.items() if k != names.ARR_IMAGE} if image_done else batch
+    inputs = prepare(rest, torch.device("cpu"), jitter, generator)
     out = dict(batch)
     out[names.ARR_PATH_IMAGE] = inputs.path
-    if names.ARR_IMAGE in batch:
+    if names.ARR_IMAGE in batch and not image_done:
         out[names.ARR_IMAGE] = inputs.image
     if names.ARR_LIDAR in batch:
         out[names.ARR_LIDAR] = inputs.lidar
@@ -80,14 +88,11 @@ def prepare(
             lidar=(lidar if lidar is not None else torch.zeros((n, names.N_LIDAR_BEAMS))
                    ).to(device),
         )
-    path = batch[names.ARR_PATH_IMAGE].to(device, non_blocking=True)
-    path = path.unsqueeze(1) * (1.0 / 255.0)  # uint8 to float and scaled in one pass
+    path = _path_planes(batch[names.ARR_PATH_IMAGE].to(device, non_blocking=True))
     n = path.shape[0]
     if names.ARR_IMAGE in batch:
         raw = batch[names.ARR_IMAGE].to(device, non_blocking=True)
-        std = torch.tensor(IMAGENET_STD, device=device).view(1, 3, 1, 1)
-        mean = torch.tensor(IMAGENET_MEAN, device=device).view(1, 3, 1, 1)
-        scale, shift = 1.0 / (255.0 * std), mean / std
+        scale, shift = _scale_shift(device)
         if jitter is not None:
             image = colour_jitter(to_planes(raw), jitter, generator)
             image = image.mul_(scale).sub_(shift)
@@ -102,6 +107,52 @@ def prepare(
     else:
         lidar = torch.zeros((n, names.N_LIDAR_BEAMS), device=device)
     return Inputs(image=image, path=path, lidar=lidar)
+
+
+_PATH_SCALE = 1.0 / 255.0
+
+
+def _path_planes(path: torch.Tensor) -> torch.Tensor:
+    """Path images (B,H,W) to (B,1,H,W) float32 in [0, 1]: ``x * float32(1 / 255)``.
+
+    On a CPU a uint8 batch is converted and scaled by numpy (one pass, on the calling
+    thread: the same float32 product as torch's, bit for bit, tested on all 256 values).
+    torch's elementwise kernel would split a batch this large across its intra-op
+    threads, and with the loader's threads each starting such a team beside the
+    training's, the cores spend more time waking and spinning those threads than
+    multiplying (about 4x the CPU per batch, docs/performance.md)."""
+    if path.device.type == "cpu" and path.dtype == torch.uint8:
+        planes = np.multiply(path.numpy()[:, None], np.float32(_PATH_SCALE), dtype=np.float32)
+        return torch.from_numpy(planes)
+    return path.unsqueeze(1) * _PATH_SCALE  # uint8 to float and scaled in one pass
+
+
+def _scale_shift(device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    """The image normalisation ``x * scale - shift`` per channel, (1,3,1,1) float32:
+    ``scale = 1 / (255 std)``, ``shift = mean / std`` (ImageNet's)."""
+    std = torch.tensor(IMAGENET_STD, device=device).view(1, 3, 1, 1)
+    mean = torch.tensor(IMAGENET_MEAN, device=device).view(1, 3, 1, 1)
+    return 1.0 / (255.0 * std), mean / std
+
+
+@functools.cache
+def frame_normaliser() -> Callable[[npt.NDArray[np.uint8], npt.NDArray[np.float32]], None]:
+    """``normalise(rgb, out)``: one (H,W,3) uint8 RGB frame into a (3,H,W) float32 ``out``,
+    normalised as ``prepare`` normalises a batch without jitter on a CPU (the same cv2
+    split and per-plane ``addWeighted``, so the same floats, bit for bit, tested). The
+    loader's threads normalise each frame as they gather it, while it is in the cache, and
+    skip the batch's uint8 copy. Not for forked DataLoader workers (cv2's thread pool)."""
+    import cv2
+
+    scale_t, shift_t = _scale_shift(torch.device("cpu"))
+    scale, shift = scale_t.view(3).tolist(), shift_t.view(3).tolist()
+
+    def normalise(rgb: npt.NDArray[np.uint8], out: npt.NDArray[np.float32]) -> None:
+        for k, plane in enumerate(cv2.split(rgb)):
+            cv2.addWeighted(plane, scale[k], plane, 0.0, -shift[k], dst=out[k],
+                            dtype=cv2.CV_32F)
+
+    return normalise
 
 
 def to_planes(raw: torch.Tensor, scale: Sequence[float] = (1.0, 1.0, 1.0),

@@ -30,7 +30,7 @@ from torch.utils.data import IterableDataset, get_worker_info
 from paad_data import names
 from paad_data.config import CameraConfig
 from paad_data.errors import DatasetError
-from paad_data.model.augment import Jitter, normalise_batch
+from paad_data.model.augment import Jitter, frame_normaliser, normalise_batch
 from paad_data.model.chunks import ChunkUnit, plan_chunks
 from paad_data.model.mirror import mirror_path_image, mirror_sample
 from paad_data.model.ranks import Ranks, unit_slice
@@ -145,9 +145,10 @@ class ChunkStream(IterableDataset[Batch]):
                       unit.shard_id)
 
     def _gather(self, chunks: dict[int, _Chunk], cid: npt.NDArray[np.int64],
-                item: npt.NDArray[np.int64]) -> Batch:
+                item: npt.NDArray[np.int64], image_done: bool = False) -> Batch:
         """A batch of the given (chunk, item) samples: each sample is copied once, from
-        its decoded chunk into the batch, mirrored on the way where its row says flip."""
+        its decoded chunk into the batch, mirrored on the way where its row says flip.
+        ``image_done``: the frames are normalised as they are gathered (``_images``)."""
         n = len(cid)
         picked = [chunks[int(c)] for c in cid]
         positions = np.array([ch.positions[k] for ch, k in zip(picked, item, strict=True)],
@@ -157,7 +158,8 @@ class ChunkStream(IterableDataset[Batch]):
         out: dict[str, np.ndarray] = {}
         for field in self.fields:
             if field == names.ARR_IMAGE:
-                out[field] = self._images(picked, rows, flips)
+                out[field] = (self._normalised_images(picked, rows, flips) if image_done
+                              else self._images(picked, rows, flips))
                 continue
             first = picked[0].arrays[field]
             buf = np.empty((n, *first.shape[1:]), dtype=first.dtype)
@@ -196,6 +198,41 @@ class ChunkStream(IterableDataset[Batch]):
             else:
                 buf[j] = stored[row]
         return buf
+
+    def _normalised_images(self, picked: list[_Chunk], rows: list[int], flips: list[bool]
+                           ) -> npt.NDArray[np.float32]:
+        """The batch's camera frames normalised, (B,3,H,W) float32, as ``normalise_batch``
+        would normalise ``_images``' uint8 batch (the same floats): each frame, decoded
+        into (or mirrored into) one scratch frame or read where it lies in a raw chunk, is
+        normalised straight into the batch while it is in the cache, with no uint8 batch
+        between. In this process only (a loader thread, not a forked worker)."""
+        import cv2
+
+        cam = self._cameras[picked[0].shard_id]
+        h, w = cam.height_px, cam.width_px
+        out = np.empty((len(rows), 3, h, w), dtype=np.float32)
+        scratch = np.empty((h, w, 3), dtype=np.uint8)
+        normalise = frame_normaliser()
+        for j, (chunk, row, flip) in enumerate(zip(picked, rows, flips, strict=True)):
+            stored = chunk.arrays[names.ARR_IMAGE]
+            frame: npt.NDArray[np.uint8]
+            if stored.dtype == object:
+                frame = decode_frame(stored[row], scratch, flip=flip)
+            else:
+                frame = stored[row]
+                if frame.shape != scratch.shape:  # as the uint8 batch's copy would refuse
+                    raise ValueError(f"a stored frame of shape {frame.shape}, expected "
+                                     f"{scratch.shape}")
+                if flip:
+                    frame = np.asarray(cv2.flip(frame, 1, dst=scratch), dtype=np.uint8)
+            normalise(np.ascontiguousarray(frame), out[j])
+        return out
+
+    def _fused(self) -> bool:
+        """Whether the frames are normalised as they are gathered: the stream normalises,
+        with no jitter (which works on the un-normalised planes), in this process."""
+        return (self.normalise and self.jitter is None and names.ARR_IMAGE in self.fields
+                and get_worker_info() is None)
 
     def __iter__(self) -> Iterator[Batch]:
         epoch = self.epoch
@@ -252,15 +289,19 @@ class ChunkStream(IterableDataset[Batch]):
             units = self._unit_of[positions]
             chunks = {int(u): self.cache.get(int(u), self.units[int(u)], self._read_chunk)
                       for u in np.unique(units)}
-            batch = self._gather(chunks, units, self._item_of[positions])
-            yield normalise_batch(batch, self.jitter, gen) if self.normalise else batch
+            fused = self._fused()
+            batch = self._gather(chunks, units, self._item_of[positions], fused)
+            yield (normalise_batch(batch, self.jitter, gen, image_done=fused)
+                   if self.normalise else batch)
 
     def _send(self, chunks: dict[int, _Chunk], pending: npt.NDArray[np.int64],
               gen: torch.Generator) -> Iterator[Batch]:
         for lo in range(0, len(pending), self.batch_size):
             part = pending[lo : lo + self.batch_size]
-            batch = self._gather(chunks, part[:, 0], part[:, 1])
-            yield normalise_batch(batch, self.jitter, gen) if self.normalise else batch
+            fused = self._fused()
+            batch = self._gather(chunks, part[:, 0], part[:, 1], fused)
+            yield (normalise_batch(batch, self.jitter, gen, image_done=fused)
+                   if self.normalise else batch)
 
 
 class ChunkCache:

@@ -19,6 +19,7 @@ import pytest
 
 from paad_data import names
 from paad_data.render import render_path_image
+from paad_data.store.frames import encode_frame
 from paad_data.store.index import write_index
 from paad_data.store.install import write_shard
 from paad_data.store.layout import index_path, split_dir
@@ -71,13 +72,15 @@ def write_tiny_dataset(
     seed: int = 0,
     test_days: int = 1,
     shuffle_train_labels: bool = False,
+    image: str = "raw",
 ) -> TinyDataset:
     """Write one shard per day (``per_day`` samples), the index and a paad-balanced split.
 
     ``shuffle_train_labels``: the control, a dataset without signal on the training days:
     their label rows (and so which samples are anomalous, and mirrored by the split) are
     permuted across every training sample before anything is written; the test days keep
-    their true labels.
+    their true labels. ``image="source"``: the frames stored as JPEG files (quality 90),
+    as a source dataset stores a recording's JPEGs.
     """
     rng = np.random.default_rng(seed)
     per_day_data = [_samples(rng, per_day, rate) for _ in days]
@@ -97,6 +100,10 @@ def write_tiny_dataset(
         stamps = start_ns + np.arange(per_day, dtype=np.int64) * TICK_NS
         arrays = {k: data[k] for k in names.SHARD_ARRAYS if k in data}
         arrays[names.ARR_STAMP] = stamps
+        if image == "source":
+            files = np.empty(per_day, dtype=object)
+            files[:] = [encode_frame(f, "jpeg", 90) for f in arrays[names.ARR_IMAGE]]
+            arrays[names.ARR_IMAGE] = files
         write_shard(root, shard, arrays, {
             names.ATTR_DAY: day, names.ATTR_START_NS: int(start_ns),
             names.ATTR_N_SAMPLES: per_day, names.ATTR_RECORDING: {"name": shard},
@@ -154,3 +161,10 @@ def shuffled_tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> TinyDatas
     """``tiny_dataset`` with its training labels shuffled before the split: the control."""
     return write_tiny_dataset(tmp_path_factory.mktemp("tiny-shuffled") / "dataset",
                               shuffle_train_labels=True)
+
+
+@pytest.fixture(scope="session")
+def tiny_source_dataset(tmp_path_factory: pytest.TempPathFactory) -> TinyDataset:
+    """``tiny_dataset`` with its frames stored as JPEG files (a source dataset)."""
+    return write_tiny_dataset(tmp_path_factory.mktemp("tiny-source") / "dataset",
+                              image="source")

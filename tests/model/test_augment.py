@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -11,7 +12,9 @@ from paad_data.model.augment import (
     IMAGENET_MEAN,
     IMAGENET_STD,
     Jitter,
+    _path_planes,
     colour_jitter,
+    frame_normaliser,
     jitter_transforms,
     prepare,
     to_planes,
@@ -85,3 +88,30 @@ def test_jittered_batches_are_normalised_after_the_jitter() -> None:
     std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
     mean = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
     assert torch.allclose(got.image, (jittered / 255.0 - mean) / std, atol=1e-5)
+
+
+def test_a_frame_normalised_alone_is_the_batchs_normalisation_bit_for_bit() -> None:
+    """``frame_normaliser`` (the loader threads' per-frame path) gives exactly the floats
+    that ``prepare`` gives for the batch on a CPU, every uint8 value in every channel."""
+    gen = torch.Generator().manual_seed(4)
+    raw = torch.randint(0, 256, (3, 240, 320, 3), dtype=torch.uint8, generator=gen)
+    raw[0].view(-1, 3)[:256] = torch.arange(256, dtype=torch.uint8).view(256, 1)
+    batch = {names.ARR_IMAGE: raw, names.ARR_PATH_IMAGE: raw[..., 0].clone()}
+    want = prepare(batch, torch.device("cpu")).image
+    normalise = frame_normaliser()
+    out = np.full((3, 3, 240, 320), np.nan, np.float32)
+    for i in range(3):
+        normalise(raw[i].numpy(), out[i])
+    assert torch.equal(torch.from_numpy(out), want)
+
+
+def test_path_planes_are_torchs_product_for_every_value() -> None:
+    values = torch.arange(256, dtype=torch.uint8).view(2, 8, 16)
+    want = values.unsqueeze(1) * (1.0 / 255.0)  # torch's own kernel, as before
+    got = _path_planes(values)
+    assert got.dtype == torch.float32 and got.shape == (2, 1, 8, 16)
+    assert torch.equal(got, want)
+    strided = values.transpose(1, 2)  # not contiguous: the same values
+    assert torch.equal(_path_planes(strided), strided.unsqueeze(1) * (1.0 / 255.0))
+    floats = values.float()
+    assert torch.equal(_path_planes(floats), floats.unsqueeze(1) * (1.0 / 255.0))

@@ -47,17 +47,67 @@ def test_threads_give_the_dataloader_batches_in_its_order(tiny_dataset, workers:
                               np.concatenate([b[KEY_INDEX] for b in threads[1]]))
 
 
-def test_threads_normalise_as_the_worker_processes_do(tiny_dataset) -> None:
-    got = _epochs(make_loader(_stream(tiny_dataset, normalise=True, jitter=True), workers=2,
+@pytest.mark.parametrize("jitter", [True, False])
+def test_threads_normalise_as_the_worker_processes_do(tiny_dataset, jitter: bool) -> None:
+    got = _epochs(make_loader(_stream(tiny_dataset, normalise=True, jitter=jitter), workers=2,
                               kind="threads"), 1)[0]
-    want = _epochs(make_loader(_stream(tiny_dataset, normalise=True, jitter=True), workers=2,
-                               kind="processes"), 1)[0]
+    want = _epochs(make_loader(_stream(tiny_dataset, normalise=True, jitter=jitter),
+                               workers=2, kind="processes"), 1)[0]
     assert len(got) == len(want)
     for a, b in zip(got, want, strict=True):
         assert a[names.ARR_IMAGE].dtype == np.float32
         np.testing.assert_array_equal(a[KEY_INDEX], b[KEY_INDEX])
         for k in ALL:
             np.testing.assert_allclose(a[k], b[k], rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize("frames", ["raw", "source"])
+@pytest.mark.parametrize("order", ["uniform", "chunks"])
+def test_frames_normalised_as_gathered_equal_the_batch_normalisation(
+    request, monkeypatch, frames: str, order: str
+) -> None:
+    """Without jitter, a loader thread normalises each frame as it decodes or copies it
+    (``_normalised_images``); the batches are those of normalising the gathered uint8
+    batch afterwards (``_images``, then ``normalise_batch``), bit for bit, mirrored rows
+    included."""
+    data = request.getfixturevalue("tiny_source_dataset" if frames == "source"
+                                   else "tiny_dataset")
+    rows = read_split(data.root, data.splits / "train.parquet")
+    assert rows.flip.any()
+
+    def batches() -> list[dict[str, torch.Tensor]]:
+        stream = ChunkStream(data.root, rows, ALL, batch_size=8, shuffle=True, seed=5,
+                             buffer_samples=32, normalise=True, order=order)
+        return list(stream.batches(1, 0, 1))
+
+    calls = []
+    fused_images = ChunkStream._normalised_images
+
+    def spy(self, *args):  # type: ignore[no-untyped-def]
+        calls.append(1)
+        return fused_images(self, *args)
+
+    monkeypatch.setattr(ChunkStream, "_normalised_images", spy)
+    got = batches()
+    assert len(calls) == len(got) > 1  # every batch took the fused path
+    monkeypatch.setattr(ChunkStream, "_fused", lambda self: False)
+    want = batches()
+    assert len(calls) == len(got)
+    assert len(got) == len(want)
+    for a, b in zip(got, want, strict=True):
+        assert a.keys() == b.keys()
+        for k in a:
+            assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, k
+            assert torch.equal(a[k], b[k]), k
+        assert a[names.ARR_IMAGE].dtype == torch.float32
+        assert a[names.ARR_IMAGE].is_contiguous()
+
+
+def test_a_jittered_or_forked_stream_does_not_normalise_frames_as_gathered(tiny_dataset
+                                                                           ) -> None:
+    assert _stream(tiny_dataset, normalise=True)._fused()
+    assert not _stream(tiny_dataset, normalise=True, jitter=True)._fused()
+    assert not _stream(tiny_dataset, normalise=False)._fused()
 
 
 def _loader_threads() -> list[threading.Thread]:
