@@ -21,8 +21,14 @@ committed to a bucket as ``extract`` commits it, then ``train``'s path is timed:
 into a ``--cache`` folder (cold, then warm: nothing changed), and the loader on the copy,
 beside the loader on the local disk in the same run.
 
+``--previous TREE`` times a git worktree of an earlier commit (``git worktree add /tmp/prev
+COMMIT``) against this tree: each loader run in a fresh process on the same data, the two
+trees interleaved, ``--repeat`` runs each. ``--train-epoch`` times one tiny-model CPU epoch
+per kind of frames, ``--train-runs`` fresh processes each, interleaved (ABBA), medians.
+
 Usage: python benchmarks/loader_bench.py [--samples 2400] [--workers 2] [--epochs 2]
-       [--image source|raw|both] [--s3]
+       [--image source|raw|both] [--s3] [--previous TREE [--repeat 2]]
+       [--train-epoch [--train-runs 3]]
 """
 
 from __future__ import annotations
@@ -208,21 +214,92 @@ def time_chunked(dataset: Path, split: Path, workers: int, epochs: int, jitter: 
     return rates, (_cpu_s() - cpu0) / total
 
 
-def time_decode(dataset: Path) -> None:
-    """The decode alone, one thread: stored JPEG to RGB uint8 (``store.frames``)."""
+def time_decode(dataset: Path) -> float:
+    """The decode alone, one thread: stored JPEG to RGB uint8 (``store.frames``), into a
+    batch's frame; beside it cv2's decode + BGR to RGB (what it was before simplejpeg).
+    Returns the first, CPU seconds per frame."""
     from paad_data.store.frames import decode_frame
 
     group = zarr.open_group(str(shard_path(dataset, "s0")), mode="r")
     files = list(group[names.ARR_IMAGE][: min(512, group[names.ARR_IMAGE].shape[0])])
     out = np.empty((names.IMAGE_H, names.IMAGE_W, 3), np.uint8)
-    times = []
-    for _ in range(3):
-        started = time.process_time()
-        for data in files:
-            decode_frame(data, out)
-        times.append((time.process_time() - started) / len(files))
-    print(f"decode alone (cv2.imdecode + BGR to RGB, one thread): "
-          f"{sorted(times)[1] * 1e3:.2f} CPU-ms per frame, median of 3")
+
+    def cv2_decode(data: bytes, into: np.ndarray) -> None:
+        bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+        cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB, dst=into)
+
+    medians = {}
+    for name, decode in (("store.frames.decode_frame", decode_frame),
+                         ("cv2.imdecode + BGR to RGB", cv2_decode)):
+        times = []
+        for _ in range(5):
+            started = time.thread_time()
+            for data in files:
+                decode(data, out)
+            times.append((time.thread_time() - started) / len(files))
+        medians[name] = sorted(times)[2]
+        print(f"decode alone ({name}, into the batch, one thread): "
+              f"{medians[name] * 1e3:.3f} CPU-ms per frame, median of 5")
+    return medians["store.frames.decode_frame"]
+
+
+def _chunked_elsewhere(tree: Path, dataset: Path, split: Path, workers: int, epochs: int,
+                       jitter: bool, kind: str, order: str) -> tuple[list[float], float]:
+    """``time_chunked`` in a fresh process, with the code of the git worktree ``tree``
+    (this tree's, or a previous commit's checked out beside it): the same data, the same
+    measurement, each tree's own loader."""
+    import json
+    import subprocess
+    import sys
+
+    code = ("import json, sys; from pathlib import Path; import loader_bench as b; "
+            "r, c = b.time_chunked(Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3]), "
+            "int(sys.argv[4]), sys.argv[5] == '1', sys.argv[6], sys.argv[7]); "
+            "print('RESULT', json.dumps([r, c]))")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tree), str(tree / "benchmarks")])}
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(dataset), str(split), str(workers), str(epochs),
+         "1" if jitter else "0", kind, order],
+        env=env, cwd=tree, check=True, capture_output=True, text=True)
+    line = next(x for x in done.stdout.splitlines() if x.startswith("RESULT "))
+    rates, cpu = json.loads(line.removeprefix("RESULT "))
+    return [float(r) for r in rates], float(cpu)
+
+
+def compare_trees(datasets: dict[str, tuple[Path, Path]], previous: Path, args: argparse.Namespace
+                  ) -> None:
+    """This tree's loader against ``previous``'s, interleaved (this, previous, previous,
+    this, ...: drifts in the machine's load fall on both), each run a fresh process on
+    the same datasets; the medians of ``--repeat`` runs each."""
+    here = Path(__file__).resolve().parents[1]
+    orders = ("uniform", "chunks") if args.order == "both" else (args.order,)
+    for order in orders:
+        for image, (dataset, split) in datasets.items():
+            for spec in args.kinds.split(","):
+                kind, jitter = spec.split("+")[0], spec.endswith("+jitter")
+                runs: dict[str, list[tuple[list[float], float]]] = {"this": [], "prev": []}
+                for r in range(args.repeat):
+                    pair = ("this", "prev") if r % 2 == 0 else ("prev", "this")
+                    for who in pair:
+                        tree = here if who == "this" else previous
+                        load = os.getloadavg()[0]
+                        rates, cpu = _chunked_elsewhere(tree, dataset, split, args.workers,
+                                                        args.epochs, jitter, kind, order)
+                        runs[who].append((rates, cpu))
+                        print(f"  {order} shuffle, {image} frames, {kind}"
+                              f"{' + jitter' if jitter else ''}, {who} tree: "
+                              f"{', '.join(f'{x:,.0f}' for x in rates)} samples/s per epoch; "
+                              f"{cpu * 1e3:.3f} CPU-ms per sample (load {load:.1f} before, "
+                              f"{os.getloadavg()[0]:.1f} after)")
+                for who in ("this", "prev"):
+                    best = [max(rates[1:] or rates) for rates, _ in runs[who]]
+                    cpus = [cpu for _, cpu in runs[who]]
+                    print(f"{order} shuffle, {image} frames, {args.workers} worker {kind}"
+                          f"{' + jitter' if jitter else ''}, {who} tree"
+                          f"{'' if who == 'this' else f' ({previous})'}: median over "
+                          f"{args.repeat} runs of the best epoch after the first "
+                          f"{float(np.median(best)):,.0f} samples/s; "
+                          f"{float(np.median(cpus)) * 1e3:.3f} CPU-ms per sample")
 
 
 def time_reference(table: Path, workers: int) -> tuple[float, float]:
@@ -236,8 +313,9 @@ def time_reference(table: Path, workers: int) -> tuple[float, float]:
     return rate, (_cpu_s() - cpu0) / seen
 
 
-def time_train_epoch(dataset: Path, split: Path, run: Path) -> None:
-    """One epoch of the tiny PAAD model on the CPU (1 worker), scored on a 64-row test."""
+def time_train_epoch(dataset: Path, split: Path, run: Path) -> float:
+    """One epoch of the tiny PAAD model on the CPU (1 worker), scored on a 64-row test;
+    returns the epoch's training seconds."""
     from paad_data.model.network import ModelConfig
     from paad_data.model.train import train
     from paad_data.model.train_config import TrainConfig
@@ -249,6 +327,45 @@ def time_train_epoch(dataset: Path, split: Path, run: Path) -> None:
     record = train(config, run).history[-1]
     print(f"tiny PAAD, one CPU epoch of {table.num_rows} train rows: {record.train_s:.1f} s "
           f"({record.samples_per_s:,.0f} samples/s), with colour jitter, 1 worker")
+    return float(record.train_s)
+
+
+def compare_train_epochs(datasets: dict[str, tuple[Path, Path]], root: Path, runs: int
+                         ) -> None:
+    """``time_train_epoch`` on each kind of frames, ``runs`` times each, every run a fresh
+    process (the same state: nothing warmed by a run before), the kinds interleaved in an
+    ABBA order (source, raw, raw, source, ...) so a drift in the machine's load falls on
+    both; the epoch's seconds, the child's CPU seconds, the load average around each."""
+    import subprocess
+    import sys
+
+    here = Path(__file__).resolve().parent
+    kinds = list(datasets)
+    seconds: dict[str, list[float]] = {k: [] for k in kinds}
+    cpu: dict[str, list[float]] = {k: [] for k in kinds}
+    code = ("import sys; from pathlib import Path; import loader_bench as b; "
+            "print('RESULT', b.time_train_epoch(Path(sys.argv[1]), Path(sys.argv[2]), "
+            "Path(sys.argv[3])))")
+    for r in range(runs):
+        for image in kinds if r % 2 == 0 else kinds[::-1]:
+            dataset, split = datasets[image]
+            out = root / f"run-{image}-{r}"
+            load = os.getloadavg()[0]
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            done = subprocess.run([sys.executable, "-c", code, str(dataset), str(split),
+                                   str(out)], cwd=here, check=True, capture_output=True,
+                                  text=True)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            used = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+            line = next(x for x in done.stdout.splitlines() if x.startswith("RESULT "))
+            seconds[image].append(float(line.split()[1]))
+            cpu[image].append(used)
+            print(f"  run {r + 1}, {image} frames: epoch {seconds[image][-1]:.1f} s, process "
+                  f"CPU {used:.1f} s (load {load:.1f} before, {os.getloadavg()[0]:.1f} after)")
+    for image in kinds:
+        print(f"tiny PAAD CPU epoch, {image} frames: median {np.median(seconds[image]):.1f} s "
+              f"of {', '.join(f'{x:.1f}' for x in seconds[image])}; process CPU median "
+              f"{np.median(cpu[image]):.1f} s")
 
 
 def time_s3(dataset: Path, split: Path, root: Path, workers: int, epochs: int) -> None:
@@ -320,6 +437,14 @@ def main() -> None:
                         help="only the loader on local disk against the local S3 server")
     parser.add_argument("--train-epoch", action="store_true",
                         help="also time one epoch of the tiny model on the train split (CPU)")
+    parser.add_argument("--train-runs", type=int, default=3,
+                        help="with --train-epoch: fresh-process epochs per kind of frames, "
+                             "interleaved (default 3; the medians)")
+    parser.add_argument("--previous", type=Path,
+                        help="a git worktree of an earlier commit: time its loader against "
+                             "this tree's on the same data, interleaved in fresh processes")
+    parser.add_argument("--repeat", type=int, default=2,
+                        help="with --previous: runs of each tree per loader (default 2)")
     args = parser.parse_args()
     root = args.keep or Path(tempfile.mkdtemp(prefix="paad-loader-bench-"))
     images = ("source", "raw") if args.image == "both" else (args.image,)
@@ -346,7 +471,15 @@ def main() -> None:
         print(f"reference-style loader, {args.workers} workers: {ref:,.0f} samples/s; "
               f"{ref_cpu * 1e3:.2f} CPU-ms per sample")
         if "source" in datasets:
-            time_decode(datasets["source"][0])
+            decode_s = time_decode(datasets["source"][0])
+        if args.previous is not None:
+            compare_trees(datasets, args.previous.resolve(), args)
+            print(f"load average after: {os.getloadavg()[0]:.1f}")
+            if "source" in datasets:
+                print(f"the decode alone: {decode_s * 1e3:.3f} CPU-ms per sample")
+            if args.train_epoch:
+                compare_train_epochs(datasets, root, args.train_runs)
+            return
         orders = ("uniform", "chunks") if args.order == "both" else (args.order,)
         for order in orders:
             for image in images:
@@ -363,9 +496,7 @@ def main() -> None:
                           f"({ref_cpu / cpu:.1f}x less)")
         print(f"load average after: {os.getloadavg()[0]:.1f}")
         if args.train_epoch:
-            for image in images:
-                print(f"{image} frames:", end=" ")
-                time_train_epoch(*datasets[image], root / f"run-{image}")
+            compare_train_epochs(datasets, root, args.train_runs)
     finally:
         if args.keep is None:
             shutil.rmtree(root, ignore_errors=True)
