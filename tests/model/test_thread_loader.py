@@ -103,6 +103,25 @@ def test_frames_normalised_as_gathered_equal_the_batch_normalisation(
         assert a[names.ARR_IMAGE].is_contiguous()
 
 
+def test_threads_decode_source_frames_as_the_worker_processes_do(tiny_source_dataset
+                                                                 ) -> None:
+    """Several threads decoding JPEGs at once (simplejpeg, cv2) give the worker processes'
+    batches, uint8 frames and normalised ones (within the processes' torch rounding)."""
+    for normalise in (False, True):
+        got = _epochs(make_loader(_stream(tiny_source_dataset, normalise=normalise),
+                                  workers=3, kind="threads"), 1)[0]
+        want = _epochs(make_loader(_stream(tiny_source_dataset, normalise=normalise),
+                                   workers=3, kind="processes"), 1)[0]
+        assert len(got) == len(want) > 3
+        for a, b in zip(got, want, strict=True):
+            np.testing.assert_array_equal(a[KEY_INDEX], b[KEY_INDEX])
+            for k in ALL:
+                if normalise:
+                    np.testing.assert_allclose(a[k], b[k], rtol=0, atol=1e-5)
+                else:
+                    np.testing.assert_array_equal(a[k], b[k])
+
+
 def test_a_jittered_or_forked_stream_does_not_normalise_frames_as_gathered(tiny_dataset
                                                                            ) -> None:
     assert _stream(tiny_dataset, normalise=True)._fused()
