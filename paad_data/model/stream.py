@@ -36,7 +36,7 @@ from paad_data.model.mirror import mirror_path_image, mirror_sample
 from paad_data.model.ranks import Ranks, unit_slice
 from paad_data.render.bev import render_bev_path_image
 from paad_data.store.chunks import ChunkFiles
-from paad_data.store.frames import decode_frame
+from paad_data.store.frames import damaged_frame, decode_frame
 from paad_data.store.layout import open_shard, shard_camera, shard_path
 from paad_data.store.splits import SplitRows
 
@@ -192,12 +192,25 @@ class ChunkStream(IterableDataset[Batch]):
         for j, (chunk, row, flip) in enumerate(zip(picked, rows, flips, strict=True)):
             stored = chunk.arrays[names.ARR_IMAGE]
             if stored.dtype == object:
-                decode_frame(stored[row], buf[j], flip=flip, forked=forked)
+                self._decode(chunk, row, buf[j], flip=flip, forked=forked)
             elif flip:
                 buf[j] = mirror_sample(names.ARR_IMAGE, stored[row])
             else:
                 buf[j] = stored[row]
         return buf
+
+    def _decode(self, chunk: _Chunk, row: int, out: npt.NDArray[np.uint8], *, flip: bool,
+                forked: bool = False) -> npt.NDArray[np.uint8]:
+        """``decode_frame`` of the chunk's stored frame at chunk row ``row``; where it does
+        not decode, a DatasetError naming its shard and row."""
+        try:
+            return decode_frame(chunk.arrays[names.ARR_IMAGE][row], out, flip=flip,
+                                forked=forked)
+        except ValueError as err:
+            k = int(np.flatnonzero(chunk.local == row)[0])
+            shard = self.rows.shards[chunk.shard_id]
+            raise damaged_frame(shard_path(self.dataset, shard),
+                                int(self.rows.row[chunk.positions[k]]), err) from None
 
     def _normalised_images(self, picked: list[_Chunk], rows: list[int], flips: list[bool]
                            ) -> npt.NDArray[np.float32]:
@@ -217,7 +230,7 @@ class ChunkStream(IterableDataset[Batch]):
             stored = chunk.arrays[names.ARR_IMAGE]
             frame: npt.NDArray[np.uint8]
             if stored.dtype == object:
-                frame = decode_frame(stored[row], scratch, flip=flip)
+                frame = self._decode(chunk, row, scratch, flip=flip)
             else:
                 frame = stored[row]
                 if frame.shape != scratch.shape:  # as the uint8 batch's copy would refuse

@@ -175,7 +175,7 @@ _SIMPLEJPEG: Any = None  # the module once imported; False where it is not insta
 @functools.cache
 def _import_simplejpeg() -> Any:
     try:
-        import simplejpeg  # type: ignore[import-untyped]
+        import simplejpeg
     except ImportError:  # pragma: no cover - a dependency; cv2 decodes without it
         return False
     return simplejpeg

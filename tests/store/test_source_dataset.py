@@ -214,3 +214,9 @@ def test_every_reader_names_the_shard_and_row_of_a_damaged_frame(
     assert not list((tmp_path / "out").glob("*.csv"))  # no export that looks complete
     with pytest.raises(DatasetError, match=named):
         preview_dataset(copy, tmp_path / "p.png", n=len(ds), seed=0)
+    rows = read_split(copy, _split(copy))
+    for normalise in (False, True):  # uint8 batches, and frames normalised as gathered
+        stream = ChunkStream(copy, rows, (names.ARR_PATH_IMAGE, names.ARR_IMAGE), batch_size=8,
+                             shuffle=True, seed=1, normalise=normalise)
+        with pytest.raises(DatasetError, match=named):
+            list(stream.batches(0, 0, 1))
