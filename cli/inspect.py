@@ -27,11 +27,12 @@ def inspect(
     from paad_data.errors import UsageError
     from paad_data.extraction.inspect import inspect_location
     from paad_data.recording.remote import locations
+    from paad_data.storage.location import text
 
     config = load_config(config_file)
     paths = locations(recordings)
     if not paths:
-        raise UsageError("no recordings found in " + ", ".join(map(str, recordings)))
+        raise UsageError("no recordings found in " + ", ".join(map(text, recordings)))
     reports: list[dict[str, Any]] = []
     failed: list[int] = []
     for path in paths:
@@ -39,9 +40,10 @@ def inspect(
             report = inspect_location(path, config, msg_dir, full=full)
         except PaadError as err:
             failed.append(err.exit_code)
-            reports.append({"path": str(path), "error": str(err)})
+            reports.append({"path": text(path), "error": str(err)})
             if not as_json:
-                err_console.print(f"{path}: error: {err}", highlight=False, soft_wrap=True)
+                err_console.print(f"{text(path)}: error: {err}", highlight=False,
+                                  soft_wrap=True)
             continue
         reports.append(report)
         if not as_json:

@@ -122,9 +122,23 @@ def _main(
         format="%(levelname)s: %(message)s",
         stream=sys.stderr,
     )
-    if not verbose:  # the storage libraries log their credential look-ups at INFO
-        for name in ("botocore", "aiobotocore", "s3fs", "gcsfs", "fsspec"):
-            logging.getLogger(name).setLevel(logging.WARNING)
+    quiet_libraries(verbose)
+
+
+# The storage libraries log their credential look-ups at INFO and, at DEBUG, every request
+# with its Authorization header (the access key id): INFO at most, even with --verbose.
+STORAGE_LOGGERS = ("botocore", "aiobotocore", "boto3", "s3fs", "gcsfs", "fsspec", "urllib3",
+                   "aiohttp", "google.auth", "adlfs", "azure")
+# Dask's LocalCluster announces its scheduler, workers and dashboard at INFO: shown with
+# --verbose only.
+CLUSTER_LOGGERS = ("distributed", "dask", "tornado", "bokeh")
+
+
+def quiet_libraries(verbose: bool) -> None:
+    """The libraries' loggers at WARNING, or with ``verbose`` at INFO (never at DEBUG,
+    where the storage libraries print request headers)."""
+    for name in STORAGE_LOGGERS + CLUSTER_LOGGERS:
+        logging.getLogger(name).setLevel(logging.INFO if verbose else logging.WARNING)
 
 
 def _usage_error(err: BaseException) -> bool:
@@ -150,7 +164,11 @@ def run() -> None:
     except PaadError as err:
         if _state["debug"]:
             raise
-        typer.echo(f"paad-data: error: {err}", err=True)
+        from paad_data.cli._storage import shown_text
+
+        from paad_data.storage.fs import scrub
+
+        typer.echo(f"paad-data: error: {scrub(shown_text(str(err)))}", err=True)
         sys.exit(err.exit_code)
     except KeyboardInterrupt:
         typer.echo("paad-data: interrupted", err=True)

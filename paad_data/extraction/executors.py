@@ -112,10 +112,13 @@ def _extract_task(
                              replaces=replaces, helper_process=False)  # a core per worker
 
 
-def _error_text(err: BaseException, *, retries: int) -> str:
+def _error_text(err: BaseException, *, retries: int = 0) -> str:
+    """A failure's text, every URL in it without its query (a signed URL's secret)."""
+    from paad_data.storage.fs import scrub
+
     if type(err).__name__ == "KilledWorker":
-        return f"its worker died on each of {retries + 1} attempts ({err})"
-    return f"{type(err).__name__}: {err}"
+        return scrub(f"its worker died on each of {retries + 1} attempts ({err})")
+    return scrub(f"{type(err).__name__}: {err}")
 
 
 class LocalExecutor:
@@ -153,7 +156,7 @@ class LocalExecutor:
                     results[job.slot] = outcome
         failures = []
         for job, error in errors:
-            failures.append(Failure(shown(job.path), f"{type(error).__name__}: {error}", error))
+            failures.append(Failure(shown(job.path), _error_text(error), error))
             if len(jobs) > 1:
                 log.error("%s: failed: %s", shown(job.path), failures[-1].error)
             log.debug("%s: failure details", shown(job.path), exc_info=error)

@@ -139,7 +139,7 @@ def extract_recording(
     health = summary_line(out.health)
     if health and out.health and out.health["findings"]:
         log.warning("%s: health: %s", path, health)
-    return ExtractResult(origin.url if origin else path, name, out.n_samples,
+    return ExtractResult(recording_key(origin.url) if origin else path, name, out.n_samples,
                          dict(sorted(out.drops.items())),
                          dict(sorted(out.skips.items())), health=health)
 

@@ -89,12 +89,42 @@ def find_remote(url: str) -> list[str]:
     return sorted(found)
 
 
+def stage_limit_setting() -> int | None:
+    """``PAAD_STAGE_MAX_BYTES`` as a number of bytes, None where unset; a UsageError
+    naming the variable where it is not a whole number of bytes."""
+    from paad_data.errors import UsageError
+
+    given = os.environ.get(STAGE_LIMIT_ENV, "").strip()
+    if not given:
+        return None
+    try:
+        value = int(given)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise UsageError(f"{STAGE_LIMIT_ENV}={given!r}: give the most bytes a staged recording "
+                         "may take, as a whole number (e.g. 50000000000)")
+    return value
+
+
 def stage_limit(scratch: Path) -> int:
     """The most a stage may download into ``scratch``: what leaves the margin free, and
     at most ``PAAD_STAGE_MAX_BYTES`` where set."""
     free = shutil.disk_usage(scratch).free - STAGE_MARGIN_BYTES
-    given = os.environ.get(STAGE_LIMIT_ENV)
-    return min(free, int(given)) if given else free
+    given = stage_limit_setting()
+    return free if given is None else min(free, given)
+
+
+def size_text(n: float) -> str:
+    """A number of bytes in the unit that fits: ``812 bytes``, ``3.4 kB``, ``76.0 MB``,
+    ``1.2 GB`` (powers of 1000)."""
+    if abs(n) < 1000:
+        return f"{int(n)} bytes"
+    for unit in ("kB", "MB", "GB", "TB"):
+        n /= 1000
+        if abs(n) < 1000 or unit == "TB":
+            break
+    return f"{n:.1f} {unit}"
 
 
 def stage(url: str, scratch: Path) -> tuple[Path, Origin]:
@@ -104,9 +134,10 @@ def stage(url: str, scratch: Path) -> tuple[Path, Origin]:
     limit = stage_limit(scratch)
     if found.size > limit:
         raise StorageError(
-            f"{redact(url)}: {found.size / 1e9:.1f} GB to stage, over the {limit / 1e9:.1f} "
-            f"GB allowed in {scratch} (free space, or {STAGE_LIMIT_ENV}); point TMPDIR at a "
-            "larger disk")
+            f"{redact(url)}: {size_text(found.size)} to stage, over the "
+            f"{size_text(max(limit, 0))} allowed in {scratch} (free space less 1 GiB, "
+            f"or {STAGE_LIMIT_ENV}); point TMPDIR at a "
+            "larger disk or raise the limit")
     fs, path = filesystem(url)
     folder = scratch / hashlib.sha1(url.encode()).hexdigest()[:12]  # noqa: S324
     folder.mkdir(parents=True, exist_ok=True)
@@ -222,9 +253,9 @@ def ranged(url: str, msg_dirs: Sequence[Path] = ()) -> tuple[Any, RemoteFile] | 
     with translate(url):
         if fs.isdir(path):
             return None
-    magic = head(url)
     dirs = tuple(Path(d) for d in msg_dirs)
     try:
+        magic = head(url)
         if magic.startswith(MCAP_MAGIC):
             from paad_data.recording.mcap_store import McapStore
 
@@ -237,8 +268,22 @@ def ranged(url: str, msg_dirs: Sequence[Path] = ()) -> tuple[Any, RemoteFile] | 
             remote = RemoteFile(url, ROS1_BLOCK_BYTES)
             with translate(url):
                 return Ros1Bag(remote, dirs), remote  # type: ignore[arg-type]
-    except PaadError:
+    except PaadError as err:
+        if _no_ranges(err):
+            return None
         raise
     except Exception as err:
+        if _no_ranges(err):
+            return None
         raise RecordingError(f"{redact(url)}: cannot be read ({describe(err)})") from err
     return None
+
+
+def _no_ranges(err: BaseException | None) -> bool:
+    """Whether ``err`` (or what caused it) is fsspec's word that the server answers no
+    range requests (``python -m http.server``): such a recording is staged instead."""
+    while err is not None:
+        if "support range requests" in str(err) or "block_size=0" in str(err):
+            return True
+        err = err.__cause__ or err.__context__
+    return False

@@ -39,6 +39,7 @@ _SECRET_ENV = ("AWS_SECRET_ACCESS_KEY", "AWS_SESSION_TOKEN", "AWS_ACCESS_KEY_ID"
                "GOOGLE_OAUTH_ACCESS_TOKEN", "AZURE_STORAGE_KEY")
 _SECRET_KEY = re.compile(r"(?i)(secret|password|token|credential|^key$|access_key|session)")
 _QUERY = re.compile(r"([a-z][a-z0-9+.-]*://[^\s'\"?]+)\?[^\s'\"]*")
+_USERINFO = re.compile(r"(?i)\b([a-z][a-z0-9+.-]*://)[^\s/'\"@]+@")
 _UNREACHABLE_ERRNOS = {errno.ECONNREFUSED, errno.EHOSTUNREACH, errno.ENETUNREACH,
                        errno.ETIMEDOUT, errno.ECONNRESET}
 
@@ -59,11 +60,10 @@ def project_options(scheme: str, cwd: Path | None = None) -> dict[str, Any]:
 
     schema = json.loads(resources.files("paad_data.schemas").joinpath(
         "storage.schema.json").read_text(encoding="utf-8"))
-    for name, table in section.items() if isinstance(section, dict) else ():
-        for key in table if isinstance(table, dict) else ():
-            if _SECRET_KEY.search(str(key)):
-                raise ConfigError(f"{project}: [storage.{name}] {key}: no credentials here; "
-                                  "they belong in the cloud's own environment or config files")
+    secret = _secret_key(section)
+    if secret:
+        raise ConfigError(f"{project}: [storage] {'.'.join(secret)}: no credentials here; "
+                          "they belong in the cloud's own environment or config files")
     problems = sorted(jsonschema.Draft202012Validator(schema).iter_errors(section),
                       key=lambda e: list(map(str, e.path)))
     if problems:
@@ -73,12 +73,32 @@ def project_options(scheme: str, cwd: Path | None = None) -> dict[str, Any]:
     return options
 
 
+def _secret_key(table: object, where: tuple[str, ...] = ()) -> tuple[str, ...]:
+    """The path of the first key that names a credential, at any depth (``s3.client_kwargs
+    .aws_secret_access_key``); () where there is none."""
+    if isinstance(table, dict):
+        for key, value in table.items():
+            path = (*where, str(key))
+            if _SECRET_KEY.search(str(key)):
+                return path
+            found = _secret_key(value, path)
+            if found:
+                return found
+    elif isinstance(table, list):
+        for i, value in enumerate(table):
+            found = _secret_key(value, (*where, str(i)))
+            if found:
+                return found
+    return ()
+
+
 def storage_options(url: str) -> dict[str, Any]:
     """What fsspec is given for ``url``: paad.toml's options, listings never cached (other
     processes write the same store)."""
     scheme = scheme_of(url)
     options = project_options(scheme)
     if scheme in ("s3", "s3a"):
+        _check_endpoint_env()
         endpoint = options.pop("endpoint_url", None)
         if endpoint:
             options.setdefault("client_kwargs", {})["endpoint_url"] = endpoint
@@ -87,6 +107,46 @@ def storage_options(url: str) -> dict[str, Any]:
         # about a second instead of ten with the legacy default and s3fs's own loop.
         options.setdefault("config_kwargs", {"retries": {"max_attempts": 3, "mode": "standard"}})
     return options
+
+
+# The environment variables botocore takes an S3 endpoint from.
+ENDPOINT_ENV = ("AWS_ENDPOINT_URL_S3", "AWS_ENDPOINT_URL")
+_ENDPOINT = re.compile(r"^https?://[^\s/@]+(/\S*)?$")
+
+
+def _check_endpoint_env() -> None:
+    """A ConfigError naming the variable where an endpoint variable is no http(s) URL
+    (botocore would say only "Invalid endpoint")."""
+    for name in ENDPOINT_ENV:
+        value = os.environ.get(name, "").strip()
+        if value and not _ENDPOINT.match(value):
+            raise ConfigError(f"{name}={scrub(value)!r}: not an endpoint URL; write it with "
+                              "its scheme, e.g. http://127.0.0.1:9000 or https://s3.example.org")
+
+
+def _check_option_names(scheme: str, cls: type, given: dict[str, Any]) -> None:
+    """A ConfigError naming paad.toml and the key where ``[storage.<scheme>]`` has a key
+    that is no option of the scheme's filesystem (a typo would reach the back end's client
+    as an unknown argument, and fail there at the first request)."""
+    import inspect
+
+    from fsspec.dircache import DirCache
+
+    known = {"skip_instance_cache", "endpoint_url"}
+    for klass in (*cls.__mro__, DirCache):
+        init = vars(klass).get("__init__")
+        if init is None:
+            continue
+        known.update(name for name, p in inspect.signature(init).parameters.items()
+                     if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and name != "self")
+    for key in given:
+        if key not in known:
+            import difflib
+
+            close = difflib.get_close_matches(key, sorted(known), n=1)
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            raise ConfigError(f"{Path.cwd() / names.PROJECT_CONFIG_FILE}: [storage.{scheme}] "
+                              f"{key}: not an option of {cls.__module__}.{cls.__name__}{hint}")
 
 
 def filesystem(url: str) -> tuple[Any, str]:
@@ -110,7 +170,15 @@ def _filesystem(url: str) -> tuple[Any, str]:
         raise MissingExtraError("fsspec", "cloud") from err
     options = json.dumps(storage_options(url), sort_keys=True)
     try:
-        fsspec.get_filesystem_class(scheme)
+        cls = fsspec.get_filesystem_class(scheme)
+    except ImportError as err:
+        raise MissingExtraError(PACKAGES.get(scheme, f"the fsspec back end for {scheme}://"),
+                                "cloud") from err
+    except ValueError as err:  # fsspec: "Protocol not known"
+        raise StorageError(f"{redact(url)}: no storage back end for {scheme}:// ({err})"
+                           ) from err
+    _check_option_names(scheme, cls, project_options(scheme))
+    try:
         fs = _cached(scheme, options)
     except ImportError as err:
         raise MissingExtraError(PACKAGES.get(scheme, f"the fsspec back end for {scheme}://"),
@@ -129,6 +197,7 @@ def scrub(text: str) -> str:
         if value and len(value) >= 4:
             text = text.replace(value, "***")
     text = _QUERY.sub(r"\1", text)  # signed URLs carry their signature in the query
+    text = _USERINFO.sub(r"\1", text)  # user:password@
     return " ".join(text.split())
 
 
