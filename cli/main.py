@@ -136,9 +136,28 @@ CLUSTER_LOGGERS = ("distributed", "dask", "tornado", "bokeh")
 
 def quiet_libraries(verbose: bool) -> None:
     """The libraries' loggers at WARNING, or with ``verbose`` at INFO (never at DEBUG,
-    where the storage libraries print request headers)."""
+    where the storage libraries print request headers); and the same as a filter on the
+    root's handlers, since distributed sets its loggers' levels again when imported."""
     for name in STORAGE_LOGGERS + CLUSTER_LOGGERS:
         logging.getLogger(name).setLevel(logging.INFO if verbose else logging.WARNING)
+    for handler in logging.getLogger().handlers:
+        for old in [f for f in handler.filters if isinstance(f, _LibraryLevels)]:
+            handler.removeFilter(old)
+        handler.addFilter(_LibraryLevels(verbose))
+
+
+class _LibraryLevels(logging.Filter):
+    """Drops the libraries' records below their level: INFO with --verbose, else WARNING."""
+
+    def __init__(self, verbose: bool) -> None:
+        super().__init__()
+        self.least = logging.INFO if verbose else logging.WARNING
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        name = record.name
+        if any(name == n or name.startswith(n + ".") for n in STORAGE_LOGGERS + CLUSTER_LOGGERS):
+            return record.levelno >= self.least
+        return True
 
 
 def _usage_error(err: BaseException) -> bool:
