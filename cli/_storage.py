@@ -5,6 +5,8 @@ split files, run folders and recordings are pulled or staged, and outputs upload
 from __future__ import annotations
 
 import importlib
+import re
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -31,4 +33,37 @@ def session() -> Locations:
     from paad_data.storage.session import Locations
 
     where: Locations = _context().with_resource(Locations())
+    _sessions.append(where)
     return where
+
+
+_sessions: list[Locations] = []  # this process's, for the messages of their errors
+
+
+def shown_text(text: str) -> str:
+    """``text`` with the local copies of the command's URLs named by those URLs (an error
+    raised on the copy names what the user gave); the copies are gone by then."""
+    for where in _sessions:
+        text = where.shown_text(text)
+    return text
+
+
+def local_only(value: Path | str | None, option: str) -> Path | None:
+    """``value`` as a local path; a UsageError where it is a URL (``s3://...``; typer's
+    ``Path`` folds its ``//`` to ``s3:/...``), for the options that write only locally."""
+    from paad_data.errors import UsageError
+    from paad_data.storage.location import redact
+
+    if value is None:
+        return None
+    text = str(value)
+    if _URL_LIKE.match(text) and not text.lower().startswith("file:"):
+        url = _URL_LIKE.sub(lambda m: f"{m.group(1)}://", text, count=1)
+        raise UsageError(f"{option} {redact(url)}: takes a local path, not a URL (write it "
+                         "locally, then copy it with the store's own tools)")
+    return Path(value)
+
+
+# A scheme then ``:/`` (``s3://b/k``, or ``s3:/b/k`` once a Path folded it); two letters at
+# least, so that a Windows drive (``C:/``) is a path.
+_URL_LIKE = re.compile(r"^([a-zA-Z][a-zA-Z0-9+.-]+):/+")

@@ -36,7 +36,7 @@ def card(
                         figure_format=figure_format.value)
     where.commit()
     reread = sum(1 for s in result.timeline_sources.values() if s == SOURCE_RECORDING)
-    console.print(f"wrote {result.readme} (timeline: {reread} of "
+    console.print(f"wrote {where.shown(result.readme)} (timeline: {reread} of "
                   f"{len(result.timeline_sources)} recording(s) re-read)",
                   highlight=False, soft_wrap=True)
 

@@ -32,7 +32,9 @@ def demo(
     def on_stage(stage: str, line: str) -> None:
         console.print(f"[bold]{stage:>8}[/bold]  {line}")
 
-    result = run_demo(workdir, settings, on_stage)
+    from paad_data.cli._storage import local_only
+
+    result = run_demo(local_only(workdir, "WORKDIR") or workdir, settings, on_stage)
     console.print(
         f"[bold green]done[/bold green] in {result.seconds:.0f} s: test PR-AUC "
         f"{result.pr_auc:.3f}, F1 {result.f1:.3f}. Outputs: recordings {result.recordings}, "

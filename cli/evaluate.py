@@ -40,15 +40,18 @@ def evaluate(
     ),
 ) -> None:
     """Score SPLIT over every (datapoint, step); write predictions, PR curve, score density."""
+    from paad_data.cli._storage import session
+
     from paad_data.api import evaluate as run_evaluate
     from paad_data.model.evaluate import json_safe
 
+    where = session()  # URLs: pulled; the report folder uploaded as the command ends
     result = run_evaluate(checkpoint, split, dataset=dataset, output=output, device=device,
-                          figure_format=figure_format.value, arch=arch)
+                          figure_format=figure_format.value, arch=arch, locations=where)
     if as_json:
         typer.echo(json.dumps(json_safe(result.to_dict()), indent=2))
         return
-    table = Table(title=f"{checkpoint} on {split}")
+    table = Table(title=f"{where.shown(checkpoint)} on {where.shown(split)}")
     for column in ("day", "datapoints", "anomalous", "failure steps", "F1 at 0.5", "PR-AUC"):
         table.add_column(column, justify="left" if column == "day" else "right")
     for i, s in enumerate(result.scores):
@@ -59,7 +62,8 @@ def evaluate(
             end_section=i == len(result.scores) - 2,
         )
     console.print(table)
-    console.print(f"wrote {result.predictions}, {result.report}, {result.pr_curve.name}, "
+    console.print(f"wrote {where.shown(result.predictions)}, {where.shown(result.report)}, "
+                  f"{result.pr_curve.name}, "
                   f"{result.density.name}", highlight=False, soft_wrap=True)
 
 

@@ -25,7 +25,9 @@ def export_checkpoint(
 
     if layout != "reference":
         raise UsageError(f"--layout {layout}: only reference can be written")
-    path = run_export(checkpoint, output, layout)
+    from paad_data.cli._storage import local_only
+
+    path = run_export(checkpoint, local_only(output, "--output") or output, layout)
     console.print(f"wrote {path}: {REFERENCE_TENSORS} tensors in the authors' trained-PAAD "
                   "layout (load with model.load_state_dict(torch.load(path)))",
                   highlight=False, soft_wrap=True)

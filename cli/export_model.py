@@ -34,7 +34,9 @@ def export_model(
         raise UsageError(f"--opset {opset}: give 7 to 20 (the TorchScript-based exporter's "
                          "range)")
     fmt = "torchscript" if torchscript else "onnx"
-    out = output or Path("paad.ts" if torchscript else "paad.onnx")
+    from paad_data.cli._storage import local_only
+
+    out = local_only(output, "--output") or Path("paad.ts" if torchscript else "paad.onnx")
     done = run_export(checkpoint, out, fmt=fmt, opset=opset, verify=verify)
     check = ("not verified" if done.max_abs_diff is None
              else f"max abs difference from torch {done.max_abs_diff:.2g} on a random batch")

@@ -34,8 +34,9 @@ def export_paad(
             local, where.output(output), split_file=where.input(split) if split else None,
             progress=lambda n: bar.update(task, completed=n) if n % 64 == 0 else None,
         )
-    console.print(f"wrote {result.csv}: {result.n_rows} rows ({result.n_mirrored} mirrored), "
-                  f"images in {result.images_dir}", highlight=False, soft_wrap=True)
+    console.print(f"wrote {where.shown(result.csv)}: {result.n_rows} rows "
+                  f"({result.n_mirrored} mirrored), images in {where.shown(result.images_dir)}",
+                  highlight=False, soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:

@@ -48,14 +48,16 @@ def import_paad(
             progress=lambda n: bar.update(task, completed=n) if n % 64 == 0 else None,
         )
     where.commit()
-    line = (f"{result.csv}: {result.n_samples} datapoints ({result.n_anomalous} anomalous) "
+    line = (f"{where.shown(result.csv)}: {result.n_samples} datapoints "
+            f"({result.n_anomalous} anomalous) "
             f"into shard {result.shard}, day {result.day} (placeholder)")
     if result.skipped_lines:
         shown = ", ".join(map(str, result.skipped_lines[:10]))
         line += f"; skipped {len(result.skipped_lines)} bad row(s): line(s) {shown}"
     console.print(line, highlight=False, soft_wrap=True)
     if result.split_folder is not None:
-        console.print(f"wrote {result.split_folder} ({names.PUBLISHED_SPLIT_NAME} partition)",
+        console.print(f"wrote {where.shown(result.split_folder)} "
+                      f"({names.PUBLISHED_SPLIT_NAME} partition)",
                       highlight=False, soft_wrap=True)
 
 

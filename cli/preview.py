@@ -13,7 +13,9 @@ def preview(
     target: str = typer.Argument(
         ..., help="A dataset folder, or a recording (with --at SECONDS); a path or a URL."
     ),
-    output: Path = typer.Option(..., "--output", "-o", help="Picture to write (.png)."),
+    output: str = typer.Option(
+        ..., "--output", "-o", help="Picture to write (.png): a path or a URL (uploaded)."
+    ),
     split: str | None = typer.Option(None, "--split", help="Draw from this split file."),
     n: int = typer.Option(16, "--n", help="How many datapoints."),
     anomalous: bool = typer.Option(False, "--anomalous", help="Only anomalous datapoints."),
@@ -39,28 +41,30 @@ def preview(
     from paad_data.viz.preview import Which, preview_dataset
 
     where = session()
+    picture = where.output_file(output)  # a URL: drawn locally, uploaded as the command ends
     if at is not None:
         source = where.recording(target)
         from paad_data import names
         from paad_data.viz.frame import preview_frame
 
         if source.is_dir() and (source / names.INDEX_FILE).is_file():
-            raise UsageError(f"{target} is a dataset: --at takes a recording")
-        frame = preview_frame(source, at, output, config=load_config(config_file),
+            raise UsageError(f"{where.shown(target)} is a dataset: --at takes a recording")
+        frame = preview_frame(source, at, picture, config=load_config(config_file),
                               msg_dirs=msg_dir, scale=scale)
         t_s = (frame.tick_ns - frame.start_ns) / 1e9
-        console.print(f"wrote {output}: the datapoint at {t_s:.2f} s of {target}",
+        console.print(f"wrote {where.shown(picture)}: the datapoint at {t_s:.2f} s of "
+                      f"{where.shown(target)}",
                       highlight=False, soft_wrap=True)
         return
     if anomalous and normal:
         raise UsageError("--anomalous and --normal exclude each other")
     folder = where.dataset(target)
     if folder.is_file():
-        raise UsageError(f"{target} is a file: a recording needs --at SECONDS")
+        raise UsageError(f"{where.shown(target)} is a file: a recording needs --at SECONDS")
     which = Which.ANOMALOUS if anomalous else Which.NORMAL if normal else Which.ANY
-    result = preview_dataset(folder, output, split_file=where.input(split) if split else None,
+    result = preview_dataset(folder, picture, split_file=where.input(split) if split else None,
                              n=n, which=which, seed=seed, cols=cols, scale=scale)
-    console.print(f"wrote {result.path}: {len(result.rows)} datapoints, "
+    console.print(f"wrote {where.shown(result.path)}: {len(result.rows)} datapoints, "
                   f"{result.size[0]} x {result.size[1]} px", highlight=False, soft_wrap=True)
 
 

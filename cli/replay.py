@@ -26,9 +26,9 @@ def replay(
     model: Path | None = typer.Option(
         None, "--model", help="An ONNX model of export-model, run by onnxruntime (no torch)."
     ),
-    mcap: Path | None = typer.Option(
+    mcap: str | None = typer.Option(
         None, "--mcap", help="Also write an annotated MCAP for Foxglove (several recordings: "
-        "a folder of RECORDING.mcap)."
+        "a folder of RECORDING.mcap); a path or a URL (uploaded)."
     ),
     rate_hz: float = typer.Option(10.0, "--rate-hz", help="Steps per second of the detector."),
     gamma: float = typer.Option(0.95, "--gamma", help="Discount of the score over the horizon."),
@@ -73,7 +73,7 @@ def replay(
 ) -> None:
     """Replay RECORDINGS through the model of --checkpoint (or --model); report detections
     per recording."""
-    from paad_data.cli._storage import session
+    from paad_data.cli._storage import local_only, session
 
     from paad_data.config import load_config
     from paad_data.recording.remote import locations
@@ -89,6 +89,10 @@ def replay(
     local = [where.recording(r) for r in locations(recordings)]
     out_dir = where.output(output)
     weights = where.input(checkpoint) if checkpoint is not None else None
+    if config is None and weights is not None:
+        config = _trained_config(where, weights)
+    annotated = None if mcap is None else (
+        where.output_file(mcap) if len(local) == 1 else where.output(mcap))
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                TextColumn("steps"), TimeElapsedColumn())
     with Progress(*columns, console=err_console, transient=True) as bar:
@@ -102,18 +106,31 @@ def replay(
         result = run_replay(local, out_dir, settings, checkpoint=weights, config=config,
                             msg_dirs=msg_dir, device=device, threads=threads,
                             progress=progress, figure_format=figure_format.value,
-                            model=model, mcap=mcap)
+                            model=local_only(model, "--model"), mcap=annotated)
     console.print(_table(result.report))
     timing = result.report["timing"]["per_step_ms"]
     console.print(
         f"per scored step: read {timing['read']:.2f} ms, decode {timing['decode']:.2f} ms, "
         f"render {timing['render']:.2f} ms, model {timing['model']:.2f} ms; "
         f"{timing['steps_per_s']:.1f} steps/s in all", highlight=False)
-    console.print(f"wrote {result.scores_csv}, {result.report_json}, "
-                  f"{len(result.timelines)} timeline(s) in {result.out_dir / 'timelines'}",
-                  highlight=False, soft_wrap=True)
+    console.print(f"wrote {where.shown(result.scores_csv)}, {where.shown(result.report_json)}, "
+                  f"{len(result.timelines)} timeline(s) in "
+                  f"{where.shown(result.out_dir / 'timelines')}", highlight=False, soft_wrap=True)
     for written in result.mcaps:
-        console.print(f"wrote {written} (open it in Foxglove)", highlight=False, soft_wrap=True)
+        console.print(f"wrote {where.shown(written)} (open it in Foxglove)", highlight=False,
+                      soft_wrap=True)
+
+
+def _trained_config(where: Any, weights: Path) -> Any:
+    """The extraction config of the dataset a run trained from a URL read (its shards'
+    metadata pulled, no arrays), else None (the run's recorded folder is read)."""
+    from paad_data.api import recorded_dataset
+    from paad_data.replay.run import dataset_config
+
+    url, _ = recorded_dataset(weights)
+    if url is None:
+        return None
+    return dataset_config(where.dataset(url, arrays=()))
 
 
 def _table(report: dict[str, Any]) -> Table:

@@ -107,7 +107,7 @@ def train(
     ),
 ) -> None:
     """Train PAAD; after each epoch, score the test (or val) split; keep best.pt and last.pt."""
-    from paad_data.cli._storage import session
+    from paad_data.cli._storage import local_only, session
 
     from paad_data.api import train_config
     from paad_data.model.device import place
@@ -121,7 +121,8 @@ def train(
         run_dir = where.output(resume, pull=True)
         total = resume_config(run_dir, epochs).epochs
         if main:
-            console.print(f"resuming {resume} at epoch {_done(run_dir) + 1} of {total}",
+            console.print(f"resuming {where.shown(resume)} at epoch {_done(run_dir) + 1} of "
+                          f"{total}",
                           highlight=False)
         config = None
     else:
@@ -133,7 +134,7 @@ def train(
             bn_frozen=bn_frozen, amp=amp, jitter=not no_jitter, workers=workers,
             loader=loader, shuffle=shuffle, cache_mb=cache_mb, epochs=epochs,
             batch_size=batch_size, lr=lr, weight_decay=weight_decay, alpha=alpha,
-            cache=cache, locations=where,
+            cache=local_only(cache, "--cache"), locations=where,
         )
         total = config.epochs
         if main:
@@ -158,7 +159,7 @@ def train(
     with _EpochBars(total) as bars:
         result = run_train(**run, progress=bars)
     console.print(
-        f"{result.run_dir}: best {result.history[-1].eval_split} PR-AUC "
+        f"{where.shown(result.run_dir)}: best {result.history[-1].eval_split} PR-AUC "
         f"{result.best_pr_auc:.4f} (F1 {result.best_f1:.4f}) at epoch {result.best_epoch} of "
         f"{len(result.history)}, in {time.perf_counter() - started:.0f} s; "
         f"best.pt, last.pt, metrics.csv, {result.curve.name}",

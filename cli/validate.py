@@ -31,7 +31,9 @@ def validate(
     from paad_data.health.gate import health_gate, require_healthy
     from paad_data.project import dataset_location
 
-    local = session().dataset(dataset_location(dataset))
+    where = session()
+    given = dataset_location(dataset)
+    local = where.dataset(given)
     report = validate_dataset(local)
     sums = array_checksums(local) if checksums else None
     gate = health_gate(local) if health else None
@@ -44,16 +46,18 @@ def validate(
         typer.echo(json.dumps(data, indent=2))
     else:
         for line in report.warnings:
-            err_console.print(f"[yellow]warning:[/] {line}", highlight=False, soft_wrap=True)
+            err_console.print(f"[yellow]warning:[/] {where.shown_text(line)}", highlight=False,
+                              soft_wrap=True)
         for line in report.problems:
-            err_console.print(f"[red]problem:[/] {line}", highlight=False, soft_wrap=True)
+            err_console.print(f"[red]problem:[/] {where.shown_text(line)}", highlight=False,
+                              soft_wrap=True)
         if sums is not None:
             for shard, arrays in sums.items():
                 for name, info in arrays.items():
                     typer.echo(f"{info['sha256']}  {shard}/{name}")
         if report.ok:
             console.print(
-                f"{dataset or local}: ok: {report.shards} shard(s), {report.samples} sample(s), "
+                f"{where.shown(given)}: ok: {report.shards} shard(s), {report.samples} sample(s), "
                 f"{len(report.split_folders)} split folder(s)",
                 highlight=False,
                 soft_wrap=True,

@@ -80,6 +80,10 @@ def extract(
     items = [recordings] if isinstance(recordings, str | Path) else list(recordings)
     if not items:
         raise UsageError("no recording given: `paad-data extract RECORDING... [-o DATASET]`")
+    if any(is_url(as_location(p)) for p in items):
+        from paad_data.recording.remote import stage_limit_setting
+
+        stage_limit_setting()  # a bad PAAD_STAGE_MAX_BYTES stops the run once, up front
     pool = executor if not isinstance(executor, str) else executor_for(
         executor, workers, scheduler, on_cluster_status)
     return run_extract([as_location(p) for p in items], dataset_location(_location(dataset)),
@@ -205,6 +209,7 @@ def train_config(
         device=device, seed=seed, backbone_weights=_path(backbone_weights),
         init_from=_path(init_from), amp=amp, workers=workers, jitter=jitter, loader=loader,
         shuffle=shuffle, cache_mb=cache_mb,
+        dataset_url=redact(str(where_data)) if is_url(where_data) else None,
     )
     config = dataclasses.replace(config, **{k: v for k, v in overrides.items() if v is not None})
     frozen: dict[str, Any] = {"freeze_backbone": freeze, "bn_frozen": bn_frozen}
@@ -262,24 +267,78 @@ def evaluate(
     device: str = "auto",
     arch: str | None = None,
     figure_format: str = "png",
+    locations: Locations | None = None,
 ) -> EvalResult:
     """Score ``split_file`` with ``checkpoint`` (a run's best.pt or last.pt, or the
     authors' trained PAAD file) over every (datapoint, step), as ``paad-data evaluate``
-    does: F1 at 0.5 and PR-AUC overall and per day, predictions, PR curve and density."""
+    does: F1 at 0.5 and PR-AUC overall and per day, predictions, PR curve and density.
+
+    The dataset, unless given: the one the run trained on (its URL pulled, for a run
+    trained from one), else the one holding the split file (``DATASET/splits/NAME/FILE``).
+    URLs are pulled and the report uploaded by ``locations`` where given (when it closes:
+    the result's paths name its local copy until then), else before this returns."""
+    import contextlib
+
     from paad_data.model.evaluate import evaluate as run_evaluate
     from paad_data.storage.location import default_output
     from paad_data.viz.plot import check_format
 
     check_format(figure_format)
     checkpoint, split_file = as_location(checkpoint), as_location(split_file)
-    with Locations() as where:  # URLs: inputs pulled, the report folder uploaded
-        data_dir = None if dataset is None else where.dataset(as_location(dataset))
+    with contextlib.ExitStack() as stack:
+        where = locations if locations is not None else stack.enter_context(Locations())
+        weights = where.input(checkpoint)
+        data_dir = (where.dataset(as_location(dataset)) if dataset is not None
+                    else _trained_on(where, weights, split_file))
         out = as_location(output) if output is not None else default_output(
             str(checkpoint), f"eval-{str(split_file).rstrip('/').rsplit('/', 1)[-1]}")
-        return run_evaluate(where.input(checkpoint), where.input(split_file),
-                            dataset=data_dir,
+        return run_evaluate(weights, where.input(split_file), dataset=data_dir,
                             out_dir=where.output(out) if out is not None else None,
                             device=device, figure_format=figure_format, arch=arch)
+
+
+def recorded_dataset(checkpoint: Path) -> tuple[str | None, Path | None]:
+    """``(url, path)`` of the dataset a run's checkpoint was trained on: the URL where it
+    was trained from one (else None), the local path it read (None for the authors'
+    file, which records no dataset)."""
+    from paad_data.errors import TrainingError
+    from paad_data.model.checkpoint import read_checkpoint
+
+    try:
+        config = read_checkpoint(checkpoint).get("config")
+    except TrainingError:
+        return None, None  # the authors' file, or no checkpoint: evaluate says which
+    if not isinstance(config, dict):
+        return None, None
+    url, path = config.get("dataset_url"), config.get("dataset")
+    return (str(url) if url else None), (Path(path) if path else None)
+
+
+def _trained_on(where: Locations, checkpoint: Path, split_file: Location) -> Path | None:
+    """The dataset evaluate reads when none is given (None: the one the checkpoint
+    records, left to ``model.evaluate``): the recorded URL pulled; where the recorded
+    folder is gone, the dataset holding the split file."""
+    from paad_data.storage.location import parent
+
+    url, path = recorded_dataset(checkpoint)
+    if url is not None:
+        return where.dataset(url)
+    if path is None or path.is_dir():
+        return None
+    if is_url(split_file):
+        folder = parent(parent(str(split_file)))
+        if folder.rstrip("/").rsplit("/", 1)[-1] == names.SPLITS_DIR:
+            return where.dataset(parent(folder))
+    else:
+        local = Path(split_file).resolve()
+        if local.parent.parent.name == names.SPLITS_DIR and \
+                (local.parent.parent.parent / names.DATASET_META_FILE).is_file():
+            return local.parent.parent.parent
+    from paad_data.errors import DatasetError
+
+    raise DatasetError(f"{where.shown(checkpoint)}: trained on {path}, which is gone, and "
+                       f"{where.shown(split_file)} is not in a dataset's splits folder "
+                       "(DATASET/splits/NAME/FILE): give --dataset")
 
 
 def load_model(checkpoint: PathLike, device: str | torch.device = "cpu", *,

@@ -63,6 +63,9 @@ class TrainConfig:
 
     dataset: Path
     split: Path  # the split folder: train.parquet, test.parquet, [val.parquet]
+    # The URL ``dataset`` is a local copy of (s3://...), where trained from one: what the
+    # run records for evaluate and replay, the copy being gone after the run.
+    dataset_url: str | None = None
     model: ModelConfig = field(default_factory=_paper_model)
     recipe: str = "paper"
     epochs: int = DEFAULT_EPOCHS

@@ -15,6 +15,7 @@ A local location is returned as it is and nothing is copied.
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import logging
 import shutil
@@ -23,10 +24,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from paad_data import names
-from paad_data.errors import DatasetError
+from paad_data.errors import DatasetError, PaadError
 from paad_data.storage.dataset import RemoteDataset
+from paad_data.storage.errors import StorageError
 from paad_data.storage.fs import filesystem, translate
-from paad_data.storage.location import as_location, basename, is_url, redact
+from paad_data.storage.location import (
+    READ_ONLY_SCHEMES,
+    as_location,
+    basename,
+    is_url,
+    join,
+    redact,
+    scheme_of,
+)
 
 log = logging.getLogger(__name__)
 
@@ -58,6 +68,39 @@ class Locations(contextlib.ExitStack):
         super().__init__()
         self._scratch = scratch
         self._pulled: list[_Pulled] = []
+        self._names: list[tuple[Path, str]] = []  # local copy, the URL it stands for
+
+    def _name(self, local: Path, url: str) -> None:
+        self._names.append((local, url))
+
+    def __exit__(self, *exc: object) -> bool:
+        error = exc[1] if len(exc) > 1 else None
+        if isinstance(error, PaadError) and len(error.args) == 1 and \
+                isinstance(error.args[0], str):
+            # An error raised on a local copy names the URL it stands for (the copy goes).
+            error.args = (self.shown_text(error.args[0]),)
+        return bool(super().__exit__(*exc))  # type: ignore[arg-type]
+
+    def shown(self, location: object) -> str:
+        """How messages name ``location``: a local copy (or a file in one) as the URL it
+        stands for, without user, password or query; anything else as it is."""
+        if isinstance(location, str):
+            return redact(location) if is_url(location) else location
+        path = Path(str(location))
+        for local, url in sorted(self._names, key=lambda n: -len(str(n[0]))):
+            for form in (local, local.resolve()):
+                if path == form:
+                    return redact(url)
+                if path.is_relative_to(form):
+                    return join(redact(url), path.relative_to(form).as_posix())
+        return str(location)
+
+    def shown_text(self, text: str) -> str:
+        """``text`` with every local copy's path replaced by the URL it stands for."""
+        for local, url in sorted(self._names, key=lambda n: -len(str(n[0]))):
+            for form in {str(local.resolve()), str(local)}:
+                text = text.replace(form, redact(url))
+        return text
 
     def _tmp(self, name: str) -> Path:
         if self._scratch is None:
@@ -96,6 +139,7 @@ class Locations(contextlib.ExitStack):
         if not manifests and not (local / names.DATASET_META_FILE).is_file() and not write:
             raise DatasetError(f"{redact(url)}: no dataset here; run `paad-data extract "
                                f"RECORDING -o {redact(url)}`")
+        self._name(local, url)
         _require_committed(url, local, set(manifests))
         self._pulled.append(_Pulled(url, local, store, _snapshot(local), write))
         return local
@@ -118,6 +162,7 @@ class Locations(contextlib.ExitStack):
             else:
                 fs.get_file(path, str(local))
         self._pulled.append(_Pulled(url, local))
+        self._name(local, url)
         return local
 
     def output(self, location: str | Path, *, pull: bool = False) -> Path:
@@ -135,7 +180,35 @@ class Locations(contextlib.ExitStack):
                 fs.get(path, str(local), recursive=True)
         local.mkdir(parents=True, exist_ok=True)
         self.callback(self._upload, local, url)
+        self._name(local, url)
         return local
+
+    def output_file(self, location: str | Path) -> Path:
+        """A local path for a file to write to ``location``, uploaded on a clean exit (a
+        picture, an annotated MCAP)."""
+        where = as_location(location)
+        if not is_url(where):
+            return Path(where)
+        url = str(where)
+        if scheme_of(url) in READ_ONLY_SCHEMES:
+            raise StorageError(f"{redact(url)}: {scheme_of(url)}:// is read-only here; write "
+                               "to a store that takes writes (s3://, gs://, ...) or a path")
+        filesystem(url)  # a missing back end or bad settings stop the command before it works
+        local = self._tmp(url) / (basename(url) or "output")
+        self.push(functools.partial(self._upload_file, local, url))
+        self._name(local, url)
+        return local
+
+    @staticmethod
+    def _upload_file(local: Path, url: str, *exc: object) -> bool:
+        if exc and exc[0] is not None:
+            return False  # the command failed: nothing to upload
+        if local.is_file():
+            fs, path = filesystem(url)
+            with translate(url):
+                fs.put_file(str(local), path)
+            log.info("%s: uploaded", redact(url))
+        return False
 
     @staticmethod
     def _upload(local: Path, url: str) -> None:
@@ -155,7 +228,9 @@ class Locations(contextlib.ExitStack):
         where = as_location(location)
         if not is_url(where):
             return Path(where)
-        return stage(str(where), self._tmp(str(where)))[0]
+        local = stage(str(where), self._tmp(str(where)))[0]
+        self._name(local, str(where))
+        return local
 
     def commit(self) -> None:
         """Push what the command changed in the datasets opened with ``write``."""
