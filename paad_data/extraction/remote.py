@@ -14,13 +14,18 @@ import logging
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from paad_data.config import ExtractConfig
+from paad_data.errors import PaadError
 from paad_data.extraction.pipeline import ProgressFn
 from paad_data.extraction.shard import ExtractResult, extract_recording
 from paad_data.storage.dataset import RemoteDataset
 from paad_data.storage.location import Location, is_url, redact
 from paad_data.store import layout
+
+if TYPE_CHECKING:
+    from paad_data.recording.remote import Origin
 
 log = logging.getLogger(__name__)
 
@@ -46,16 +51,34 @@ def extract_any(
         if is_url(path):
             (scratch / "recording").mkdir()
             local, origin = stage(str(path), scratch / "recording")
-        if not is_url(dataset):
-            return extract_recording(local, Path(dataset), config, msg_dirs, progress=progress,
-                                     replaces=replaces, helper_process=helper_process,
-                                     origin=origin)
-        store = RemoteDataset(str(dataset))
-        here = scratch / "dataset"
-        result = extract_recording(local, here, config, msg_dirs, progress=progress,
-                                   helper_process=helper_process, origin=origin)
-        store.push_shard(layout.shard_path(here, result.shard), result.shard)
-        if replaces and replaces != result.shard:
-            store.delete_shard(replaces)
-        log.info("%s: shard %s committed", redact(str(dataset)), result.shard)
-        return dataclasses.replace(result, recording=redact(str(path)) if is_url(path) else path)
+        try:
+            return _extract_staged(local, path, dataset, scratch=scratch, config=config,
+                                   msg_dirs=msg_dirs, origin=origin, progress=progress,
+                                   replaces=replaces, helper_process=helper_process)
+        except PaadError as err:
+            if origin is not None and len(err.args) == 1 and isinstance(err.args[0], str):
+                # An error about the staged copy names the URL (the copy goes with scratch).
+                err.args = (err.args[0].replace(str(local), redact(str(path))),)
+            raise
+
+
+def _extract_staged(
+    local: Path, path: Location, dataset: Location, *, scratch: Path, config: ExtractConfig,
+    msg_dirs: Sequence[Path], origin: Origin | None, progress: ProgressFn | None,
+    replaces: str | None, helper_process: bool | None,
+) -> ExtractResult:
+    """``local`` (``path``'s staged copy, or ``path`` itself) into ``dataset``: directly
+    where it is local, else into a scratch dataset whose shard is then committed."""
+    if not is_url(dataset):
+        return extract_recording(local, Path(dataset), config, msg_dirs, progress=progress,
+                                 replaces=replaces, helper_process=helper_process,
+                                 origin=origin)
+    store = RemoteDataset(str(dataset))
+    here = scratch / "dataset"
+    result = extract_recording(local, here, config, msg_dirs, progress=progress,
+                               helper_process=helper_process, origin=origin)
+    store.push_shard(layout.shard_path(here, result.shard), result.shard)
+    if replaces and replaces != result.shard:
+        store.delete_shard(replaces)
+    log.info("%s: shard %s committed", redact(str(dataset)), result.shard)
+    return dataclasses.replace(result, recording=redact(str(path)) if is_url(path) else path)

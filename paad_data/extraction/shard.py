@@ -129,17 +129,19 @@ def extract_recording(
             runner.writer.abort()
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    # How logs and the result name the recording: a staged copy by its URL (no query).
+    shown: Location = recording_key(origin.url) if origin else path
     if out.skips:
-        log.warning("%s: skipped damaged messages: %s (the shard's %s attribute)", path,
+        log.warning("%s: skipped damaged messages: %s (the shard's %s attribute)", shown,
                     ", ".join(f"{k} {v}" for k, v in sorted(out.skips.items())),
                     names.ATTR_SKIPS)
     name = shard_name(path, sha)
     install_shard(dataset, tmp, name, replaces)
-    log.info("%s: %d samples into shard %s", path, out.n_samples, name)
+    log.info("%s: %d samples into shard %s", shown, out.n_samples, name)
     health = summary_line(out.health)
     if health and out.health and out.health["findings"]:
-        log.warning("%s: health: %s", path, health)
-    return ExtractResult(recording_key(origin.url) if origin else path, name, out.n_samples,
+        log.warning("%s: health: %s", shown, health)
+    return ExtractResult(shown, name, out.n_samples,
                          dict(sorted(out.drops.items())),
                          dict(sorted(out.skips.items())), health=health)
 

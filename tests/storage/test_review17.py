@@ -192,6 +192,13 @@ def test_a_run_trained_from_a_url_names_and_finds_its_dataset(
     lost = cli("evaluate", best, "--split", stray, "--device", "cpu")
     assert lost.code != 0 and "give --dataset" in lost.error_line() and "gone" in lost.err
 
+    carded = cli("card", ds, "--no-reread", "--n", "2")
+    assert carded.code == 0, carded.err
+    assert f"wrote {ds}/README.md" in clean(carded)
+    exported = cli("export-paad", ds, "-o", f"{s3}/exp")
+    assert exported.code == 0, exported.err
+    assert f"wrote {s3}/exp/" in clean(exported)
+
     caplog.clear()
     replayed = cli("replay", f"{recs}/{recordings[0].name}", "--checkpoint", f"{run}/best.pt",
                    "-o", f"{s3}/replay", "--mcap", f"{s3}/annot.mcap")
@@ -242,3 +249,12 @@ def test_bad_storage_settings_are_named(cli, s3, s3fs_of, recordings, tmp_path,
     small = cli("extract", url, "-o", f"{s3}/ds", "--workers", "1")
     assert small.code != 0 and "0.0 GB" not in small.err
     assert "over the 1.0 kB allowed" in small.err and " MB to stage" in small.err, small.err
+
+
+def test_a_broken_staged_recording_is_named_by_its_url(cli, s3, s3fs_of, tmp_path) -> None:
+    root = s3.removeprefix("s3://")
+    s3fs_of.pipe(f"{root}/recs/broken.bag", b"#ROSBAG V2.0\n" + b"\0" * 64)
+    got = cli("extract", f"{s3}/recs/broken.bag", "-o", str(tmp_path / "ds"), "--workers", "1")
+    text = clean(got)
+    assert got.code != 0 and "paad-extract-" not in text, text
+    assert f"paad-data: error: {s3}/recs/broken.bag: " in got.error_line()
