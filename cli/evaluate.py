@@ -49,7 +49,7 @@ def evaluate(
     result = run_evaluate(checkpoint, split, dataset=dataset, output=output, device=device,
                           figure_format=figure_format.value, arch=arch, locations=where)
     if as_json:
-        typer.echo(json.dumps(json_safe(result.to_dict()), indent=2))
+        typer.echo(where.shown_text(json.dumps(json_safe(result.to_dict()), indent=2)))
         return
     table = Table(title=f"{where.shown(checkpoint)} on {where.shown(split)}")
     for column in ("day", "datapoints", "anomalous", "failure steps", "F1 at 0.5", "PR-AUC"):

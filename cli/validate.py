@@ -43,7 +43,7 @@ def validate(
             data["checksums"] = sums
         if gate is not None:
             data["health"] = gate.to_dict()
-        typer.echo(json.dumps(data, indent=2))
+        typer.echo(where.shown_text(json.dumps(data, indent=2)))  # the URL, not the copy
     else:
         for line in report.warnings:
             err_console.print(f"[yellow]warning:[/] {where.shown_text(line)}", highlight=False,

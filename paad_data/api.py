@@ -246,8 +246,8 @@ def train(
             if config is not None or output is not None:
                 raise UsageError("train: give either resume or config/output, not both")
             run_dir = where.output(as_location(resume), pull=True)
-            return run_train(resume_config(run_dir, epochs), run_dir, progress, resume=True,
-                             figure_format=figure_format)
+            return run_train(_reattach(where, resume_config(run_dir, epochs)), run_dir,
+                             progress, resume=True, figure_format=figure_format)
         config = config if config is not None else train_config()
         if epochs is not None:
             config = dataclasses.replace(config, epochs=epochs)
@@ -256,6 +256,17 @@ def train(
             raise UsageError(f"{output or run_dir}: already holds a run; use --resume "
                              f"{output or run_dir} or another -o")
         return run_train(config, run_dir, progress, figure_format=figure_format)
+
+
+def _reattach(where: Locations, config: TrainConfig) -> TrainConfig:
+    """A resumed run trained from a URL: its dataset pulled again (the local copy it read
+    went with its command), the split folder mapped into the new copy."""
+    if config.dataset_url is None or config.dataset.is_dir():
+        return config
+    old, new = config.dataset, where.dataset(config.dataset_url)
+    split = new / config.split.relative_to(old) if config.split.is_relative_to(old) \
+        else config.split
+    return dataclasses.replace(config, dataset=new.resolve(), split=split.resolve())
 
 
 def evaluate(

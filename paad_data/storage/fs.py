@@ -137,7 +137,11 @@ def _check_option_names(scheme: str, cls: type, given: dict[str, Any]) -> None:
         init = vars(klass).get("__init__")
         if init is None:
             continue
-        known.update(name for name, p in inspect.signature(init).parameters.items()
+        try:
+            params = inspect.signature(init).parameters
+        except (TypeError, ValueError):  # a builtin's __init__ without a signature
+            continue
+        known.update(name for name, p in params.items()
                      if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and name != "self")
     for key in given:
         if key not in known:

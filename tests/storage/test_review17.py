@@ -148,6 +148,7 @@ def test_a_run_trained_from_a_url_names_and_finds_its_dataset(
     (tmp_path / "paad.toml").write_text(f'[dataset]\ndir = "{ds}"\n')
     valid = cli("-v", "validate")  # botocore at DEBUG would print the access key id
     assert valid.code == 0 and f"{ds}: ok:" in clean(valid)
+    assert json.loads(clean(cli("validate", ds, "--json")))["dataset"] == ds
 
     index = f"{root}/ds/{names.INDEX_FILE}"
     saved = s3fs_of.cat_file(index)
@@ -165,6 +166,9 @@ def test_a_run_trained_from_a_url_names_and_finds_its_dataset(
     assert f"{run}: best test PR-AUC" in clean(trained)
     config = json.loads(s3fs_of.cat_file(f"{root}/runs/r1/config.json"))
     assert config["dataset_url"] == ds
+    resumed = cli("train", "--resume", run, "--epochs", "2")  # its scratch copy is gone
+    assert resumed.code == 0, resumed.err
+    assert f"resuming {run} at epoch 2" in clean(resumed)
 
     split = f"{ds}/{names.SPLITS_DIR}/{names.DEFAULT_SPLIT_NAME}/test.parquet"
     scored = cli("evaluate", f"{run}/best.pt", "--split", split, "--device", "cpu")
