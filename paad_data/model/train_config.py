@@ -63,9 +63,6 @@ class TrainConfig:
 
     dataset: Path
     split: Path  # the split folder: train.parquet, test.parquet, [val.parquet]
-    # The URL ``dataset`` is a local copy of (s3://...), where trained from one: what the
-    # run records for evaluate and replay, the copy being gone after the run.
-    dataset_url: str | None = None
     model: ModelConfig = field(default_factory=_paper_model)
     recipe: str = "paper"
     epochs: int = DEFAULT_EPOCHS
@@ -85,6 +82,9 @@ class TrainConfig:
     buffer_samples: int = 512  # the rows mixed across chunks, with shuffle = "chunks"
     shuffle: str = "uniform"  # "uniform" (every row in random order) or "chunks"
     cache_mb: int = 4096  # decoded chunks kept in memory by the uniform shuffle
+    # The URL ``dataset`` is a local copy of (s3://...), where trained from one: what the
+    # run records for evaluate and replay, the copy being gone after the run.
+    dataset_url: str | None = None
 
     @classmethod
     def from_recipe(cls, name: str, *, dataset: Path, split: Path,
