@@ -27,11 +27,13 @@ def inspect(
     from paad_data.errors import UsageError
     from paad_data.extraction.inspect import inspect_location
     from paad_data.recording.remote import locations
+    from paad_data.storage.location import text
+    from paad_data.storage.fs import scrub
 
     config = load_config(config_file)
     paths = locations(recordings)
     if not paths:
-        raise UsageError("no recordings found in " + ", ".join(map(str, recordings)))
+        raise UsageError("no recordings found in " + ", ".join(map(text, recordings)))
     reports: list[dict[str, Any]] = []
     failed: list[int] = []
     for path in paths:
@@ -39,10 +41,10 @@ def inspect(
             report = inspect_location(path, config, msg_dir, full=full)
         except PaadError as err:
             failed.append(err.exit_code)
-            reports.append({"path": str(path), "error": str(err)})
+            line = error_line(text(path), err)
+            reports.append({"path": text(path), "error": scrub(str(err))})
             if not as_json:
-                err_console.print(error_line(path, err), highlight=False, soft_wrap=True,
-                                  markup=False)
+                err_console.print(line, highlight=False, soft_wrap=True, markup=False)
             continue
         reports.append(report)
         if not as_json:
@@ -58,7 +60,10 @@ def error_line(path: object, err: PaadError) -> str:
     (most errors begin with it already)."""
     text = str(err)
     named = text.startswith(f"{path}:") or str(path) in text.split(": ", 1)[0]
-    return f"paad-data: error: {text}" if named else f"paad-data: error: {path}: {text}"
+    from paad_data.storage.fs import scrub
+
+    line = f"paad-data: error: {text}" if named else f"paad-data: error: {path}: {text}"
+    return scrub(line)  # no signed URL's query, no secret of the environment
 
 
 def _show(r: dict[str, Any]) -> None:

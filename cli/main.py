@@ -123,9 +123,42 @@ def _main(
         format="%(levelname)s: %(message)s",
         stream=sys.stderr,
     )
-    if not verbose:  # the storage libraries log their credential look-ups at INFO
-        for name in ("botocore", "aiobotocore", "s3fs", "gcsfs", "fsspec"):
-            logging.getLogger(name).setLevel(logging.WARNING)
+    quiet_libraries(verbose)
+
+
+# The storage libraries log their credential look-ups at INFO and, at DEBUG, every request
+# with its Authorization header (the access key id): INFO at most, even with --verbose.
+STORAGE_LOGGERS = ("botocore", "aiobotocore", "boto3", "s3fs", "gcsfs", "fsspec", "urllib3",
+                   "aiohttp", "google.auth", "adlfs", "azure")
+# Dask's LocalCluster announces its scheduler, workers and dashboard at INFO: shown with
+# --verbose only.
+CLUSTER_LOGGERS = ("distributed", "dask", "tornado", "bokeh")
+
+
+def quiet_libraries(verbose: bool) -> None:
+    """The libraries' loggers at WARNING, or with ``verbose`` at INFO (never at DEBUG,
+    where the storage libraries print request headers); and the same as a filter on the
+    root's handlers, since distributed sets its loggers' levels again when imported."""
+    for name in STORAGE_LOGGERS + CLUSTER_LOGGERS:
+        logging.getLogger(name).setLevel(logging.INFO if verbose else logging.WARNING)
+    for handler in logging.getLogger().handlers:
+        for old in [f for f in handler.filters if isinstance(f, _LibraryLevels)]:
+            handler.removeFilter(old)
+        handler.addFilter(_LibraryLevels(verbose))
+
+
+class _LibraryLevels(logging.Filter):
+    """Drops the libraries' records below their level: INFO with --verbose, else WARNING."""
+
+    def __init__(self, verbose: bool) -> None:
+        super().__init__()
+        self.least = logging.INFO if verbose else logging.WARNING
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        name = record.name
+        if any(name == n or name.startswith(n + ".") for n in STORAGE_LOGGERS + CLUSTER_LOGGERS):
+            return record.levelno >= self.least
+        return True
 
 
 def _usage_error(err: BaseException) -> bool:
@@ -151,7 +184,11 @@ def run() -> None:
     except PaadError as err:
         if _state["debug"]:
             traceback.print_exc()
-        typer.echo(f"paad-data: error: {err}", err=True)
+        from paad_data.cli._storage import shown_text
+
+        from paad_data.storage.fs import scrub
+
+        typer.echo(f"paad-data: error: {scrub(shown_text(str(err)))}", err=True)
         sys.exit(err.exit_code)
     except KeyboardInterrupt:
         typer.echo("paad-data: interrupted", err=True)
