@@ -27,8 +27,8 @@ def inspect(
     from paad_data.errors import UsageError
     from paad_data.extraction.inspect import inspect_location
     from paad_data.recording.remote import locations
-    from paad_data.storage.location import text
     from paad_data.storage.fs import scrub
+    from paad_data.storage.location import text
 
     config = load_config(config_file)
     paths = locations(recordings)
