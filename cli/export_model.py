@@ -20,19 +20,17 @@ def export_model(
         False, "--torchscript", help="Write TorchScript instead of ONNX (same inputs and "
         "outputs; needs torch where it runs)."
     ),
-    opset: int = typer.Option(20, "--opset", help="ONNX opset (20 at most)."),
+    opset: int = typer.Option(20, "--opset", help="ONNX opset (14 to 20)."),
     verify: bool = typer.Option(
         True, "--verify/--no-verify",
         help="Run the written model on a random batch and compare it with torch's.",
     ),
 ) -> None:
     """Write the model of CHECKPOINT as ONNX with a dynamic batch size, and its sidecar."""
+    from paad_data.deploy.export import check_opset
     from paad_data.deploy.export import export_model as run_export
-    from paad_data.errors import UsageError
 
-    if not 7 <= opset <= 20:
-        raise UsageError(f"--opset {opset}: give 7 to 20 (the TorchScript-based exporter's "
-                         "range)")
+    check_opset(opset)
     fmt = "torchscript" if torchscript else "onnx"
     out = output or Path("paad.ts" if torchscript else "paad.onnx")
     done = run_export(checkpoint, out, fmt=fmt, opset=opset, verify=verify)

@@ -16,9 +16,14 @@ T failure logits, as ``checkpoint.predict`` calls it.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
+import os
+import sys
+import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,11 +39,13 @@ from paad_data.deploy.runtime import sidecar_of
 from paad_data.errors import MissingExtraError, TrainingError, UsageError
 from paad_data.model.augment import IMAGENET_MEAN, IMAGENET_STD, LIDAR_MAX_M, Inputs
 from paad_data.model.checkpoint import load_checkpoint
+from paad_data.store.atomic import check_output_file, write_output
 
 log = logging.getLogger(__name__)
 
 SIDECAR_FORMAT = 1
 OPSET = 20  # the highest the TorchScript-based exporter writes; onnxruntime >= 1.17 runs it
+MIN_OPSET = 14  # the lowest that exports every variant: attention fusion needs 14
 OUTPUT = "probabilities"
 BATCH = "batch"
 FORMATS = ("onnx", "torchscript")
@@ -52,11 +59,12 @@ INPUT_SPECS: dict[str, tuple[tuple[int, ...], str]] = {
 
 def model_inputs(config: Any) -> list[str]:
     """The raw arrays a model reads, in the graph's order; the export's refusal (a
-    ``UsageError`` naming the variant) for a model it cannot take raw arrays for."""
+    ``TrainingError`` naming the variant: the model, not an option, is what cannot be
+    exported) for a model it cannot take raw arrays for."""
     view = getattr(config, "path_view", "camera")
     if view != "camera":
-        raise UsageError(
-            f"export: a model with the {view} path view reads the plan's points (path_xy) "
+        raise TrainingError(
+            f"a model with the {view} path view reads the plan's points (path_xy) "
             "through a Pillow drawing that cannot be part of an ONNX graph; export a model "
             "trained with the camera path view")
     modalities = tuple(getattr(config, "modalities", ("camera", "lidar")))
@@ -137,30 +145,47 @@ def export_model(checkpoint: Path, output: Path, *, fmt: str = "onnx", opset: in
     batch and compare it with the torch model (raising if they differ by 1e-4 or more)."""
     if fmt not in FORMATS:
         raise UsageError(f"format {fmt!r}: use one of {', '.join(FORMATS)}")
+    if fmt == "onnx":
+        check_opset(opset)
+    example = "paad.onnx" if fmt == "onnx" else "paad.ts"
+    check_output_file(output, example=example)
+    check_output_file(sidecar_of(output))
     model, train_config = load_checkpoint(checkpoint)
-    inputs = model_inputs(model.config)
+    try:
+        inputs = model_inputs(model.config)
+    except TrainingError as err:
+        raise TrainingError(f"{checkpoint}: {err}") from None
     wrapper = RawInputModel(model, inputs).eval()
     example = example_batch(inputs)
     tensors = tuple(torch.from_numpy(example[k]) for k in inputs)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    tmp = output.with_name(f"{names.TMP_PREFIX}{output.name}")
-    if fmt == "onnx":
-        _export_onnx(wrapper, tensors, inputs, tmp, opset)
-    else:
-        with torch.enable_grad():  # as for ONNX: the plain attention, not the fused path
-            traced = torch.jit.trace(  # type: ignore[no-untyped-call]
-                wrapper, tensors, check_trace=False)
-        traced.save(str(tmp))
-    tmp.replace(output)
     horizon = int(model.config.horizon)
-    diff = _verify(wrapper, output, fmt, inputs, horizon) if verify else None
-    if diff is not None and not diff < 1e-4:
-        raise TrainingError(f"{output}: the exported model differs from the checkpoint's by "
-                            f"{diff:.3g} (max abs) on a random batch")
+    checked: list[float | None] = [None]
+
+    def write(tmp: Path) -> None:  # the model and its check, before it replaces output
+        if fmt == "onnx":
+            _export_onnx(wrapper, tensors, inputs, tmp, opset)
+        else:
+            _export_torchscript(wrapper, tensors, tmp)
+        diff = _verify(wrapper, tmp, fmt, inputs, horizon) if verify else None
+        if diff is not None and not diff < 1e-4:
+            raise TrainingError(f"{output}: the exported model differs from the checkpoint's "
+                                f"by {diff:.3g} (max abs) on a random batch; nothing written")
+        checked[0] = diff
+
+    write_output(output, write, example=example)
+    diff = checked[0]
     sidecar = write_sidecar(output, fmt=fmt, opset=opset if fmt == "onnx" else None,
                             inputs=inputs, checkpoint=checkpoint, train_config=train_config,
                             horizon=horizon, max_abs_diff=diff)
     return Exported(output, sidecar, fmt, inputs, diff)
+
+
+def check_opset(opset: int) -> None:
+    """A ``UsageError`` for an opset outside ``MIN_OPSET``..``OPSET``."""
+    if not MIN_OPSET <= opset <= OPSET:
+        raise UsageError(f"--opset {opset}: give {MIN_OPSET} to {OPSET} (below {MIN_OPSET} "
+                         "the exporter has no form of this model's operators; above "
+                         f"{OPSET} the TorchScript-based exporter writes none)")
 
 
 def _export_onnx(wrapper: nn.Module, tensors: tuple[torch.Tensor, ...], inputs: list[str],
@@ -172,10 +197,60 @@ def _export_onnx(wrapper: nn.Module, tensors: tuple[torch.Tensor, ...], inputs: 
     axes = {name: {0: BATCH} for name in inputs} | {OUTPUT: {0: BATCH}}
     # Traced with gradients on: in no-grad mode nn.MultiheadAttention takes its fused fast
     # path, an operator ONNX does not have; with them it runs the plain matrix products.
-    with torch.enable_grad():
-        torch.onnx.export(wrapper, tensors, str(out), input_names=inputs, output_names=[OUTPUT],
-                          dynamic_axes=axes, opset_version=opset, dynamo=False)
-    onnx.checker.check_model(str(out))
+    # What the exporter prints (a graph dump on failure) goes to the log, not stdout.
+    try:
+        with torch.enable_grad(), _stdout_to_log("the ONNX exporter"):
+            torch.onnx.export(wrapper, tensors, str(out), input_names=inputs,
+                              output_names=[OUTPUT], dynamic_axes=axes, opset_version=opset,
+                              dynamo=False)
+        onnx.checker.check_model(str(out))
+    except Exception as err:  # the exporter's and checker's own errors, of many kinds
+        raise TrainingError(f"--opset {opset}: the ONNX exporter cannot write this model "
+                            f"({_first_line(err)}); the default --opset {OPSET} does") from err
+
+
+@contextlib.contextmanager
+def _stdout_to_log(what: str) -> Iterator[None]:
+    """What is written to file descriptor 1 inside (torch's C++ prints its whole IR graph
+    there when an export fails) goes to the debug log instead: stdout is the command's."""
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError):  # no file descriptor 1
+        yield
+        return
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 1)
+        try:
+            yield
+        finally:
+            with contextlib.suppress(OSError, ValueError):
+                sys.stdout.flush()
+            os.dup2(saved, 1)
+            os.close(saved)
+            sink.seek(0)
+            text = sink.read().decode("utf-8", "replace").strip()
+            if text:
+                log.debug("%s printed:\n%s", what, text)
+
+
+def _export_torchscript(wrapper: nn.Module, tensors: tuple[torch.Tensor, ...], out: Path
+                        ) -> None:
+    try:
+        with torch.enable_grad():  # as for ONNX: the plain attention, not the fused path
+            traced = torch.jit.trace(  # type: ignore[no-untyped-call]
+                wrapper, tensors, check_trace=False)
+        traced.save(str(out))
+    except Exception as err:  # torch's tracer and writer raise RuntimeError for either
+        raise TrainingError(f"TorchScript cannot write this model ({_first_line(err)})"
+                            ) from err
+
+
+def _first_line(err: BaseException) -> str:
+    lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+    text = lines[0] if lines else ""
+    text = text if len(text) <= 200 else text[:197] + "..."
+    return f"{type(err).__name__}: {text}" if text else type(err).__name__
 
 
 def _verify(wrapper: nn.Module, path: Path, fmt: str, inputs: list[str], horizon: int
@@ -244,8 +319,6 @@ def write_sidecar(model_file: Path, *, fmt: str, opset: int | None, inputs: list
         "extraction_config": None if config is None else config.to_dict(),
         "verified_max_abs_diff": max_abs_diff,
     }
-    path = sidecar_of(model_file)
-    tmp = path.with_name(f"{names.TMP_PREFIX}{path.name}")
-    tmp.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
-    tmp.replace(path)
-    return path
+    text = json.dumps(data, indent=1) + "\n"
+    return write_output(sidecar_of(model_file),
+                        lambda tmp: tmp.write_text(text, encoding="utf-8"))

@@ -65,6 +65,27 @@ def read_sidecar(model_path: Path) -> Sidecar:
     return Sidecar(path, data)
 
 
+ZIP_MAGIC = b"PK\x03\x04"  # TorchScript files and torch.save files are zip archives
+
+
+def check_onnx_file(path: Path, sidecar: Sidecar) -> None:
+    """A ``TrainingError`` saying what ``path`` is when it is not an ONNX file: a
+    TorchScript export (its sidecar says so) or another torch file (a zip archive)."""
+    fmt = sidecar.data.get("model_format", "onnx")
+    try:
+        with path.open("rb") as f:
+            head = f.read(4)
+    except OSError as err:
+        raise TrainingError(f"{path}: cannot be read ({err.strerror or err})") from None
+    if fmt == "torchscript" or head == ZIP_MAGIC:
+        what = ("a TorchScript file (export-model --torchscript)" if fmt == "torchscript"
+                else "a torch file (a zip archive)")
+        raise TrainingError(f"{path}: {what}, not ONNX: onnxruntime runs ONNX only; give "
+                            "--model an ONNX file of `paad-data export-model` (without "
+                            "--torchscript), or run the checkpoint with --checkpoint "
+                            "RUN_DIR/best.pt")
+
+
 def import_onnxruntime() -> Any:
     """onnxruntime, or a ``MissingExtraError`` naming the ``[deploy]`` extra."""
     try:
@@ -84,6 +105,7 @@ class OnnxModel:
         ort = import_onnxruntime()
         self.path = path
         self.sidecar = read_sidecar(path) if sidecar is None else sidecar
+        check_onnx_file(path, self.sidecar)
         options = ort.SessionOptions()
         if threads is not None:
             options.intra_op_num_threads = threads
@@ -93,7 +115,9 @@ class OnnxModel:
             self.session = ort.InferenceSession(str(path), sess_options=options,
                                                 providers=["CPUExecutionProvider"])
         except Exception as err:  # onnxruntime's own errors for a foreign file
-            raise TrainingError(f"{path}: onnxruntime cannot load it: {err}") from err
+            text = " ".join(str(err).split())
+            raise TrainingError(f"{path}: not an ONNX model onnxruntime can load ({text[:200]})"
+                                "; give an ONNX file of `paad-data export-model`") from err
         graph = [i.name for i in self.session.get_inputs()]
         if graph != self.sidecar.inputs:
             raise TrainingError(f"{path}: its inputs {graph} are not the sidecar's "

@@ -25,12 +25,16 @@ from paad_data.model.layouts import (
     read_author_file,
     reference_config,
     save_reference,
+    unwrap,
 )
 from paad_data.model.network import PAAD
 from paad_data.model.train_config import TrainConfig
 from paad_data.render.bev import render_bev_path_image
+from paad_data.store.atomic import check_output_file
 
 CHECKPOINT_FORMAT = 1
+# The top-level modules of PAAD, whose names start the keys of its state dicts.
+_OUR_MODULES = ("image_cnn", "path_cnn", "lidar_vae", "fusion", "fusion_fc")
 # The dataset of a model loaded from the authors' file, which records none.
 NO_DATASET = Path("(none recorded: the authors' checkpoint)")
 
@@ -59,10 +63,35 @@ def read_checkpoint(path: Path) -> dict[str, Any]:
     try:
         state = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as err:
-        raise TrainingError(f"{path}: not a readable checkpoint: {err}") from err
+        text = " ".join(str(err).split())
+        raise TrainingError(f"{path}: not a readable checkpoint ({type(err).__name__}: "
+                            f"{text[:200]})") from err
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
-        raise TrainingError(f"{path}: not a paad-data checkpoint (format {CHECKPOINT_FORMAT})")
+        raise TrainingError(f"{path}: {_what_it_is(state)}")
     return state
+
+
+def _what_it_is(data: object) -> str:
+    """Why ``data`` (a loaded file) is not a paad-data checkpoint, and what to give."""
+    give = "give RUN_DIR/best.pt of a train run (it holds the weights and their config)"
+    plain = unwrap(data)
+    if plain is not None:
+        keys = list(plain)
+        if any(k.split(".")[0] in _OUR_MODULES for k in keys):
+            return (f"a bare state dict of {len(keys)} tensors in paad-data's naming (e.g. "
+                    f"{', '.join(keys[:2])}) without the config that rebuilds its model; {give}, "
+                    "or save it with its TrainConfig by paad_data.model.checkpoint."
+                    "save_checkpoint")
+        return (f"a bare state dict of {len(keys)} tensors (e.g. {', '.join(keys[:2])}) in "
+                "no layout read here: neither a paad-data checkpoint nor one of the authors' "
+                "(their trained PAAD, nets/paad.pth, is read as it is); " + give)
+    if isinstance(data, dict) and "format" in data:
+        return (f"checkpoint format {data['format']!r}; this paad-data reads format "
+                f"{CHECKPOINT_FORMAT}: {give}")
+    if isinstance(data, dict):
+        return (f"a dict (keys {', '.join(map(str, list(data)[:4]))}), not a paad-data "
+                f"checkpoint; {give}")
+    return f"a saved {type(data).__name__}, not a paad-data checkpoint; {give}"
 
 
 def load_checkpoint(path: Path, device: str | torch.device = "cpu", *,
@@ -93,7 +122,7 @@ def load_checkpoint(path: Path, device: str | torch.device = "cpu", *,
             raise TrainingError(f"{path}: holds the {config.model.arch} architecture, not "
                                 f"{arch}")
         model = PAAD(config.model)
-        model.load_state_dict(raw["model"])
+        load_own_state(model, raw.get("model"), path, "its weights do not fit its config")
     model.to(torch.device(device))
     model.eval()
     return model, config
@@ -112,12 +141,39 @@ def init_weights(model: PAAD, path: Path) -> Layout | str:
         return layout
     raw = read_checkpoint(path)
     theirs = TrainConfig.from_dict(raw["config"]).model
-    try:
-        model.load_state_dict(raw["model"])
-    except RuntimeError as err:
-        raise TrainingError(f"{path}: a paad-data checkpoint of another network ("
-                            f"{theirs.arch}, {','.join(theirs.modalities)}): {err}") from err
+    load_own_state(model, raw.get("model"), path, "a paad-data checkpoint of another "
+                   f"network ({theirs.arch}, {','.join(theirs.modalities)})")
     return "paad-data"
+
+
+def load_own_state(model: PAAD, state: object, path: Path, what: str) -> None:
+    """Load a paad-data checkpoint's ``state`` into ``model``, or raise one
+    ``TrainingError`` line: ``path``, ``what`` is wrong, and the first keys that are
+    missing, unexpected or of another shape (a file edited or saved for another config)."""
+    if not isinstance(state, Mapping) or not all(
+            isinstance(v, torch.Tensor) for v in state.values()):
+        raise TrainingError(f"{path}: {what}: its 'model' entry is not a state dict of "
+                            "tensors; give the best.pt or last.pt a train run wrote")
+    own = model.state_dict()
+    missing = [k for k in own if k not in state]
+    unexpected = [str(k) for k in state if k not in own]
+    wrong = [f"{k} {_shape(state[k])} in the file, {_shape(v)} in the model"
+             for k, v in own.items() if k in state and state[k].shape != v.shape]
+    if missing or unexpected or wrong:
+        parts = [f"{len(keys)} {kind} (first: {'; '.join(keys[:3])})" for keys, kind in
+                 ((wrong, "of another shape"), (missing, "missing"),
+                  (unexpected, "unexpected")) if keys]
+        raise TrainingError(f"{path}: {what}: {', '.join(parts)}; give the "
+                            "checkpoint its train run wrote, unedited")
+    try:
+        model.load_state_dict(state)
+    except RuntimeError as err:  # what the key check above cannot see
+        text = " ".join(str(err).split())
+        raise TrainingError(f"{path}: {what}: {text[:300]}") from err
+
+
+def _shape(tensor: torch.Tensor) -> str:
+    return "(" + ", ".join(str(n) for n in tensor.shape) + ")"
 
 
 def export_checkpoint(checkpoint: Path, out: Path, layout: str = "reference") -> Path:
@@ -127,6 +183,7 @@ def export_checkpoint(checkpoint: Path, out: Path, layout: str = "reference") ->
     if layout != "reference":
         raise TrainingError(f"layout {layout!r}: only reference (the authors' trained PAAD "
                             "state dict) can be written")
+    check_output_file(out, example="paad.pth")
     model, _ = load_checkpoint(checkpoint)
     try:
         return save_reference(model, out)

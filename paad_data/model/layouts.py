@@ -19,10 +19,10 @@ from typing import Any, Literal
 
 import torch
 
-from paad_data import names
 from paad_data.errors import TrainingError
 from paad_data.model.network import PAAD, ModelConfig
 from paad_data.model.resnet import TRUNK_INDEX
+from paad_data.store.atomic import write_output
 
 Layout = Literal["reference", "row-following"]
 LAYOUTS: tuple[Layout, ...] = ("reference", "row-following")
@@ -178,7 +178,4 @@ def save_reference(model: PAAD, path: Path) -> Path:
     (``model.load_state_dict(torch.load(path))``); atomically."""
     check_reference_shaped(model.config)
     state = to_reference(model.state_dict())
-    tmp = path.with_name(f"{names.TMP_PREFIX}{path.name}")
-    torch.save(state, tmp)
-    tmp.replace(path)
-    return path
+    return write_output(path, lambda tmp: torch.save(state, tmp), example="paad.pth")

@@ -179,6 +179,7 @@ def report_dict(results: Sequence[RecordingResult], settings: ReplaySettings,
             "autonomous_steps": int(t.autonomous.sum()), "scored_steps": int(t.scored.sum()),
             "status_counts": {s: int((t.status == i).sum()) for i, s in enumerate(STATUSES)},
             "disengagements_ns": t.disengagements_ns.tolist(),
+            "warnings": list(t.warnings),
             "detectors": {name: r.detections[name].counts()
                           | {"alarms_ns": r.trace.tick_ns[r.detections[name].alarms].tolist()}
                           for name in detectors},

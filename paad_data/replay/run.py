@@ -138,9 +138,10 @@ def replay(
             total.add(trace.timing)
             results.append(score_trace(trace, settings))
             if frames is not None and mcap is not None:
-                mcaps.append(write_annotated_mcap(
-                    mcap_path(mcap, path, len(paths)), results[-1], settings, config=config,
-                    msg_dirs=tuple(msg_dirs), frames=frames))
+                with _quiet_recording_warnings():  # logged (and kept) on the first reading
+                    mcaps.append(write_annotated_mcap(
+                        mcap_path(mcap, path, len(paths)), results[-1], settings,
+                        config=config, msg_dirs=tuple(msg_dirs), frames=frames))
                 frames.reset()
             log.info("%s: %d steps, %d scored, %d disengagements", path, len(trace.tick_ns),
                      int(trace.scored.sum()), len(trace.disengagements_ns))
@@ -196,6 +197,19 @@ def _check_mcap_target(mcap: Path, n_recordings: int) -> None:
         raise UsageError(f"--mcap {mcap}: {n_recordings} recordings write one MCAP each; "
                          "give a folder")
     mcap.mkdir(parents=True, exist_ok=True)
+
+
+@contextmanager
+def _quiet_recording_warnings() -> Iterator[None]:
+    """The recording readers' warnings dropped inside: a recording read a second time (for
+    ``--mcap``) warns again of what its first reading logged and ``report.json`` holds."""
+    logger = logging.getLogger("paad_data.recording")
+    before = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        logger.setLevel(before)
 
 
 @contextmanager

@@ -99,6 +99,9 @@ class Trace:
     disengagements_ns: npt.NDArray[np.int64]
     disengagement_row: npt.NDArray[np.int64]  # the first step that saw each disengagement
     timing: Timing = field(default_factory=Timing)
+    # What reading the recording warned of without stopping (truncation, damaged messages
+    # skipped, ...): the recording's ``info.warnings`` after the whole of it was read.
+    warnings: tuple[str, ...] = ()
 
     @property
     def scored(self) -> npt.NDArray[np.bool_]:
@@ -316,9 +319,11 @@ def stream_recording(
         for sample in aligner.finish():
             step(sample)
         stepper.flush()
+        warnings = tuple(rec.info.warnings)
     if progress is not None:
         progress(path.name, len(ticks), len(ticks))
     trace = stepper.trace(reader, info.end_ns)
+    trace.warnings = warnings
     trace.timing.wall_s = time.perf_counter() - wall - trace.timing.paced_s
     if not trace.disengagements_ns.size and not trace.autonomous.any():
         log.warning("%s: the robot is never in autonomous mode; nothing to score", path)

@@ -11,6 +11,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from paad_data import names
+from paad_data.errors import UsageError
 
 
 def replace_file(target: Path, write: Callable[[Path], object]) -> None:
@@ -21,6 +22,45 @@ def replace_file(target: Path, write: Callable[[Path], object]) -> None:
         tmp.replace(target)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def check_output_file(path: Path, option: str = "-o", example: str = "") -> None:
+    """Raise a ``UsageError`` naming ``option`` and ``path`` if a file cannot be written
+    there: ``path`` is a folder, a folder above it is a file, or its folder cannot be
+    created or written in (a probe file is made and removed). Nothing is left behind
+    but the missing folders, which are made."""
+    where = f"{option} {path}"
+    if path.is_dir():
+        raise UsageError(f"{where}: is a folder; give the file to write"
+                         + (f", e.g. {path / example}" if example else ""))
+    parent = path.parent
+    above = next((p for p in (parent, *parent.parents) if p.exists()), None)
+    if above is not None and not above.is_dir():
+        raise UsageError(f"{where}: {above} is a file, not a folder; choose another {option}")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UsageError(f"{where}: cannot create the folder {parent} "
+                         f"({err.strerror or err}); choose another {option}") from None
+    probe = parent / f"{names.TMP_PREFIX}{path.name}-probe-{os.getpid()}"
+    try:
+        probe.open("xb").close()
+    except OSError as err:
+        raise UsageError(f"{where}: cannot write in {parent} ({err.strerror or err}); choose "
+                         f"another {option}") from None
+    probe.unlink(missing_ok=True)
+
+
+def write_output(path: Path, write: Callable[[Path], object], option: str = "-o",
+                 example: str = "") -> Path:
+    """``check_output_file``, then ``replace_file``; an ``OSError`` of the writing (a full
+    disk, say) becomes a ``UsageError`` naming ``path``. The temporary file never stays."""
+    check_output_file(path, option, example)
+    try:
+        replace_file(path, write)
+    except OSError as err:
+        raise UsageError(f"{option} {path}: cannot be written ({err.strerror or err})") from err
+    return path
 
 
 def replace_folder(tmp: Path, final: Path) -> None:
