@@ -18,11 +18,13 @@ Publishes: ``/paad/score`` (std_msgs/Float32, per scored step), ``/paad/alarm``
 from __future__ import annotations
 
 import argparse
+import sys
 import threading
 from pathlib import Path
 from typing import Any
 
-from paad_data.deploy.onboard import OnboardDetector, StepResult
+from paad_data.deploy.onboard import OnboardDetector, StepResult, check_node_start
+from paad_data.errors import PaadError
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -32,6 +34,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--consecutive", type=int, default=3)
     parser.add_argument("--select", default="receive", choices=("receive", "stamp"))
     args, _ = parser.parse_known_args(argv)
+    try:  # the model first, then ROS: one line each, not a traceback
+        check_node_start(args.model, "rospy", "ROS 1")
+    except PaadError as err:
+        sys.stderr.write(f"ros1_node: error: {err}\n")
+        raise SystemExit(err.exit_code) from None
 
     import rospy
     from std_msgs.msg import Bool, Float32, Float32MultiArray

@@ -20,11 +20,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import sys
 from functools import partial
 from pathlib import Path
 from typing import Any
 
-from paad_data.deploy.onboard import OnboardDetector, StepResult
+from paad_data.deploy.onboard import OnboardDetector, StepResult, check_node_start
+from paad_data.errors import PaadError
 
 
 def message_class(msgtype: str) -> Any:
@@ -40,6 +42,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--consecutive", type=int, default=3)
     parser.add_argument("--select", default="receive", choices=("receive", "stamp"))
     args, ros_args = parser.parse_known_args(argv)
+    try:  # the model first, then ROS: one line each, not a traceback
+        check_node_start(args.model, "rclpy", "ROS 2")
+    except PaadError as err:
+        sys.stderr.write(f"ros2_node: error: {err}\n")
+        raise SystemExit(err.exit_code) from None
 
     import rclpy
     from rclpy.node import Node

@@ -147,8 +147,8 @@ def export_model(checkpoint: Path, output: Path, *, fmt: str = "onnx", opset: in
         raise UsageError(f"format {fmt!r}: use one of {', '.join(FORMATS)}")
     if fmt == "onnx":
         check_opset(opset)
-    example = "paad.onnx" if fmt == "onnx" else "paad.ts"
-    check_output_file(output, example=example)
+    file_name = "paad.onnx" if fmt == "onnx" else "paad.ts"
+    check_output_file(output, example=file_name)
     check_output_file(sidecar_of(output))
     model, train_config = load_checkpoint(checkpoint)
     try:
@@ -172,7 +172,7 @@ def export_model(checkpoint: Path, output: Path, *, fmt: str = "onnx", opset: in
                                 f"by {diff:.3g} (max abs) on a random batch; nothing written")
         checked[0] = diff
 
-    write_output(output, write, example=example)
+    write_output(output, write, example=file_name)
     diff = checked[0]
     sidecar = write_sidecar(output, fmt=fmt, opset=opset if fmt == "onnx" else None,
                             inputs=inputs, checkpoint=checkpoint, train_config=train_config,

@@ -18,6 +18,7 @@ topics' rates (LiDAR at 40 Hz).
 
 from __future__ import annotations
 
+import importlib
 import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -31,7 +32,7 @@ from paad_data import names
 from paad_data.align import Sample, StreamingAligner
 from paad_data.align import stream as align_stream
 from paad_data.config import CAMERA_TYPES, LIDAR_TYPES, MODE_TYPES, PLAN_TYPES, ExtractConfig
-from paad_data.errors import UsageError
+from paad_data.errors import MissingExtraError, PaadError, UsageError
 from paad_data.recording.base import RawMessage
 from paad_data.recording.reader import RecordingReader, TopicSpec, has_standard_header
 from paad_data.recording.types import ENC_CDR, ENC_ROS1, normalize_msgtype
@@ -124,6 +125,29 @@ class StepResult:
     @property
     def scored(self) -> bool:
         return self.status == "scored"
+
+
+class MissingRosError(MissingExtraError):
+    """A ROS client library (rospy, rclpy) that does not import: no ROS environment."""
+
+    def __init__(self, module: str, ros: str) -> None:
+        PaadError.__init__(
+            self, f"{module} is not importable: the node runs in a {ros} environment; source "
+            f"its setup (e.g. /opt/ros/<distro>/setup.bash) and that of the workspace that "
+            "builds fpn_msgs, then start it again")
+
+
+def check_node_start(model: Path, ros_module: str, ros: str) -> None:
+    """Before a ROS node starts: ``model`` is an ONNX file of ``export-model`` with its
+    sidecar (a ``TrainingError`` otherwise) and ``ros_module`` imports (a
+    ``MissingRosError``, exit 13, otherwise); the examples print either as one line."""
+    from paad_data.deploy.runtime import check_onnx_file, read_sidecar
+
+    check_onnx_file(model, read_sidecar(model))
+    try:
+        importlib.import_module(ros_module)
+    except ImportError:
+        raise MissingRosError(ros_module, ros) from None
 
 
 class OnboardDetector:

@@ -80,10 +80,10 @@ def check_onnx_file(path: Path, sidecar: Sidecar) -> None:
     if fmt == "torchscript" or head == ZIP_MAGIC:
         what = ("a TorchScript file (export-model --torchscript)" if fmt == "torchscript"
                 else "a torch file (a zip archive)")
-        raise TrainingError(f"{path}: {what}, not ONNX: onnxruntime runs ONNX only; give "
-                            "--model an ONNX file of `paad-data export-model` (without "
-                            "--torchscript), or run the checkpoint with --checkpoint "
-                            "RUN_DIR/best.pt")
+        raise TrainingError(f"{path}: {what}, not ONNX, which is all onnxruntime runs: give "
+                            "the ONNX file of `paad-data export-model RUN_DIR/best.pt` "
+                            "(without --torchscript); replay also runs a checkpoint "
+                            "(--checkpoint)")
 
 
 def import_onnxruntime() -> Any:

@@ -244,3 +244,23 @@ def test_bad_settings_and_recordings(known_bag, tmp_path) -> None:
     with pytest.raises(TopicError, match="/terrasentia/nav_mode"):
         replay([no_mode], tmp_path / "out", ReplaySettings(), predictor=Stub())
     assert not (tmp_path / "out" / names.REPLAY_REPORT_FILE).exists()
+
+
+def test_a_truncated_recording_warns_once_and_its_report_says_so(known_bag, tmp_path,
+                                                                  caplog) -> None:
+    """The reading's warnings (here: the cut) are in report.json per recording, and logged
+    once, though ``--mcap`` reads the recording a second time."""
+    data = known_bag.read_bytes()
+    cut = tmp_path / "cut.bag"
+    cut.write_bytes(data[: int(len(data) * 0.7)])
+    with caplog.at_level("WARNING"):
+        result = replay([cut, known_bag], tmp_path / "out", ReplaySettings(), predictor=Stub(),
+                        config=RECEIVE, mcap=tmp_path / "mcap")
+    report = json.loads(result.report_json.read_text())
+    by_name = {r["name"]: r for r in report["recordings"]}
+    first, second = by_name["cut.bag"], by_name["known.bag"]
+    assert [w.split(":")[0] for w in first["warnings"]] == ["truncated"]
+    assert second["warnings"] == []
+    logged = [r.getMessage() for r in caplog.records if "truncated" in r.getMessage()]
+    assert len(logged) == 1 and first["warnings"][0] in logged[0]
+    assert result.mcaps and all(p.is_file() for p in result.mcaps)
