@@ -19,7 +19,7 @@ from deploy_data import (
 )
 
 from paad_data import names
-from paad_data.errors import UsageError
+from paad_data.errors import TrainingError
 
 VARIANTS = model_variants()
 TOLERANCE = 1e-4
@@ -43,7 +43,7 @@ def test_onnx_matches_torch_on_the_test_split(field, test_split, tmp_path, varia
 
     checkpoint = save_model(tmp_path / "run", field, variant)
     if not _supported(variant):
-        with pytest.raises(UsageError, match=r"path view .* cannot be part of an ONNX graph"):
+        with pytest.raises(TrainingError, match=r"path view .* cannot be part of an ONNX graph"):
             export_model(checkpoint, tmp_path / "paad.onnx")
         assert not (tmp_path / "paad.onnx").exists()
         return
