@@ -33,6 +33,7 @@ def inspect_recording(
         if config.health.enabled and info.message_count:
             summary["health"] = _timing(path, config, msg_dirs)
         return summary
+    summary["warnings"] = list(out.info.warnings)  # with those found while reading
     summary["autonomous_s"] = round(out.autonomous_s, 3)
     summary["disengagements"] = len(out.disengagements)
     summary["disengagement_ns"] = out.disengagements

@@ -164,6 +164,10 @@ class RecordingPass:
             if progress is not None and count % PROGRESS_EVERY == 0:
                 status.messages, status.samples = count, out.n_samples
                 progress(status)
+        lost = rec.damaged_skips(list(reader.role_of))
+        if lost:  # messages of damaged chunks (each chunk warned about)
+            out.skips["damaged_chunk"] += lost
+        out.info = rec.info  # with the warnings found while reading
         out.autonomous_s = reader.mode.autonomous_s
         out.disengagements = list(reader.mode.disengagements)
         self._finish(aligner, out, status, count)

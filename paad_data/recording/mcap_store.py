@@ -14,8 +14,9 @@ from __future__ import annotations
 import io
 import logging
 import struct
+import zlib
 from collections.abc import Collection, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO
 
@@ -26,7 +27,7 @@ from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, ChunkIndex, Message, Schema
 from mcap.summary import Summary
 
-from paad_data.errors import TruncatedRecordingError
+from paad_data.errors import PaadError, TruncatedRecordingError
 from paad_data.recording.base import RawMessage
 from paad_data.recording.merge import merge_chunks
 from paad_data.recording.reader import RecordingReader, TopicSpec, describe
@@ -65,6 +66,29 @@ class _NoIndexError(ValueError):
     """A file written without a summary index (legitimate, not damage)."""
 
 
+class DamagedChunkError(ValueError):
+    """A chunk record that is whole but whose contents are damaged: its CRC fails, its
+    data do not decompress (to the stated size) or its records do not parse."""
+
+
+@dataclass
+class _Damage:
+    """A damaged chunk the scan stepped over: why, and the times its header states."""
+
+    reason: str
+    times: tuple[int, int] | None
+    # Per channel, from the message index records that follow the chunk; empty: none did.
+    counts: dict[int, int] = field(default_factory=dict)
+
+
+@dataclass
+class _IndexCount:
+    """A top-level message index record met by the scan: its channel's count."""
+
+    channel_id: int
+    count: int
+
+
 @dataclass
 class Segment:
     """A byte range of one file holding messages: one chunk, or loose messages."""
@@ -74,6 +98,8 @@ class Segment:
     length: int
     start_ns: int
     channels: frozenset[int] | None  # None: not indexed, may hold any channel
+    chunk: bool = False  # one chunk record (else loose top-level messages)
+    index: ChunkIndex | None = None  # the summary's entry for the chunk, if read by it
 
 
 @dataclass
@@ -85,6 +111,8 @@ class _FileIndex:
     end_ns: int
     profile: str
     indexed: bool = False  # read through the summary's chunk index (else scanned)
+    # Chunks found damaged while opening: (offset, reason, time range).
+    bad: list[tuple[int, str, tuple[int, int] | None]] = field(default_factory=list)
 
 
 def _records(buf: bytes) -> Iterator[tuple[int, bytes]]:
@@ -100,41 +128,75 @@ def _records(buf: bytes) -> Iterator[tuple[int, bytes]]:
 
 
 def _decompress(chunk: Chunk) -> bytes:
+    """A chunk's records, decompressed and checked against the chunk's CRC (where it
+    states one: 0 means none, as the specification says)."""
     if chunk.uncompressed_size > _MAX_CHUNK:
-        raise ValueError(f"chunk claims {chunk.uncompressed_size} bytes")
-    if chunk.compression == "zstd":
-        data = bytes(zstandard.decompress(chunk.data, max_output_size=chunk.uncompressed_size))
-    elif chunk.compression == "lz4":
-        data = bytes(lz4.frame.decompress(chunk.data))
-    elif not chunk.compression:
-        data = chunk.data
-    else:
+        raise DamagedChunkError(f"it claims {chunk.uncompressed_size} bytes")
+    if chunk.compression not in ("zstd", "lz4", ""):
+        # Not damage: a compression this reader does not know (refused as before).
         raise ValueError(f"chunk compression {chunk.compression!r} is not supported")
+    try:
+        if chunk.compression == "zstd":
+            data = bytes(zstandard.decompress(chunk.data,
+                                              max_output_size=chunk.uncompressed_size))
+        elif chunk.compression == "lz4":
+            data = bytes(lz4.frame.decompress(chunk.data))
+        else:
+            data = chunk.data
+    except Exception as err:  # zstd's and lz4's errors on damaged data
+        raise DamagedChunkError(f"its {chunk.compression} data do not decompress "
+                                f"({describe(err)})") from err
     if len(data) != chunk.uncompressed_size:
-        raise ValueError("chunk does not decompress to its stated size")
+        raise DamagedChunkError(f"it decompresses to {len(data)} bytes, not the "
+                                f"{chunk.uncompressed_size} it states")
+    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise DamagedChunkError(f"its CRC does not match (stated {chunk.uncompressed_crc:#010x}"
+                                f", computed {zlib.crc32(data):#010x})")
     return data
 
 
-def _chunk_records(body: bytes) -> Iterator[object]:
-    """A chunk's records; messages are parsed here directly (mcap's stream parser is the
+def _chunk_records(body: bytes) -> list[object]:
+    """A chunk's records, all parsed before any is used (a damaged chunk yields none:
+    DamagedChunkError); messages are parsed here directly (mcap's stream parser is the
     slowest part of reading otherwise), other records with mcap's classes."""
-    data = _decompress(Chunk.read(ReadDataStream(io.BytesIO(body))))
+    try:
+        chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+    except Exception as err:
+        raise DamagedChunkError(f"its header does not parse ({describe(err)})") from err
+    data = _decompress(chunk)
+    try:
+        return _parse_chunk(data)
+    except Exception as err:
+        raise DamagedChunkError(f"its records do not parse ({describe(err)})") from err
+
+
+def _parse_chunk(data: bytes) -> list[object]:
+    out: list[object] = []
     for op, rec in _records(data):
         if op == OP_MESSAGE:
             if len(rec) < _MSG_HEAD.size:
                 raise ValueError("message record too short")
             channel_id, sequence, log_time, publish_time = _MSG_HEAD.unpack_from(rec)
-            yield Message(channel_id=channel_id, sequence=sequence, log_time=log_time,
-                          publish_time=publish_time, data=rec[_MSG_HEAD.size :])
+            out.append(Message(channel_id=channel_id, sequence=sequence, log_time=log_time,
+                               publish_time=publish_time, data=rec[_MSG_HEAD.size :]))
         elif op in (OP_SCHEMA, OP_CHANNEL):
-            yield from _messages_in(op, rec)
+            out.extend(_messages_in(op, rec))
+    return out
+
+
+def _chunk_times(body: bytes) -> tuple[int, int] | None:
+    """The message time range a chunk record's header states (None if too short)."""
+    return struct.unpack_from("<QQ", body) if len(body) >= 16 else None
 
 
 class _RecordScan:
     """Top-level records of a file from its start; stops at the first incomplete one.
 
-    Yields ``(offset, length, records inside)``; afterwards ``end`` is the byte after the
-    last complete record and ``complete`` says whether the data section ended cleanly.
+    Yields ``(offset, opcode, length, records inside, damage)``; a whole chunk record
+    whose contents are damaged (``DamagedChunkError``) yields no records and ``damage``
+    says why, and the scan goes on after it; a message index record yields its count
+    (``_IndexCount``). Afterwards ``end`` is the byte after the last complete record and
+    ``complete`` says whether the data section ended cleanly.
     """
 
     def __init__(self, file: Path, src: BinaryIO) -> None:
@@ -142,7 +204,7 @@ class _RecordScan:
         self.end = len(MAGIC)
         self.complete = False
 
-    def __iter__(self) -> Iterator[tuple[int, int, int, Sequence[object]]]:
+    def __iter__(self) -> Iterator[tuple[int, int, int, Sequence[object], _Damage | None]]:
         self._src.seek(self.end)
         while True:
             head = self._src.read(_PREFIX.size)
@@ -152,8 +214,14 @@ class _RecordScan:
             body = self._src.read(length) if length <= _MAX_CHUNK else b""
             if len(body) < length:
                 return
+            damage = None
             try:
                 records: Sequence[object] = list(_messages_in(op, body))
+                if op == OP_MESSAGE_INDEX and len(body) >= 6:
+                    channel_id, records_len = struct.unpack_from("<HI", body)
+                    records = [_IndexCount(channel_id, records_len // 16)]
+            except DamagedChunkError as err:  # whole, so the next record can be read
+                records, damage = [], _Damage(str(err), _chunk_times(body))
             except Exception as err:  # a damaged record ends what can be read
                 log.info("%s: scan stopped at byte %d: %s", self._file, self.end, err)
                 return
@@ -161,7 +229,7 @@ class _RecordScan:
             if op in (OP_DATA_END, OP_FOOTER):
                 self.complete = True
                 return
-            yield pos, op, _PREFIX.size + length, records
+            yield pos, op, _PREFIX.size + length, records, damage
 
 
 def _messages_in(op: int, body: bytes) -> Iterator[object]:
@@ -209,6 +277,38 @@ def check_summary(summary: Summary, size: int) -> None:
                 stats.message_start_time <= ci.message_start_time
                 <= ci.message_end_time <= stats.message_end_time):
             raise ValueError("chunk index times lie outside the recording's")
+
+
+def _track_damage(bad_chunks: list[tuple[int, _Damage]], last_chunk: int, pos: int,
+                  damage: _Damage | None, records: Sequence[object]) -> int:
+    """The scan met a damaged chunk (kept) or a message index record (counted for the
+    damaged chunk it follows); returns the offset of the last chunk met."""
+    if damage is not None:
+        bad_chunks.append((pos, damage))
+        return pos
+    if bad_chunks and bad_chunks[-1][0] == last_chunk:
+        for rec in records:
+            if isinstance(rec, _IndexCount):
+                bad_chunks[-1][1].counts[rec.channel_id] = rec.count
+    return last_chunk
+
+
+def _chunk_warning(file: Path, pos: int, reason: str, *, times: tuple[int, int] | None,
+                   counts: dict[str, int] | None, origin_ns: int | None) -> str:
+    """The warning for a damaged chunk: file, byte offset, time range, messages lost."""
+    when = ""
+    if times is not None:
+        when = f" (messages logged {times[0]}..{times[1]} ns"
+        if origin_ns is not None and times[0] >= origin_ns:
+            when += (f", {(times[0] - origin_ns) / 1e9:.1f}-{(times[1] - origin_ns) / 1e9:.1f}"
+                     " s after the start")
+        when += ")"
+    if counts is None:
+        lost = "its messages (how many is unknown: no message index) were skipped"
+    else:
+        per = ", ".join(f"{n} on {t}" for t, n in sorted(counts.items()))
+        lost = f"its {sum(counts.values())} messages ({per or 'none'}) were skipped"
+    return f"damaged chunk: {file.name}: the chunk at byte {pos}{when}: {reason}; {lost}"
 
 
 def _keep_definition(ix: _FileIndex, rec: object) -> None:
@@ -308,12 +408,16 @@ class McapStore(RecordingReader):
         self._find_definitions(src, size, chunks, ix,
                                stats.channel_count if stats is not None else 0)
         check_channels(ix.counts, chunks, ix.channels)
+        bad = {pos for pos, _, _ in ix.bad}
+        for pos, reason, times in ix.bad:  # not counted: the specs list without them
+            self.lose(_chunk_warning(self._files[idx], pos, reason, times=times, counts=None,
+                                     origin_ns=None), None, listed=False)
         # Only a summary that passed every check adds segments: a damaged one must leave
         # nothing behind for the scan that replaces it.
         self._segments.extend(
             Segment(idx, ci.chunk_start_offset, ci.chunk_length, ci.message_start_time,
-                    frozenset(ci.message_index_offsets) or None)
-            for ci in chunks)
+                    frozenset(ci.message_index_offsets) or None, chunk=True, index=ci)
+            for ci in chunks if ci.chunk_start_offset not in bad)
         return ix
 
     @staticmethod
@@ -327,7 +431,13 @@ class McapStore(RecordingReader):
             else:
                 counts = {}
                 body = _read_at(src, ci.chunk_start_offset, ci.chunk_length)[_PREFIX.size :]
-                for rec in _chunk_records(body):
+                try:
+                    records = _chunk_records(body)
+                except DamagedChunkError as err:  # skipped, its messages not counted
+                    ix.bad.append((ci.chunk_start_offset, str(err),
+                                   (ci.message_start_time, ci.message_end_time)))
+                    continue
+                for rec in records:
                     if isinstance(rec, Message):
                         counts[rec.channel_id] = counts.get(rec.channel_id, 0) + 1
                     else:
@@ -372,7 +482,11 @@ class McapStore(RecordingReader):
                 if length > _MAX_CHUNK:
                     raise ValueError(f"a record at byte {pos} claims {length} bytes")
                 body = _read_at(src, pos + _PREFIX.size, length)
-                for rec in _messages_in(op, body):
+                try:
+                    records = list(_messages_in(op, body))
+                except DamagedChunkError:  # reported when its messages are read
+                    records = []
+                for rec in records:
                     _keep_definition(ix, rec)
                 if not missing():
                     return
@@ -384,7 +498,14 @@ class McapStore(RecordingReader):
         start_ns, end_ns = 2**63 - 1, 0
         loose: list[tuple[int, int, int, int]] = []  # offset, length, time, channel
         scan = _RecordScan(file, src)
-        for pos, op, length, records in scan:
+        bad_chunks: list[tuple[int, _Damage]] = []
+        last_chunk = -1
+        for pos, op, length, records, damage in scan:
+            if damage is not None or op == OP_MESSAGE_INDEX:
+                last_chunk = _track_damage(bad_chunks, last_chunk, pos, damage, records)
+                continue
+            if op == OP_CHUNK:
+                last_chunk = pos
             times: list[int] = []
             chans: set[int] = set()
             for rec in records:
@@ -395,8 +516,8 @@ class McapStore(RecordingReader):
                     chans.add(rec.channel_id)
             if times:
                 start_ns, end_ns = min(start_ns, *times), max(end_ns, *times)
-                self._add_segment(Segment(idx, pos, length, min(times), frozenset(chans)),
-                                  op, loose)
+                self._add_segment(Segment(idx, pos, length, min(times), frozenset(chans),
+                                          chunk=op == OP_CHUNK), op, loose)
         self._add_loose(idx, loose)
         n_msgs = sum(ix.counts.values())
         lost = size - scan.end if not scan.complete else 0
@@ -410,15 +531,58 @@ class McapStore(RecordingReader):
                       f"{n_msgs} messages recovered")
         elif damaged:
             self.warn(f"truncated: {file.name}: its summary section is cut off or damaged "
-                      f"({damaged}); all {n_msgs} messages were read by scanning")
+                      f"({damaged}); {'' if bad_chunks else 'all '}{n_msgs} messages were "
+                      "read by scanning")
         if n_msgs:
             ix.start_ns, ix.end_ns = start_ns, end_ns
+        self._lose_scanned(file, ix, bad_chunks, ix.start_ns if n_msgs else None)
         try:
             src.seek(0)
             ix.profile = make_reader(src).get_header().profile
         except Exception:  # the header is a hint only
             ix.profile = ""
         return ix
+
+    def _lose_scanned(self, file: Path, ix: _FileIndex, bad_chunks: list[tuple[int, _Damage]],
+                      origin_ns: int | None) -> None:
+        """Chunks the scan stepped over: warned about, their messages (known from the
+        message indexes after them) counted, never in ``ix.counts``."""
+        for pos, bad in bad_chunks:
+            counts: dict[str, int] | None = None
+            if bad.counts:
+                counts = {}
+                for cid, n in bad.counts.items():
+                    chan = ix.channels.get(cid)
+                    topic = chan.topic if chan is not None else f"channel {cid}"
+                    counts[topic] = counts.get(topic, 0) + n
+            self.lose(_chunk_warning(file, pos, bad.reason, times=bad.times, counts=counts,
+                                     origin_ns=origin_ns), counts, listed=False)
+
+    def _lose_chunk(self, seg: Segment, body: bytes, err: Exception,
+                    wanted: set[tuple[int, int]], src: BinaryIO) -> None:
+        """A chunk found damaged while reading: warn, and count its messages of the topics
+        read (from its message index records; unknown without them)."""
+        ci = seg.index
+        times = ((ci.message_start_time, ci.message_end_time) if ci is not None
+                 else _chunk_times(body[_PREFIX.size :]))
+        counts: dict[str, int] | None = None
+        if ci is not None and ci.message_index_offsets:
+            try:
+                per_channel = _index_counts(src, ci)
+            except Exception:  # the message indexes are damaged too: count unknown
+                per_channel = None
+            if per_channel is not None:
+                counts = {}
+                for cid, n in per_channel.items():
+                    topic = self._topic_of.get((seg.file_idx, cid), f"channel {cid}")
+                    counts[topic] = counts.get(topic, 0) + n
+        reason = str(err) if isinstance(err, DamagedChunkError) else \
+            f"does not parse ({describe(err)})"
+        text = _chunk_warning(self._files[seg.file_idx], seg.offset, reason, times=times,
+                              counts=counts, origin_ns=self._start_ns)
+        wanted_topics = {self._topic_of[k] for k in wanted if k[0] == seg.file_idx}
+        self.lose(text, None if counts is None else
+                  {t: n for t, n in counts.items() if t in wanted_topics}, listed=True)
 
     def _add_segment(self, seg: Segment, op: int, loose: list[tuple[int, int, int, int]]
                      ) -> None:
@@ -476,16 +640,26 @@ class McapStore(RecordingReader):
             def load(seg: Segment) -> Iterator[tuple[int, RawMessage]]:
                 src = handles[seg.file_idx]
                 src.seek(seg.offset)
-                for op, body in _records(src.read(seg.length)):
-                    for rec in _messages_in(op, body):
-                        if not isinstance(rec, Message):
-                            continue
-                        if rec.log_time < seg.start_ns:  # merging in order relies on it
-                            raise ValueError(f"a message at {rec.log_time} ns lies before "
-                                             f"its chunk's indexed start {seg.start_ns} ns")
-                        if (seg.file_idx, rec.channel_id) in wanted:
-                            topic = self._topic_of[(seg.file_idx, rec.channel_id)]
-                            yield rec.log_time, RawMessage(topic, rec.log_time, rec.data)
+                data = src.read(seg.length)
+                try:
+                    records = [rec for op, body in _records(data)
+                               for rec in _messages_in(op, body)]
+                except PaadError:
+                    raise
+                except Exception as err:
+                    if not seg.chunk or "is not supported" in str(err):
+                        raise
+                    self._lose_chunk(seg, data, err, wanted, src)
+                    return
+                for rec in records:
+                    if not isinstance(rec, Message):
+                        continue
+                    if rec.log_time < seg.start_ns:  # merging in order relies on it
+                        raise ValueError(f"a message at {rec.log_time} ns lies before "
+                                         f"its chunk's indexed start {seg.start_ns} ns")
+                    if (seg.file_idx, rec.channel_id) in wanted:
+                        topic = self._topic_of[(seg.file_idx, rec.channel_id)]
+                        yield rec.log_time, RawMessage(topic, rec.log_time, rec.data)
 
             for _, item in merge_chunks(segments, load):
                 yield item

@@ -63,6 +63,13 @@ class RecordingReader:
         self._topic_stores: dict[str, Any] = {}
         self._decoded_ok: dict[str, bool] = {}
         self._skipped: dict[str, int] = {}
+        # Messages in damaged chunks (a CRC that fails, data that do not decompress):
+        # found while opening (never counted in the specs), or while reading (counted in
+        # the specs, so the count check expects fewer); per topic.
+        self._lost_open: dict[str, int] = {}
+        self._unknown_open = 0  # damaged chunks found while opening, count unknown
+        self._lost: dict[str, int] = {}
+        self._unknown = 0  # damaged chunks found while reading, count unknown
         self._lock = threading.Lock()
 
     # -- to implement -------------------------------------------------------------------
@@ -112,6 +119,25 @@ class RecordingReader:
         if text not in self._warnings:
             log.warning("%s: %s", self.path, text)
             self._warnings.append(text)
+
+    def lose(self, text: str, counts: dict[str, int] | None, *, listed: bool) -> None:
+        """Skip a damaged chunk: warn (``text``) and count its messages per topic (None:
+        unknown). ``listed``: the recording's counts include them (found while reading)."""
+        self.warn(text)
+        if listed and counts is None:
+            self._unknown += 1
+        elif counts is None:
+            self._unknown_open += 1
+        else:
+            lost = self._lost if listed else self._lost_open
+            for topic, n in counts.items():
+                lost[topic] = lost.get(topic, 0) + n
+
+    def damaged_skips(self, topics: Collection[str]) -> int:
+        """Messages of ``topics`` skipped in damaged chunks, after a pass over them (a
+        chunk found damaged while opening whose count is unknown counts 1)."""
+        return (sum(self._lost.get(t, 0) + self._lost_open.get(t, 0) for t in topics)
+                + self._unknown_open)
 
     def messages(self, topics: Collection[str]) -> Iterator[Message]:
         """Decoded messages of ``topics`` in receive-time order, streamed (damaged ones
@@ -207,6 +233,7 @@ class RecordingReader:
     def _raw_checked(self, wanted: list[str], extras: dict[str, tuple[str, str, bool]]
                      ) -> Iterator[RawMessage]:
         counts = dict.fromkeys(wanted, 0)
+        self._lost, self._unknown = {}, 0  # this pass's
         raw_iter = self._raw(wanted)
         while True:
             try:
@@ -227,7 +254,10 @@ class RecordingReader:
 
     def _check_counts(self, counts: dict[str, int]) -> None:
         for topic, n in counts.items():
-            expected = self._specs[topic].msg_count
+            expected = self._specs[topic].msg_count - self._lost.get(topic, 0)
+            if n < expected and self._unknown:  # what the damaged chunks held
+                self._lost[topic] = self._lost.get(topic, 0) + expected - n
+                continue
             if n < expected:
                 raise RecordingError(
                     f"{self.path}: topic {topic}: the recording lists {expected} messages "

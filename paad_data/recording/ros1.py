@@ -148,12 +148,19 @@ class Ros1Bag(RecordingReader):
             compression = fields.get("compression", b"none").decode("latin-1")
             if compression not in scan.DECOMPRESS:
                 raise scan.ScanError(f"chunk compression {compression!r} is not supported")
-            raw = scan.DECOMPRESS[compression](data)
             entry = scan.ChunkEntry(end - len(data), len(data), compression, 0, 0)
             times = []
-            for time_ns, cid, _ in scan.chunk_messages(raw, self._conns):
-                entry.counts[cid] = entry.counts.get(cid, 0) + 1
-                times.append(time_ns)
+            try:
+                raw = scan.DECOMPRESS[compression](data)
+                for time_ns, cid, _ in scan.chunk_messages(raw, self._conns):
+                    entry.counts[cid] = entry.counts.get(cid, 0) + 1
+                    times.append(time_ns)
+            except Exception as err:  # whole but damaged: skipped, the scan goes on
+                self.lose(f"damaged chunk: {self.path.name}: the chunk at byte "
+                          f"{entry.data_pos} does not decompress or parse ({describe(err)});"
+                          " its messages (how many is unknown) were skipped", None,
+                          listed=False)
+                return
             if times:
                 entry.start_ns, entry.end_ns = min(times), max(times)
             self._chunks.append(entry)
@@ -190,16 +197,42 @@ class Ros1Bag(RecordingReader):
         bio = reader.bio
         current = -1
         chunk = memoryview(b"")
+        bad: set[int] = set()
         for time_ns, chunk_pos, offset, conn_id, topic in entries:
+            if chunk_pos in bad:
+                continue
             if chunk_pos != current:
                 info = reader.chunks[chunk_pos]
                 bio.seek(info.datapos)
                 stored = bio.read(info.datasize)
                 if len(stored) != info.datasize:
                     raise ValueError(f"the chunk at byte {chunk_pos} is cut off")
-                chunk = memoryview(info.decompressor(stored))
+                try:
+                    chunk = memoryview(info.decompressor(stored))
+                except Exception as err:  # damaged compressed data: skip the chunk
+                    bad.add(chunk_pos)
+                    self._lose_chunk(chunk_pos, entries, describe(err))
+                    continue
                 current = chunk_pos
             yield RawMessage(topic, time_ns, scan.message_at(chunk, offset, conn_id))
+
+    def _lose_chunk(self, chunk_pos: int, entries: list[tuple[int, int, int, int, str]],
+                    reason: str) -> None:
+        """A chunk whose data do not decompress: warn, and count its messages (of the
+        topics read; known from the index) as skipped, as for MCAP's damaged chunks."""
+        counts: dict[str, int] = {}
+        times = []
+        for time_ns, pos, _, _, topic in entries:
+            if pos == chunk_pos:
+                counts[topic] = counts.get(topic, 0) + 1
+                times.append(time_ns)
+        per = ", ".join(f"{n} on {t}" for t, n in sorted(counts.items()))
+        when = (f" (messages logged {min(times)}..{max(times)} ns, "
+                f"{(min(times) - self._start_ns) / 1e9:.1f}-"
+                f"{(max(times) - self._start_ns) / 1e9:.1f} s after the start)")
+        self.lose(f"damaged chunk: {self.path.name}: the chunk at byte {chunk_pos}{when}: "
+                  f"its data do not decompress ({reason}); its {sum(counts.values())} "
+                  f"messages ({per}) were skipped", counts, listed=True)
 
     def _close(self) -> None:
         self._close_reader()
