@@ -147,13 +147,34 @@ class _TempFiles:
 
 
 def _load_metadata(folder: Path) -> dict[str, Any]:
+    """The ``rosbag2_bagfile_information`` of a folder's metadata.yaml, its fields that
+    reading uses checked: a RecordingError names the file and the field."""
     yaml_file = folder / METADATA_FILE
     try:
         data = YAML(typ="safe").load(yaml_file.read_text(encoding="utf-8"))
-        info: dict[str, Any] = data["rosbag2_bagfile_information"]
-    except Exception as err:  # any YAML or layout problem
+    except Exception as err:  # any YAML problem
         raise RecordingError(
             f"{yaml_file}: not a readable rosbag2 metadata file ({describe(err)})") from err
+    key = "rosbag2_bagfile_information"
+    if data is None:
+        raise RecordingError(f"{yaml_file}: the file is empty; a rosbag2 metadata file "
+                             f"holds {key} (remove it to read the storage files directly)")
+    info = data.get(key) if isinstance(data, dict) else None
+    if not isinstance(info, dict):
+        raise RecordingError(f"{yaml_file}: no {key} mapping; not a rosbag2 metadata file")
+    count = info.get("message_count")
+    if count is not None and (isinstance(count, bool) or not isinstance(count, int)
+                              or count < 0):
+        raise RecordingError(f"{yaml_file}: {key}.message_count is {count!r}, not a "
+                             "whole number of messages")
+    paths = info.get("relative_file_paths")
+    if paths is not None and (not isinstance(paths, list)
+                              or not all(isinstance(p, str) for p in paths)):
+        raise RecordingError(f"{yaml_file}: {key}.relative_file_paths is {paths!r}, not a "
+                             "list of file names")
+    mode = info.get("compression_mode")
+    if mode is not None and not isinstance(mode, str):
+        raise RecordingError(f"{yaml_file}: {key}.compression_mode is {mode!r}, not a name")
     return info
 
 
@@ -176,7 +197,9 @@ def open_ros2(path: Path, msg_dirs: Sequence[Path] = ()) -> RecordingReader:
     if path.is_file():
         files = [path]
         notes += [] if (path.parent / METADATA_FILE).is_file() else [
-            f"no {METADATA_FILE} beside it: read as a bare storage file"]
+            f"no {METADATA_FILE} beside it: read as a bare storage file, named {path.name} "
+            f"(not by its folder {path.parent.name}); other storage files beside it are "
+            "separate recordings"]
     elif (path / METADATA_FILE).is_file():
         meta = _load_metadata(path)
         listed = [path / Path(str(p)).name for p in meta.get("relative_file_paths") or []]
