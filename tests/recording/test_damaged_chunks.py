@@ -1,0 +1,213 @@
+"""Damaged chunks: an MCAP chunk whose CRC fails (damaged data that still decompress, or a
+damaged CRC field) or whose data do not decompress is skipped whole, with a warning naming
+the file, its byte offset, time range and message count, and counted for the shard's
+skips; the rest of the recording is read. ROS1 chunks that do not decompress likewise.
+A ROS2 metadata.yaml with a bad field names the file and the field."""
+
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+
+import pytest
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
+
+from paad_data.errors import RecordingError
+from paad_data.recording import open_recording
+from paad_data.recording import ros1_scan as scan
+from tests.recording import writers as w
+
+_STORE = w.typestore(False)
+_ITEMS = w.samples(_STORE, False, 8)
+_TOPICS = sorted(w.TOPICS)
+
+
+def _write(path: Path, compression: CompressionType) -> Path:
+    with path.open("wb") as out:
+        writer = McapWriter(out, chunk_size=6000, compression=compression)
+        writer.start(profile="ros2", library="paad-data damage tests")
+        channels: dict[str, int] = {}
+        for s in _ITEMS:
+            if s.topic not in channels:
+                text, _ = _STORE.generate_msgdef(s.msgtype, ros_version=2)
+                sid = writer.register_schema(name=s.msgtype, encoding="ros2msg",
+                                             data=text.encode())
+                channels[s.topic] = writer.register_channel(
+                    topic=s.topic, message_encoding="cdr", schema_id=sid)
+            writer.add_message(channels[s.topic], log_time=s.log_time_ns,
+                               data=bytes(_STORE.serialize_cdr(s.msg, s.msgtype)),
+                               publish_time=s.log_time_ns)
+        writer.finish()
+    return path
+
+
+def _chunks(data: bytes) -> list[int]:
+    """Offsets of the top-level chunk records."""
+    pos, out = 8, []
+    while pos + 9 <= len(data):
+        op, length = struct.unpack_from("<BQ", data, pos)
+        if op == 6:
+            out.append(pos)
+        if op in (2, 15):
+            break
+        pos += 9 + length
+    return out
+
+
+def _records_at(data: bytes, pos: int) -> tuple[int, int]:
+    """(offset, length) of a chunk record's (compressed) records."""
+    q = pos + 9 + 8 + 8 + 8 + 4
+    (clen,) = struct.unpack_from("<I", data, q)
+    q += 4 + clen
+    (rlen,) = struct.unpack_from("<Q", data, q)
+    return q + 8, rlen
+
+
+def _read(path: Path) -> tuple[list[tuple[str, int, bytes]], tuple[str, ...], int]:
+    with open_recording(path) as rec:
+        got = [(m.topic, m.log_time_ns, bytes(m.data)) for m in rec.raw_messages(_TOPICS)]
+        return got, rec.info.warnings, rec.damaged_skips(_TOPICS)
+
+
+def _damaged(tmp_path: Path, compression: CompressionType, how: str) -> tuple[Path, int]:
+    good = _write(tmp_path / "good.mcap", compression)
+    data = bytearray(good.read_bytes())
+    pos = _chunks(bytes(data))[3]  # after every definition (chunks hold them)
+    start, length = _records_at(bytes(data), pos)
+    if how == "zeroed":  # 400 bytes inside the records: still decompresses (uncompressed)
+        mid = start + length // 2
+        data[mid : mid + 400] = b"\0" * 400
+    elif how == "crc":
+        crc_at = pos + 9 + 24
+        (crc,) = struct.unpack_from("<I", data, crc_at)
+        struct.pack_into("<I", data, crc_at, crc ^ 0xDEADBEEF)
+    else:  # the compressed data's first bytes: does not decompress
+        data[start : start + 16] = bytes(b ^ 0xFF for b in data[start : start + 16])
+    bad = tmp_path / f"bad-{how}.mcap"
+    bad.write_bytes(bytes(data))
+    return bad, pos
+
+
+def _summary_removed(path: Path) -> Path:
+    """The file without its summary (data end kept, footer pointing at none): scanned."""
+    data = path.read_bytes()
+    pos = 8
+    while True:
+        op, length = struct.unpack_from("<BQ", data, pos)
+        pos += 9 + length
+        if op == 15:
+            break
+    out = path.with_name("nosummary-" + path.name)
+    out.write_bytes(data[:pos] + struct.pack("<BQQQI", 2, 20, 0, 0, 0) + data[:8])
+    return out
+
+
+@pytest.mark.parametrize(("compression", "how"), [
+    (CompressionType.NONE, "zeroed"), (CompressionType.ZSTD, "crc"),
+    (CompressionType.LZ4, "crc"), (CompressionType.LZ4, "undecompressable"),
+    (CompressionType.ZSTD, "undecompressable")])
+@pytest.mark.parametrize("scanned", [False, True])
+def test_damaged_chunk_is_skipped_warned_and_counted(
+        tmp_path: Path, compression: CompressionType, how: str, scanned: bool) -> None:
+    good, _ = _read(_write(tmp_path / "ref.mcap", compression))[:2]
+    bad, pos = _damaged(tmp_path, compression, how)
+    if scanned:
+        bad = _summary_removed(bad)
+    got, warnings, skipped = _read(bad)
+    lost = [m for m in good if m not in got]
+    assert lost, "the damaged chunk's messages must not be read"
+    assert all(m in good for m in got), "no damaged message reaches the reader"
+    assert len(got) + len(lost) == len(good)
+    assert skipped == len(lost)
+    (text,) = [t for t in warnings if t.startswith("damaged chunk:")]
+    assert bad.name in text and f"chunk at byte {pos}" in text
+    assert f"its {len(lost)} messages" in text and " ns" in text
+    assert ("CRC" in text) == (how in ("zeroed", "crc"))
+
+
+def test_intact_file_has_no_damage(tmp_path: Path) -> None:
+    got, warnings, skipped = _read(_write(tmp_path / "ok.mcap", CompressionType.LZ4))
+    assert len(got) == len(_ITEMS) and skipped == 0 and not warnings
+
+
+def test_damaged_chunk_counted_in_extraction_skips_and_inspect(tmp_path: Path) -> None:
+    from paad_data.extraction.inspect import inspect_recording
+    from paad_data.extraction.run import extract
+    from paad_data.store.index import complete_shards
+    from tests.faults import corpus as c
+    from tests.faults.test_skips import shard_of
+
+    rec = c.tiny_mcap(tmp_path / "tiny.mcap")
+    data = bytearray(rec.read_bytes())
+    pos = _chunks(bytes(data))[3]
+    struct.pack_into("<I", data, pos + 9 + 24,
+                     struct.unpack_from("<I", data, pos + 9 + 24)[0] ^ 1)
+    bad = tmp_path / "tiny-bad.mcap"
+    bad.write_bytes(bytes(data))
+    report = inspect_recording(bad)
+    assert report["extract"]["skips"].get("damaged_chunk", 0) > 0
+    assert any(t.startswith("damaged chunk: tiny-bad.mcap") for t in report["warnings"])
+    extract([bad], tmp_path / "ds", workers=1)
+    assert complete_shards(tmp_path / "ds")
+    skips = shard_of(tmp_path / "ds").attrs["skips"]
+    assert skips["damaged_chunk"] == report["extract"]["skips"]["damaged_chunk"]
+
+
+def test_ros1_chunk_that_does_not_decompress_is_skipped(tmp_path: Path) -> None:
+    from rosbags.rosbag1 import Writer as Writer1
+
+    store = w.typestore(True)
+    items = w.samples(store, True, 8)
+    path = tmp_path / "rec.bag"
+    writer = Writer1(path)
+    writer.set_compression(Writer1.CompressionFormat.BZ2)
+    writer.chunk_threshold = 4096
+    with writer:
+        conns = {}
+        for s in items:
+            if s.topic not in conns:
+                conns[s.topic] = writer.add_connection(s.topic, s.msgtype, typestore=store)
+            writer.write(conns[s.topic], s.log_time_ns, store.serialize_ros1(s.msg, s.msgtype))
+    data = bytearray(path.read_bytes())
+    chunks = []
+    with path.open("rb") as src:
+        src.seek(len(scan.ROS1_MAGIC))
+        while (rec := scan.read_record(src)) is not None:
+            if rec[0].get("op") == bytes([scan.OP_CHUNK]):
+                chunks.append(src.tell() - len(rec[1]))
+    at = chunks[1] + 20
+    data[at : at + 16] = bytes(b ^ 0xFF for b in data[at : at + 16])
+    path.write_bytes(bytes(data))
+    with open_recording(path) as rec:
+        got = list(rec.raw_messages(_TOPICS))
+        skipped = rec.damaged_skips(_TOPICS)
+        warnings = rec.info.warnings
+    assert skipped > 0 and len(got) + skipped == len(items)
+    assert any(t.startswith("damaged chunk: rec.bag: the chunk at byte") for t in warnings)
+
+
+@pytest.mark.parametrize(("text", "words"), [
+    ("rosbag2_bagfile_information:\n  message_count: abc\n", ["message_count", "'abc'"]),
+    ("", ["empty"]),
+    ("rosbag2_bagfile_information:\n  relative_file_paths: 7\n", ["relative_file_paths"]),
+])
+def test_bad_metadata_names_the_file_and_field(tmp_path: Path, text: str,
+                                               words: list[str]) -> None:
+    folder = w.write_ros2(tmp_path / "bag", _ITEMS, _STORE, "mcap")
+    (folder / "metadata.yaml").write_text(text)
+    with pytest.raises(RecordingError) as err:
+        open_recording(folder)
+    message = str(err.value)
+    assert "metadata.yaml" in message and "\n" not in message
+    assert all(word in message for word in words)
+    assert "NoneType" not in message and "invalid literal" not in message
+
+
+def test_bare_storage_file_warns_about_its_name(tmp_path: Path) -> None:
+    folder = w.write_ros2(tmp_path / "bag", _ITEMS, _STORE, "sqlite3")
+    (folder / "metadata.yaml").unlink()
+    (db,) = folder.glob("*.db3")
+    with open_recording(db) as rec:
+        (text,) = [t for t in rec.info.warnings if "metadata.yaml" in t]
+    assert f"named {db.name}" in text and folder.name in text
