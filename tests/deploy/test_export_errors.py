@@ -82,7 +82,7 @@ def test_an_unwritable_output_is_a_usage_error(cli, checkpoint, tmp_path, monkey
     monkeypatch.chdir(tmp_path)
     extra = ["--torchscript"] if fmt == "torchscript" else []
     code, stdout, stderr = cli("export-model", checkpoint, *extra, "-o", out)
-    assert code == 2, stderr
+    assert code == 2 and stdout == "", stderr
     assert len(stderr.strip().splitlines()) == 1 and f"error: -o {out}: " in stderr
     want = {"folder": "is a folder", "under a file": "afile is a file, not a folder",
             "unwritable": "cannot write in /proc"}[where]

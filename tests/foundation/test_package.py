@@ -92,6 +92,8 @@ def test_every_error_has_distinct_exit_code() -> None:
             out += [sub, *subclasses(sub)]
         return out
 
-    codes = [cls.exit_code for cls in subclasses(PaadError)]
-    assert len(codes) == len(set(codes))
+    # A class that sets its own code has one no other class sets; a narrower class that
+    # inherits its parent's (MissingRosError: a missing extra, 13) is the same kind.
+    codes = [cls.exit_code for cls in subclasses(PaadError) if "exit_code" in vars(cls)]
+    assert len(codes) == len(set(codes)) and len(codes) >= 14
     assert all(code not in (0, 1) for code in codes)

@@ -55,7 +55,7 @@ def test_weights_that_do_not_fit_their_config(cli, tiny, tmp_path, edit, text) -
     for command in (["export-model", str(bad), "-o", str(tmp_path / "m.onnx")],
                     ["export-checkpoint", str(bad), "-o", str(tmp_path / "m.pth")]):
         code, stdout, stderr = cli(*command)
-        assert code == 12, stderr
+        assert code == 12 and stdout == "", stderr
         assert len(stderr.strip().splitlines()) == 1 and "bad.pt: its weights" in stderr
         assert "internal error" not in stderr and "Traceback" not in stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.pt", "best.pt"]
@@ -91,7 +91,7 @@ def test_export_checkpoint_to_an_unwritable_place(cli, tiny, tmp_path, where) ->
     out = {"folder": tmp_path / "adir", "under a file": tmp_path / "afile" / "paad.pth",
            "unwritable": Path("/proc/paad.pth")}[where]
     code, stdout, stderr = cli("export-checkpoint", str(tiny), "-o", str(out))
-    assert code == 2, stderr
+    assert code == 2 and stdout == "", stderr
     assert stderr.strip().splitlines() == [stderr.strip()] and f"-o {out}: " in stderr
     assert "Traceback" not in stderr and "internal error" not in stderr
     assert not list(tmp_path.rglob(".tmp-*")) and not any((tmp_path / "adir").iterdir())

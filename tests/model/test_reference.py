@@ -311,8 +311,9 @@ def _inputs(batch: int, seed: int) -> Inputs:
 
 @pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
 def test_forward_pass_equals_the_formulas(reference_file, dtype: torch.dtype) -> None:
-    """The model and the formulas in the same precision: float64 (they agree to rounding)
-    and float32, as the model runs (5.9e-6 apart at most, measured)."""
+    """The model and the formulas in the same precision: float64 (they agree to rounding,
+    1e-13 measured) and float32, as the model runs (5.9e-6 apart at most on one CPU,
+    1.9e-5 on another: the order in which its kernels sum depends on the CPU)."""
     path, state = reference_file
     model, _ = load_checkpoint(path)
     inputs = _inputs(3, seed=5)
@@ -325,7 +326,8 @@ def test_forward_pass_equals_the_formulas(reference_file, dtype: torch.dtype) ->
                                      inputs.lidar.to(dtype)))
     probs = torch.sigmoid(out.logits).double()
     assert expected.std() > 0.01  # the scores differ between inputs and steps
-    assert torch.allclose(probs, expected, atol=1e-5, rtol=0)
+    tolerance = 1e-10 if dtype == torch.float64 else 1e-4
+    assert torch.allclose(probs, expected, atol=tolerance, rtol=0)
     assert out.mu is not None and out.logvar is not None
     assert torch.allclose(out.mu.double(), mu, atol=1e-5)
     assert torch.allclose(out.logvar.double(), logvar, atol=1e-5)
