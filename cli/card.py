@@ -10,7 +10,8 @@ from paad_data.viz.plot import FigureFormat
 
 def card(
     dataset: str | None = typer.Argument(
-        None, help="Dataset folder or URL (default: paad.toml's [dataset] dir, else ./dataset)."
+        None, metavar="DATASET",
+        help="Dataset folder or URL (default: paad.toml's [dataset] dir, else ./dataset)."
     ),
     n_preview: int = typer.Option(8, "--n", min=0, help="Datapoints in the preview (0: none)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the preview's choice of datapoints."),

@@ -14,7 +14,7 @@ def register(app: typer.Typer) -> None:
 
 
 def demo(
-    workdir: Path = typer.Argument(Path("demo"), help="Work folder (created)."),
+    workdir: Path = typer.Argument(Path("demo"), metavar="WORKDIR", help="Work folder (created)."),
     days: int = typer.Option(7, min=2, help="Recording days to synthesise."),
     minutes: float = typer.Option(2.0, min=0.2, help="Minutes per recording."),
     epochs: int = typer.Option(6, min=1, help="Training epochs (tiny backbone, CPU)."),

@@ -15,7 +15,8 @@ from paad_data.viz.plot import FigureFormat
 
 def evaluate(
     checkpoint: str = typer.Argument(
-        ..., help="A checkpoint: RUN_DIR/best.pt or last.pt, or the authors' trained PAAD file."
+        ..., metavar="CHECKPOINT",
+        help="A checkpoint: RUN_DIR/best.pt or last.pt, or the authors' trained PAAD file."
     ),
     split: str = typer.Option(
         ..., "--split", help="Split file to score, e.g. DATASET/splits/default/test.parquet."

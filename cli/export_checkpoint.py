@@ -13,7 +13,9 @@ from paad_data.errors import UsageError
 
 
 def export_checkpoint(
-    checkpoint: Path = typer.Argument(..., help="A paad-data checkpoint: RUN_DIR/best.pt."),
+    checkpoint: Path = typer.Argument(
+        ..., metavar="CHECKPOINT", help="A paad-data checkpoint: RUN_DIR/best.pt."
+    ),
     layout: Literal["reference"] = typer.Option(
         "reference", "--layout", help="reference: the authors' trained PAAD state dict."
     ),

@@ -10,7 +10,9 @@ from paad_data.cli._common import console
 
 
 def export_model(
-    checkpoint: Path = typer.Argument(..., help="A checkpoint: RUN_DIR/best.pt."),
+    checkpoint: Path = typer.Argument(
+        ..., metavar="CHECKPOINT", help="A checkpoint: RUN_DIR/best.pt."
+    ),
     output: Path | None = typer.Option(
         None, "-o", "--output",
         help="Model file to write (default paad.onnx, or paad.ts with --torchscript); the "

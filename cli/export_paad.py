@@ -9,7 +9,8 @@ from paad_data.cli._common import console, err_console
 
 def export_paad(
     dataset: str | None = typer.Argument(
-        None, help="Dataset folder or URL (default: paad.toml's [dataset] dir, else ./dataset)."
+        None, metavar="DATASET",
+        help="Dataset folder or URL (default: paad.toml's [dataset] dir, else ./dataset)."
     ),
     split: str | None = typer.Option(
         None, "--split", help="Split file to export (e.g. DATASET/splits/default/train.parquet)."

@@ -14,7 +14,8 @@ from paad_data.config import config_to_toml, load_config
 
 def extract(
     recordings: list[str] = typer.Argument(
-        None, help="Recordings (ROS1 .bag, ROS2 bag folders, .mcap) or folders holding them; "
+        None, metavar="RECORDINGS",
+        help="Recordings (ROS1 .bag, ROS2 bag folders, .mcap) or folders holding them; "
         "paths or URLs (s3://, gs://, https://, ...)."
     ),
     output: str | None = typer.Option(
@@ -22,7 +23,8 @@ def extract(
     ),
     config_file: Path | None = typer.Option(None, "--config", help="Extraction config (TOML)."),
     msg_dir: list[Path] = typer.Option(
-        [], "--msg-dir", help="Folder of .msg definitions for custom types (repeatable)."
+        [], "--msg-dir", metavar="DIR",
+        help="Folder of .msg definitions for custom types (repeatable)."
     ),
     workers: int | None = typer.Option(
         None, "--workers", min=1, help="Parallel processes (default: one per core)."

@@ -11,8 +11,12 @@ from paad_data import names
 
 
 def import_paad(
-    csv_file: str = typer.Argument(..., help="The published CSV (labeled_data_*.csv)."),
-    images_dir: str = typer.Argument(..., help="Folder of the images the CSV names."),
+    csv_file: str = typer.Argument(
+        ..., metavar="CSV_FILE", help="The published CSV (labeled_data_*.csv)."
+    ),
+    images_dir: str = typer.Argument(
+        ..., metavar="IMAGES_DIR", help="Folder of the images the CSV names."
+    ),
     output: str | None = typer.Option(
         None, "--output", "-o", help="Dataset folder or URL (default ./dataset, or paad.toml's)."
     ),

@@ -15,13 +15,15 @@ from paad_data.errors import PaadError
 
 def inspect(
     recordings: list[str] = typer.Argument(
-        ..., help="Recordings or folders holding them; paths or URLs (s3://, https://, ...)."),
+        ..., metavar="RECORDINGS",
+        help="Recordings or folders holding them; paths or URLs (s3://, https://, ...)."),
     full: bool = typer.Option(
         False, "--full", help="For a remote MCAP: also read every chunk to tell what extraction "
         "would make of it (by default only its summary is read, with ranged requests)."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list on stdout."),
     config_file: Path | None = typer.Option(None, "--config", help="Extraction config (TOML)."),
-    msg_dir: list[Path] = typer.Option([], "--msg-dir", help="Folder of .msg definitions."),
+    msg_dir: list[Path] = typer.Option([], "--msg-dir", metavar="DIR",
+                                       help="Folder of .msg definitions (repeatable)."),
 ) -> None:
     """Summarise each recording without writing anything; a broken one gives one error line."""
     from paad_data.errors import UsageError

@@ -11,7 +11,8 @@ from paad_data.cli._common import console
 
 def preview(
     target: str = typer.Argument(
-        ..., help="A dataset folder, or a recording (with --at SECONDS); a path or a URL."
+        ..., metavar="TARGET",
+        help="A dataset folder, or a recording (with --at SECONDS); a path or a URL."
     ),
     output: str = typer.Option(
         ..., "--output", "-o", help="Picture to write (.png): a path or a URL (uploaded)."
@@ -30,7 +31,8 @@ def preview(
         None, "--config", help="Extraction config (TOML), for --at."
     ),
     msg_dir: list[Path] = typer.Option(
-        [], "--msg-dir", help="Folder of .msg definitions for custom types (repeatable), for --at."
+        [], "--msg-dir", metavar="DIR",
+        help="Folder of .msg definitions for custom types (repeatable), for --at."
     ),
 ) -> None:
     """Draw datapoints: camera image with the path (green to red by label), LiDAR from above."""

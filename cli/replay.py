@@ -17,7 +17,8 @@ from paad_data.viz.plot import FigureFormat
 
 def replay(
     recordings: list[str] = typer.Argument(
-        ..., help="Recordings (ROS1 .bag, ROS2 bag folders, .mcap) or folders holding them; "
+        ..., metavar="RECORDINGS",
+        help="Recordings (ROS1 .bag, ROS2 bag folders, .mcap) or folders holding them; "
         "paths or URLs."
     ),
     checkpoint: str | None = typer.Option(
@@ -55,7 +56,8 @@ def replay(
         help="Extraction config (TOML) to render inputs with (default: the training dataset's).",
     ),
     msg_dir: list[Path] = typer.Option(
-        [], "--msg-dir", help="Folder of .msg definitions for custom types (repeatable)."
+        [], "--msg-dir", metavar="DIR",
+        help="Folder of .msg definitions for custom types (repeatable)."
     ),
     device: Literal["auto", "cpu", "cuda"] = typer.Option(
         "cpu", "--device", help="Where the model runs."

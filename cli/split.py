@@ -44,7 +44,8 @@ def summary_table(title: str, summary: dict[str, Any]) -> Table:
 
 def split(
     dataset: str | None = typer.Argument(
-        None, help="Dataset folder or URL (default: paad.toml's [dataset] dir, else ./dataset)."
+        None, metavar="DATASET",
+        help="Dataset folder or URL (default: paad.toml's [dataset] dir, else ./dataset)."
     ),
     by_day: bool = typer.Option(False, "--by-day", help="Split by recording day (required)."),
     test_days: str | None = typer.Option(None, "--test-days", help="Test days, D1,D2,..."),

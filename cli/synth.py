@@ -22,7 +22,9 @@ class Format(StrEnum):
 
 
 def synth(
-    out_dir: Path = typer.Argument(..., help="Folder to write the recordings into."),
+    out_dir: Path = typer.Argument(
+        ..., metavar="OUT_DIR", help="Folder to write the recordings into."
+    ),
     days: int = typer.Option(7, "--days", min=1, help="Number of recording days."),
     recordings_per_day: int = typer.Option(
         1, "--recordings-per-day", min=1, help="Recordings per day."
@@ -31,7 +33,8 @@ def synth(
     fmt: Format = typer.Option(Format.BAG, "--format", help="Recording format."),
     seed: int = typer.Option(0, "--seed", help="Seed: same seed, same recordings."),
     fault: list[str] = typer.Option(
-        [], "--fault", help="Inject a stream fault into every recording (repeatable): "
+        [], "--fault", metavar="FAULT",
+        help="Inject a stream fault into every recording (repeatable): "
         "camera_freeze|lidar_blind|plan_stale|mode_flap:START_S:END_S, or "
         "clock_jump:AT_S:JUMP_S; listed in the truth sidecar (docs/health.md)."),
 ) -> None:

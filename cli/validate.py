@@ -12,7 +12,8 @@ from paad_data.store.validate import array_checksums, require_valid, validate_da
 
 def validate(
     dataset: str | None = typer.Argument(
-        None, help="Dataset folder or URL (default: paad.toml's [dataset] dir, else ./dataset)."
+        None, metavar="DATASET",
+        help="Dataset folder or URL (default: paad.toml's [dataset] dir, else ./dataset)."
     ),
     checksums: bool = typer.Option(
         False, "--checksums",

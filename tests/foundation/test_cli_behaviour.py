@@ -158,3 +158,22 @@ def test_debug_shows_the_traceback_and_keeps_the_exit_code(cli: Cli, tmp_path: P
     assert plain.code == debug.code == errors.NotARecordingError.exit_code != 1
     assert "Traceback" not in plain.err and "Traceback" in debug.err
     assert "paad-data: error: " in debug.err
+
+
+def test_help_names_arguments_as_the_docstrings_do_and_flags_take_no_value() -> None:
+    """Each command's usage line names its arguments in capitals, as its docstring and the
+    docs do (not typer's lower-case parameter names); a flag shows no metavar."""
+    import re
+
+    from typer.testing import CliRunner
+
+    from paad_data.cli.main import COMMANDS, app
+
+    for command in COMMANDS:
+        out = CliRunner().invoke(app, [command, "--help"], env={"COLUMNS": "200"})
+        assert out.exit_code == 0, (command, out.output)
+        usage = out.output.splitlines()[0]
+        assert usage.startswith(f"Usage: paad-data {command} [OPTIONS]"), usage
+        names_shown = re.findall(r"[\[{]([^\]}]+)[\]}]", usage.split("[OPTIONS]", 1)[1])
+        assert all(name.isupper() for name in names_shown), (command, usage)
+        assert "<bool>" not in out.output and "<list[Path]>" not in out.output, command
