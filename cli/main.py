@@ -174,6 +174,14 @@ def _usage_error(err: BaseException) -> bool:
     return isinstance(err, click.ClickException)
 
 
+def _tidy(err: Exception) -> None:
+    """Typer's validation says "Value error, 'tpu' is not one of ...": the value's error
+    is said without the validator's category."""
+    message = getattr(err, "message", None)
+    if isinstance(message, str):
+        err.message = message.replace("Value error, ", "")  # type: ignore[attr-defined]
+
+
 def run() -> None:
     """Console entry point: run the app, turning library errors into one line."""
     try:
@@ -200,6 +208,7 @@ def run() -> None:
         sys.exit(1)
     except Exception as err:  # click usage errors and the like
         if _usage_error(err):
+            _tidy(err)
             err.show()  # type: ignore[attr-defined]
             sys.exit(err.exit_code)  # type: ignore[attr-defined]
         if _state["debug"]:

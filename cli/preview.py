@@ -47,13 +47,13 @@ def preview(
     if at is not None:
         source = where.recording(target)
         from paad_data import names
-        from paad_data.viz.frame import preview_frame
+        from paad_data.viz.frame import preview_frame, seconds_after
 
         if source.is_dir() and (source / names.INDEX_FILE).is_file():
             raise UsageError(f"{where.shown(target)} is a dataset: --at takes a recording")
         frame = preview_frame(source, at, picture, config=load_config(config_file),
                               msg_dirs=msg_dir, scale=scale)
-        t_s = (frame.tick_ns - frame.start_ns) / 1e9
+        t_s = seconds_after(frame.tick_ns, frame.start_ns)
         console.print(f"wrote {where.shown(picture)}: the datapoint at {t_s:.2f} s of "
                       f"{where.shown(target)}",
                       highlight=False, soft_wrap=True)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import typer
 from paad_data.cli._common import console
+from paad_data.cli._storage import local_only
 from rich.table import Table
 
 from paad_data.synth import read_truth, synthesize
@@ -42,6 +43,7 @@ def synth(
     mode), each with a <name>.truth.json of its failures, disengagements and occlusions."""
     from paad_data.synth.faults import parse_fault
 
+    out_dir = local_only(out_dir, "OUT_DIR") or out_dir
     faults = [parse_fault(text) for text in fault]
     began = time.perf_counter()
     paths = synthesize(

@@ -103,7 +103,8 @@ def sample_at(
     tick_ns = int(best[names.ARR_STAMP])
     tolerance_ns = round(_NS / config.sampling.rate_hz)
     if abs(tick_ns - at_ns) > tolerance_ns:
-        near = ", ".join(f"{(int(s[names.ARR_STAMP]) - start_ns) / _NS:.2f} s" for s in found)
+        near = ", ".join(f"{seconds_after(int(s[names.ARR_STAMP]), start_ns):.2f} s"
+                         for s in found)
         raise UsageError(
             f"{recording}: no datapoint within {tolerance_ns / _NS:.2f} s of {at_s:g} s "
             f"(nearest: {near}): the robot was in manual mode, a stream was stale, or the "
@@ -112,13 +113,19 @@ def sample_at(
     return FrameSample(recording, start_ns, at_ns, tick_ns, best, config)
 
 
+def seconds_after(ns: int, start_ns: int) -> float:
+    """Seconds from ``start_ns`` to ``ns`` to the 10 ms shown, never -0.00 (a tick a hair
+    before the recording's first message)."""
+    return round((ns - start_ns) / _NS, 2) + 0.0
+
+
 def frame_picture(frame: FrameSample) -> preview.U8:
     """The sample's tile (camera + path, LiDAR) above the path image extraction rendered."""
     import cv2
 
     a = frame.arrays
     camera = frame.config.camera
-    t_s = (frame.tick_ns - frame.start_ns) / _NS
+    t_s = seconds_after(frame.tick_ns, frame.start_ns)
     label = a[names.ARR_LABEL]
     first = int(label.argmax()) if label.any() else -1
     caption = f"{frame.recording.name} t={t_s:.2f}s"
@@ -132,7 +139,7 @@ def frame_picture(frame: FrameSample) -> preview.U8:
     x0 = path_image.shape[1] + 8
     lines = [
         "path image (as extracted)",
-        f"asked {(frame.at_ns - frame.start_ns) / _NS:.2f} s, tick {t_s:.2f} s",
+        f"asked {seconds_after(frame.at_ns, frame.start_ns):.2f} s, tick {t_s:.2f} s",
         "label " + "".join(str(int(v)) for v in label),
         f"first failure step {first}" if first >= 0 else "no failure in the horizon",
         f"plan points {int(np.isfinite(a[names.ARR_PATH_XY]).all(axis=1).sum())}",

@@ -177,3 +177,10 @@ def test_help_names_arguments_as_the_docstrings_do_and_flags_take_no_value() -> 
         names_shown = re.findall(r"[\[{]([^\]}]+)[\]}]", usage.split("[OPTIONS]", 1)[1])
         assert all(name.isupper() for name in names_shown), (command, usage)
         assert "<bool>" not in out.output and "<list[Path]>" not in out.output, command
+
+
+def test_a_value_outside_the_choices_is_named_without_the_validators_category(cli) -> None:
+    got = cli("train", "--device", "tpu")
+    assert got.code == 2 and got.out == ""
+    assert "Invalid value for '--device': 'tpu' is not one of 'auto', 'cpu', 'cuda'" in got.err
+    assert "Value error" not in got.err and "Traceback" not in got.err

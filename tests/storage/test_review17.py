@@ -129,7 +129,7 @@ def test_outputs_to_urls_are_uploaded_or_refused(cli, s3, s3fs_of, local_dataset
     for args in (("export-model", "run/best.pt", "-o", f"{s3}/paad.onnx"),
                  ("export-checkpoint", "run/best.pt", "-o", f"{s3}/paad.pth"),
                  ("train", "--dataset", str(local_dataset), "--cache", f"{s3}/cache"),
-                 ("demo", f"{s3}/demo")):
+                 ("demo", f"{s3}/demo"), ("synth", f"{s3}/recordings", "--days", "1")):
         refused = cli(*args)
         assert refused.code == 2, (args, refused.err)
         assert "not a URL" in refused.error_line() and s3 in refused.error_line()

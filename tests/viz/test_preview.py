@@ -183,3 +183,11 @@ def test_cli_preview_dataset_and_recording(bag, tmp_path):
     assert "2.0" in result.stdout
     result = runner.invoke(app, ["preview", str(path), "-o", str(tmp_path / "f.png")])
     assert isinstance(result.exception, UsageError)
+
+
+def test_times_shown_are_never_minus_zero() -> None:
+    from paad_data.viz.frame import seconds_after
+
+    assert f"{seconds_after(0, 3_000_000):.2f}" == "0.00"  # a tick 3 ms before the start
+    assert f"{seconds_after(1_234_000_000, 0):.2f}" == "1.23"
+    assert f"{seconds_after(0, 20_000_000):.2f}" == "-0.02"
