@@ -139,12 +139,18 @@ def run_floor(bag: Path, out: Path, n_samples: int, decode: bool = False) -> int
     return n
 
 
-def run_extract(bag: Path, out: Path) -> int:
+def _old_layout() -> bool:
     import importlib.util
 
-    # A checkout from before the staged layout (--previous) has paad_data.dataset; looking
-    # for it first keeps an editable install of this one from filling in its modules.
-    if importlib.util.find_spec("paad_data.dataset") is not None:
+    spec = importlib.util.find_spec("paad_data.dataset")
+    return spec is not None and spec.submodule_search_locations is not None
+
+
+def run_extract(bag: Path, out: Path) -> int:
+    # A checkout from before the staged layout (--previous) has a package paad_data.dataset
+    # (now a module, the Python API's); looking for it first keeps an editable install of
+    # this one from filling in its modules.
+    if _old_layout():
         from paad_data.dataset.extract import extract  # type: ignore[import-not-found]
     else:
         from paad_data.extraction.run import extract
@@ -178,7 +184,8 @@ def shard_sizes(dataset: Path) -> dict[str, float]:
 def run_previous(bag: Path, out: Path, tree: Path) -> int:
     # A commit from before the staged layout has paad_data.dataset.extract instead.
     code = ("import sys, importlib.util; from pathlib import Path\n"
-            "if importlib.util.find_spec('paad_data.dataset') is not None:\n"
+            "spec = importlib.util.find_spec('paad_data.dataset')\n"
+            "if spec is not None and spec.submodule_search_locations is not None:\n"
             "    from paad_data.dataset.extract import extract\n"
             "else:\n"
             "    from paad_data.extraction.run import extract\n"
