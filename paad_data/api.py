@@ -305,7 +305,8 @@ def evaluate(
             str(checkpoint), f"eval-{str(split_file).rstrip('/').rsplit('/', 1)[-1]}")
         return run_evaluate(weights, where.input(split_file), dataset=data_dir,
                             out_dir=where.output(out) if out is not None else None,
-                            device=device, figure_format=figure_format, arch=arch)
+                            device=device, figure_format=figure_format, arch=arch,
+                            shown=where.shown)
 
 
 def recorded_dataset(checkpoint: Path) -> tuple[str | None, Path | None]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -156,13 +157,15 @@ def evaluate(
     out_dir: Path | None = None, device: str = "auto", workers: int = 0,
     figure_format: str = "png",
     arch: str | None = None,
+    shown: Callable[[object], str] = str,
 ) -> EvalResult:
     """Score ``split_file`` with the checkpoint's model and write the report and pictures
     (default folder: ``RUN_DIR/eval-<split name>/``).
 
     ``checkpoint`` may be the authors' trained PAAD file; its dataset is then ``dataset``,
     or the one the split file lies in (``DATASET/splits/NAME/FILE``). ``arch``, if given,
-    must be the checkpoint's architecture."""
+    must be the checkpoint's architecture. ``shown`` names the checkpoint, split and
+    dataset in the report and the log (the URLs local copies stand for)."""
     dev = torch.device("cuda" if device in ("auto", "cuda") and torch.cuda.is_available()
                        else "cpu")
     model, config = load_checkpoint(checkpoint, dev, arch=arch)
@@ -187,9 +190,9 @@ def evaluate(
     density = score_densities(flat[~positive], flat[positive],
                               with_format(out / DENSITY_FILE, figure_format))
     result = EvalResult(table, out, predictions, out / REPORT_FILE, curve, density)
-    report = {"checkpoint": str(checkpoint), "split": str(split_file),
-              "dataset": str(data_dir), **result.to_dict()}
+    report = {"checkpoint": shown(checkpoint), "split": shown(split_file),
+              "dataset": shown(data_dir), **result.to_dict()}
     result.report.write_text(json.dumps(json_safe(report), indent=2), encoding="utf-8")
-    log.info("evaluated %s on %s: F1 %.4f, PR-AUC %.4f", checkpoint, split_file,
+    log.info("evaluated %s on %s: F1 %.4f, PR-AUC %.4f", shown(checkpoint), shown(split_file),
              result.overall.f1, result.overall.pr_auc)
     return result

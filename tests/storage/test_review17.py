@@ -174,7 +174,9 @@ def test_a_run_trained_from_a_url_names_and_finds_its_dataset(
     scored = cli("evaluate", f"{run}/best.pt", "--split", split, "--device", "cpu")
     assert scored.code == 0, scored.err
     assert f"wrote {run}/eval-test/" in clean(scored)
-    assert s3fs_of.exists(f"{root}/runs/r1/eval-test/metrics.json")
+    report = json.loads(s3fs_of.cat_file(f"{root}/runs/r1/eval-test/metrics.json"))
+    assert (report["checkpoint"], report["split"], report["dataset"]) == (
+        f"{run}/best.pt", split, ds)  # the URLs, not the scratch copies they were read from
 
     # A run whose recorded dataset is gone: the dataset holding the split file.
     local_ds = tmp_path / "ds"
