@@ -101,6 +101,7 @@ app = typer.Typer(
 )
 
 _state = {"debug": False}
+LOG_FORMAT = "%(levelname)s: %(message)s"
 
 
 def _version(value: bool) -> None:
@@ -118,12 +119,24 @@ def _main(
     verbose: bool = typer.Option(False, "--verbose", "-v", help="Log more detail."),
 ) -> None:
     _state["debug"] = debug
-    logging.basicConfig(
-        level=logging.DEBUG if verbose else logging.INFO,
-        format="%(levelname)s: %(message)s",
-        stream=sys.stderr,
-    )
+    logging.basicConfig(level=logging.DEBUG if verbose else logging.INFO, format=LOG_FORMAT,
+                        stream=sys.stderr)
+    for handler in logging.getLogger().handlers:  # the one on stderr (basicConfig's)
+        if isinstance(handler, logging.StreamHandler) and handler.stream is sys.stderr:
+            handler.setFormatter(_ShownFormatter(LOG_FORMAT))
     quiet_libraries(verbose)
+
+
+class _ShownFormatter(logging.Formatter):
+    """Log lines as the error lines are: the local copies of the command's URLs named by
+    those URLs, and no signed URL's query or secret from the environment."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        from paad_data.cli._storage import shown_text
+
+        from paad_data.storage.fs import scrub
+
+        return scrub(shown_text(super().format(record)))
 
 
 # The storage libraries log their credential look-ups at INFO and, at DEBUG, every request

@@ -184,3 +184,21 @@ def test_a_value_outside_the_choices_is_named_without_the_validators_category(cl
     assert got.code == 2 and got.out == ""
     assert "Invalid value for '--device': 'tpu' is not one of 'auto', 'cpu', 'cuda'" in got.err
     assert "Value error" not in got.err and "Traceback" not in got.err
+
+
+def test_log_lines_name_the_urls_local_copies_stand_for(monkeypatch, tmp_path) -> None:
+    """A warning logged while a command reads a staged copy names the URL the user gave."""
+    import logging
+
+    from paad_data.cli import _storage
+    from paad_data.cli.main import LOG_FORMAT, _ShownFormatter
+    from paad_data.storage.session import Locations
+
+    where = Locations()
+    staged = tmp_path / "paad-remote-1" / "run.mcap"
+    where._name(staged, "s3://bucket/field/run.mcap")
+    monkeypatch.setattr(_storage, "_sessions", [where])
+    record = logging.LogRecord("paad_data.recording", logging.WARNING, __file__, 1,
+                               "%s: the chunk at byte 10 is damaged", (str(staged),), None)
+    line = _ShownFormatter(LOG_FORMAT).format(record)
+    assert line == "WARNING: s3://bucket/field/run.mcap: the chunk at byte 10 is damaged"
