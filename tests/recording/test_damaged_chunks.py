@@ -11,7 +11,6 @@ from pathlib import Path
 
 import pytest
 from mcap.writer import CompressionType
-from mcap.writer import Writer as McapWriter
 
 from paad_data.errors import RecordingError
 from paad_data.recording import open_recording
@@ -24,22 +23,7 @@ _TOPICS = sorted(w.TOPICS)
 
 
 def _write(path: Path, compression: CompressionType) -> Path:
-    with path.open("wb") as out:
-        writer = McapWriter(out, chunk_size=6000, compression=compression)
-        writer.start(profile="ros2", library="paad-data damage tests")
-        channels: dict[str, int] = {}
-        for s in _ITEMS:
-            if s.topic not in channels:
-                text, _ = _STORE.generate_msgdef(s.msgtype, ros_version=2)
-                sid = writer.register_schema(name=s.msgtype, encoding="ros2msg",
-                                             data=text.encode())
-                channels[s.topic] = writer.register_channel(
-                    topic=s.topic, message_encoding="cdr", schema_id=sid)
-            writer.add_message(channels[s.topic], log_time=s.log_time_ns,
-                               data=bytes(_STORE.serialize_cdr(s.msg, s.msgtype)),
-                               publish_time=s.log_time_ns)
-        writer.finish()
-    return path
+    return w.write_mcap(path, _ITEMS, _STORE, False, chunk_size=6000, compression=compression)
 
 
 def _chunks(data: bytes) -> list[int]:

@@ -103,10 +103,11 @@ def write_ros2(path: Path, items: list[Sample], store: Any, storage: str) -> Pat
 
 
 def write_mcap(path: Path, items: list[Sample], store: Any, ros1: bool,
-               profile: str | None = None, chunk_size: int = 1024) -> Path:
+               profile: str | None = None, chunk_size: int = 1024,
+               compression: CompressionType = CompressionType.ZSTD) -> Path:
     """A standalone MCAP: ros1 (ros1msg schemas, ros1 bytes) or ros2 (ros2msg, cdr)."""
     with path.open("wb") as out:
-        writer = McapWriter(out, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        writer = McapWriter(out, chunk_size=chunk_size, compression=compression)
         writer.start(profile=("ros1" if ros1 else "ros2") if profile is None else profile,
                      library="paad-data tests")
         channels: dict[str, int] = {}
