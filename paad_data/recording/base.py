@@ -12,6 +12,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple, Protocol
 
+# How the warning about messages on channels whose definitions were lost says why (and
+# extraction's TopicError finds it, to say so instead of pointing at the config).
+DEFINITIONS_LOST = "whose definitions were in a damaged chunk"
+
 
 @dataclass(frozen=True)
 class TopicInfo:

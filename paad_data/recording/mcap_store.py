@@ -28,7 +28,7 @@ from mcap.records import Channel, Chunk, ChunkIndex, Message, Schema
 from mcap.summary import Summary
 
 from paad_data.errors import PaadError, TruncatedRecordingError
-from paad_data.recording.base import RawMessage
+from paad_data.recording.base import DEFINITIONS_LOST, RawMessage
 from paad_data.recording.merge import merge_chunks
 from paad_data.recording.reader import RecordingReader, TopicSpec, describe
 from paad_data.recording.types import (
@@ -279,6 +279,15 @@ def check_summary(summary: Summary, size: int) -> None:
             raise ValueError("chunk index times lie outside the recording's")
 
 
+def _orphans(ix: _FileIndex) -> dict[int, int]:
+    """The message counts of channels without a definition, taken out of ``ix.counts``:
+    there is no topic to read them as."""
+    orphans = {cid: n for cid, n in ix.counts.items() if cid not in ix.channels}
+    for cid in orphans:
+        del ix.counts[cid]
+    return orphans
+
+
 def _track_damage(bad_chunks: list[tuple[int, _Damage]], last_chunk: int, pos: int,
                   damage: _Damage | None, records: Sequence[object]) -> int:
     """The scan met a damaged chunk (kept) or a message index record (counted for the
@@ -519,6 +528,7 @@ class McapStore(RecordingReader):
                 self._add_segment(Segment(idx, pos, length, min(times), frozenset(chans),
                                           chunk=op == OP_CHUNK), op, loose)
         self._add_loose(idx, loose)
+        orphans = _orphans(ix)
         n_msgs = sum(ix.counts.values())
         lost = size - scan.end if not scan.complete else 0
         if lost > 0 and n_msgs == 0:
@@ -536,12 +546,25 @@ class McapStore(RecordingReader):
         if n_msgs:
             ix.start_ns, ix.end_ns = start_ns, end_ns
         self._lose_scanned(file, ix, bad_chunks, ix.start_ns if n_msgs else None)
+        self._lose_orphans(file, orphans, bool(bad_chunks))
         try:
             src.seek(0)
             ix.profile = make_reader(src).get_header().profile
         except Exception:  # the header is a hint only
             ix.profile = ""
         return ix
+
+    def _lose_orphans(self, file: Path, orphans: dict[int, int], damaged_chunks: bool
+                      ) -> None:
+        """Messages on channels the scan found no definition of (it was in a damaged
+        chunk, or the file lacks it): warned about and counted as damaged (one: their
+        topics are unknown)."""
+        if not orphans:
+            return
+        where = DEFINITIONS_LOST if damaged_chunks else "that the file never defines"
+        self.lose(f"damaged: {file.name}: {sum(orphans.values())} messages on channels "
+                  f"{', '.join(map(str, sorted(orphans)))} {where} were skipped (their "
+                  "topics are unknown)", None, listed=False)
 
     def _lose_scanned(self, file: Path, ix: _FileIndex, bad_chunks: list[tuple[int, _Damage]],
                       origin_ns: int | None) -> None:

@@ -13,7 +13,7 @@ from rosbags.rosbag1 import Reader as Ros1Reader
 
 from paad_data.errors import TruncatedRecordingError
 from paad_data.recording import ros1_scan as scan
-from paad_data.recording.base import RawMessage
+from paad_data.recording.base import DEFINITIONS_LOST, RawMessage
 from paad_data.recording.merge import merge_chunks
 from paad_data.recording.reader import RecordingReader, TopicSpec, describe
 from paad_data.recording.types import ENC_ROS1, Definition, normalize_msgtype
@@ -50,6 +50,7 @@ class Ros1Bag(RecordingReader):
         self._reader: Any = None
         self._chunks: list[scan.ChunkEntry] = []
         self._conns: dict[int, scan.Connection] = {}
+        self._n_damaged = 0  # chunks the scan stepped over
         try:
             self._open_indexed()
         except Exception as err:  # damaged or missing index: scan the records instead
@@ -104,6 +105,7 @@ class Ros1Bag(RecordingReader):
                     log.info("%s: scan stopped at byte %d: %s", self.path, pos, err)
                     break
                 good_end = src.tell()
+        orphans = self._orphans()
         n_msgs = sum(sum(c.counts.values()) for c in self._chunks)
         lost = size - good_end
         if n_msgs == 0 and lost > 0:
@@ -119,6 +121,7 @@ class Ros1Bag(RecordingReader):
         else:
             self.warn(f"truncated: its index is cut off or damaged ({' '.join(reason.split())});"
                       f" all {n_msgs} messages were read by scanning")
+        self._lose_orphans(orphans)
         counts: dict[int, int] = {}
         for chunk in self._chunks:
             for cid, n in chunk.counts.items():
@@ -138,6 +141,23 @@ class Ros1Bag(RecordingReader):
         self._start_ns = min((c.start_ns for c in used), default=0)
         self._end_ns = max((c.end_ns for c in used), default=0)
 
+    def _orphans(self) -> dict[int, int]:
+        """Message counts of connections the scan found no record of (it was in a damaged
+        chunk, or the bag lacks it), taken out of the chunks' counts: no topic to read
+        them as."""
+        orphans: dict[int, int] = {}
+        for chunk in self._chunks:
+            for cid in [c for c in chunk.counts if c not in self._conns]:
+                orphans[cid] = orphans.get(cid, 0) + chunk.counts.pop(cid)
+        return orphans
+
+    def _lose_orphans(self, orphans: dict[int, int]) -> None:
+        if orphans:
+            why = DEFINITIONS_LOST if self._n_damaged else "that the bag never defines"
+            self.lose(f"damaged: {self.path.name}: {sum(orphans.values())} messages on "
+                      f"connections {', '.join(map(str, sorted(orphans)))} {why} were "
+                      "skipped (their topics are unknown)", None, listed=False)
+
     def _scan_record(self, rec: tuple[dict[str, bytes], bytes], end: int) -> None:
         fields, data = rec
         op = fields.get("op", b"\xff")[0]
@@ -156,6 +176,7 @@ class Ros1Bag(RecordingReader):
                     entry.counts[cid] = entry.counts.get(cid, 0) + 1
                     times.append(time_ns)
             except Exception as err:  # whole but damaged: skipped, the scan goes on
+                self._n_damaged += 1
                 self.lose(f"damaged chunk: {self.path.name}: the chunk at byte "
                           f"{entry.data_pos} does not decompress or parse ({describe(err)});"
                           " its messages (how many is unknown) were skipped", None,

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from paad_data import config as cfg
 from paad_data.errors import EmptyRecordingError, TopicError
-from paad_data.recording.base import RecordingInfo
+from paad_data.recording.base import DEFINITIONS_LOST, RecordingInfo
 
 log = logging.getLogger(__name__)
 
@@ -54,9 +54,13 @@ def resolve_topic(
         )
         return RoleTopic(found.name, found.msgtype)
     why = "several topics" if candidates else "no topic"
+    lost = any(DEFINITIONS_LOST in w for w in info.warnings)
     raise TopicError(
         f"{path}: no {role} topic {wanted}, and {why} of type {' or '.join(types)}; "
-        f"topics present: {topic_table(info)}; set topics.{role}.topic in the config"
+        f"topics present: {topic_table(info)}; " + (
+            "a damaged chunk held the definitions of some channels, whose messages were "
+            "skipped (see the warning above)" if lost
+            else f"set topics.{role}.topic in the config")
     )
 
 

@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 from mcap.writer import CompressionType
 
-from paad_data.errors import RecordingError
+from paad_data.errors import RecordingError, TopicError
+from paad_data.extraction.run import extract
 from paad_data.recording import open_recording
 from paad_data.recording import ros1_scan as scan
 from tests.recording import writers as w
@@ -54,10 +55,11 @@ def _read(path: Path) -> tuple[list[tuple[str, int, bytes]], tuple[str, ...], in
         return got, rec.info.warnings, rec.damaged_skips(_TOPICS)
 
 
-def _damaged(tmp_path: Path, compression: CompressionType, how: str) -> tuple[Path, int]:
+def _damaged(tmp_path: Path, compression: CompressionType, how: str,
+             which: int = 3) -> tuple[Path, int]:
     good = _write(tmp_path / "good.mcap", compression)
     data = bytearray(good.read_bytes())
-    pos = _chunks(bytes(data))[3]  # after every definition (chunks hold them)
+    pos = _chunks(bytes(data))[which]  # 3: after every definition (chunks hold them)
     start, length = _records_at(bytes(data), pos)
     if how == "zeroed":  # 400 bytes inside the records: still decompresses (uncompressed)
         mid = start + length // 2
@@ -110,6 +112,33 @@ def test_damaged_chunk_is_skipped_warned_and_counted(
     assert ("CRC" in text) == (how in ("zeroed", "crc"))
 
 
+def test_a_damaged_chunk_holding_definitions_loses_their_channels_loudly(
+        tmp_path: Path) -> None:
+    """Chunk 0 defines the channels: indexed, the summary's definitions read every later
+    message; scanned, the later messages on those channels have no topic, and are said to
+    be skipped (not left out in silence, nor counted as recovered)."""
+    good, _ = _read(_write(tmp_path / "ref.mcap", CompressionType.ZSTD))[:2]
+    bad, _ = _damaged(tmp_path, CompressionType.ZSTD, "crc", which=0)
+    got, warnings, _ = _read(bad)
+    assert 0 < len(got) < len(good) and all(m in good for m in got)
+    assert not any("channels" in t for t in warnings)
+    scanned_file = _summary_removed(bad)
+    with open_recording(scanned_file) as rec:
+        present = sorted(rec.info.topics)
+        got = [(m.topic, m.log_time_ns, bytes(m.data)) for m in rec.raw_messages(present)]
+        warnings, skipped = rec.info.warnings, rec.damaged_skips(present)
+    assert set(present) < set(_TOPICS) and all(m in good for m in got) and skipped >= 1
+    (orphans,) = [t for t in warnings if t.startswith("damaged: ")]
+    assert "whose definitions were in a damaged chunk were skipped" in orphans
+    n_orphans = int(orphans.split(": ")[2].split()[0])
+    (chunk,) = [t for t in warnings if t.startswith("damaged chunk: ")]
+    assert warnings.index(chunk) < warnings.index(orphans)
+    in_chunk = int(chunk.split("; its ")[1].split()[0])
+    assert n_orphans > 0 and len(got) + n_orphans + in_chunk == len(good)
+    with pytest.raises(TopicError, match="a damaged chunk held the definitions"):
+        extract([scanned_file], tmp_path / "ds", workers=1)
+
+
 def test_intact_file_has_no_damage(tmp_path: Path) -> None:
     got, warnings, skipped = _read(_write(tmp_path / "ok.mcap", CompressionType.LZ4))
     assert len(got) == len(_ITEMS) and skipped == 0 and not warnings
@@ -138,12 +167,12 @@ def test_damaged_chunk_counted_in_extraction_skips_and_inspect(tmp_path: Path) -
     assert skips["damaged_chunk"] == report["extract"]["skips"]["damaged_chunk"]
 
 
-def test_ros1_chunk_that_does_not_decompress_is_skipped(tmp_path: Path) -> None:
+def _bz2_bag(path: Path) -> tuple[Path, list[int]]:
+    """A bz2-chunked ROS1 bag of the test messages, and its chunk records' data offsets."""
     from rosbags.rosbag1 import Writer as Writer1
 
     store = w.typestore(True)
     items = w.samples(store, True, 8)
-    path = tmp_path / "rec.bag"
     writer = Writer1(path)
     writer.set_compression(Writer1.CompressionFormat.BZ2)
     writer.chunk_threshold = 4096
@@ -153,13 +182,22 @@ def test_ros1_chunk_that_does_not_decompress_is_skipped(tmp_path: Path) -> None:
             if s.topic not in conns:
                 conns[s.topic] = writer.add_connection(s.topic, s.msgtype, typestore=store)
             writer.write(conns[s.topic], s.log_time_ns, store.serialize_ros1(s.msg, s.msgtype))
-    data = bytearray(path.read_bytes())
     chunks = []
     with path.open("rb") as src:
         src.seek(len(scan.ROS1_MAGIC))
         while (rec := scan.read_record(src)) is not None:
             if rec[0].get("op") == bytes([scan.OP_CHUNK]):
                 chunks.append(src.tell() - len(rec[1]))
+    return path, chunks
+
+
+_ROS1_ITEMS = w.samples(w.typestore(True), True, 8)
+
+
+def test_ros1_chunk_that_does_not_decompress_is_skipped(tmp_path: Path) -> None:
+    items = _ROS1_ITEMS
+    path, chunks = _bz2_bag(tmp_path / "rec.bag")
+    data = bytearray(path.read_bytes())
     at = chunks[1] + 20
     data[at : at + 16] = bytes(b ^ 0xFF for b in data[at : at + 16])
     path.write_bytes(bytes(data))
@@ -169,6 +207,27 @@ def test_ros1_chunk_that_does_not_decompress_is_skipped(tmp_path: Path) -> None:
         warnings = rec.info.warnings
     assert skipped > 0 and len(got) + skipped == len(items)
     assert any(t.startswith("damaged chunk: rec.bag: the chunk at byte") for t in warnings)
+
+
+def test_a_damaged_ros1_chunk_holding_connections_loses_them_loudly(tmp_path: Path) -> None:
+    """Chunk 0 holds the connection records and the index section is cut off: the later
+    chunks' messages on those connections have no topic, and are said to be skipped."""
+    path, chunks = _bz2_bag(tmp_path / "rec.bag")
+    data = bytearray(path.read_bytes())
+    data[chunks[0] + 20 : chunks[0] + 36] = bytes(b ^ 0xFF for b in data[chunks[0] + 20 :
+                                                                       chunks[0] + 36])
+    last = chunks[-1]
+    cut = tmp_path / "cut.bag"
+    cut.write_bytes(bytes(data[: last + 1]))  # the last chunk cut, the index section gone
+    with open_recording(cut) as rec:
+        warnings = rec.info.warnings
+        listed = rec.info.message_count
+        got = list(rec.raw_messages(sorted(rec.info.topics)))
+    (orphans,) = [t for t in warnings if t.startswith("damaged: cut.bag: ")]
+    assert "whose definitions were in a damaged chunk were skipped" in orphans
+    assert int(orphans.split(": ")[2].split()[0]) > 0
+    assert len(got) == listed < len(_ROS1_ITEMS)
+    assert any(f"{listed} messages recovered" in t for t in warnings)
 
 
 @pytest.mark.parametrize(("text", "words"), [

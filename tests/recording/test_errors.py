@@ -33,8 +33,11 @@ def _read_all(path: Path) -> tuple[list[str], list[tuple[str, int]]]:
     with open_recording(path) as rec:
         got = [(m.topic, m.log_time_ns) for m in rec.messages(list(rec.info.topics))]
         info = rec.info
-    if any(x.startswith(("undecodable:", "damaged chunk:")) for x in info.warnings):
+    if any(x.startswith("undecodable:") for x in info.warnings):
         assert len(got) < info.message_count
+    elif any(x.startswith(("damaged chunk:", "damaged:")) for x in info.warnings):
+        # Chunks found damaged while opening are not listed; those found reading are.
+        assert len(got) <= info.message_count
     else:
         assert len(got) == info.message_count
     assert got == sorted(got, key=lambda m: m[1])
