@@ -36,6 +36,8 @@ def main(argv: list[str] | None = None) -> None:
     args, _ = parser.parse_known_args(argv)
     try:  # the model first, then ROS: one line each, not a traceback
         check_node_start(args.model, "rospy", "ROS 1")
+        core = OnboardDetector(args.model, encoding="ros1", threshold=args.threshold,
+                               consecutive=args.consecutive, select=args.select)
     except PaadError as err:
         sys.stderr.write(f"ros1_node: error: {err}\n")
         raise SystemExit(err.exit_code) from None
@@ -44,8 +46,6 @@ def main(argv: list[str] | None = None) -> None:
     from std_msgs.msg import Bool, Float32, Float32MultiArray
 
     rospy.init_node("paad_detector")
-    core = OnboardDetector(args.model, encoding="ros1", threshold=args.threshold,
-                           consecutive=args.consecutive, select=args.select)
     score = rospy.Publisher("/paad/score", Float32, queue_size=10)
     alarm = rospy.Publisher("/paad/alarm", Bool, queue_size=10)
     probabilities = rospy.Publisher("/paad/probabilities", Float32MultiArray, queue_size=10)

@@ -44,6 +44,8 @@ def main(argv: list[str] | None = None) -> None:
     args, ros_args = parser.parse_known_args(argv)
     try:  # the model first, then ROS: one line each, not a traceback
         check_node_start(args.model, "rclpy", "ROS 2")
+        core = OnboardDetector(args.model, encoding="cdr", threshold=args.threshold,
+                               consecutive=args.consecutive, select=args.select)
     except PaadError as err:
         sys.stderr.write(f"ros2_node: error: {err}\n")
         raise SystemExit(err.exit_code) from None
@@ -56,8 +58,7 @@ def main(argv: list[str] | None = None) -> None:
     class PaadNode(Node):  # type: ignore[misc]
         def __init__(self) -> None:
             super().__init__("paad_detector")
-            self.core = OnboardDetector(args.model, encoding="cdr", threshold=args.threshold,
-                                        consecutive=args.consecutive, select=args.select)
+            self.core = core
             for topic, msgtype in self.core.subscriptions.items():
                 self.create_subscription(message_class(msgtype), topic,
                                          partial(self.on_message, topic),

@@ -243,3 +243,33 @@ print("torch" in sys.modules)
                           check=False, timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "False"
+
+
+@pytest.mark.parametrize("name", ["ros1_node", "ros2_node"])
+def test_the_examples_refuse_a_model_or_a_ros_they_cannot_use_in_one_line(
+        tiny_model, name, tmp_path, monkeypatch, capsys) -> None:
+    """No model file, a file onnxruntime cannot load (beside a good sidecar), and no ROS
+    client library: one line naming what is wrong and an exit code, before ROS starts."""
+    needs_deploy()
+    import shutil
+
+    started = []
+    ros = types.ModuleType("rospy" if name == "ros1_node" else "rclpy")
+    ros.init_node = ros.init = lambda *a, **k: started.append(a)
+    garbage = tmp_path / "paad.onnx"
+    garbage.write_bytes(b"\x08\x07not a model at all")
+    sidecar = tiny_model.onnx.with_name(tiny_model.onnx.name + ".json")
+    shutil.copy(sidecar, tmp_path / "paad.onnx.json")
+    node = _load(name)
+    for model, with_ros, code, said in (
+            (tmp_path / "gone.onnx", True, 12, "gone.onnx"),
+            (garbage, True, 12, "not an ONNX model onnxruntime can load"),
+            (tiny_model.onnx, False, 13, "is not importable")):
+        monkeypatch.setitem(sys.modules, ros.__name__, ros if with_ros else None)
+        capsys.readouterr()
+        with pytest.raises(SystemExit) as stopped:
+            node.main([str(model)])
+        err = capsys.readouterr().err
+        assert stopped.value.code == code, err
+        assert err.count("\n") == 1 and err.startswith(f"{name}: error: ") and said in err
+    assert not started
