@@ -204,9 +204,12 @@ def _export_onnx(wrapper: nn.Module, tensors: tuple[torch.Tensor, ...], inputs: 
                               output_names=[OUTPUT], dynamic_axes=axes, opset_version=opset,
                               dynamo=False)
         onnx.checker.check_model(str(out))
+    except OSError:  # the disk, not the model: the caller's "cannot be written" says so
+        raise
     except Exception as err:  # the exporter's and checker's own errors, of many kinds
+        hint = f"; try the default --opset {OPSET}" if opset != OPSET else ""
         raise TrainingError(f"--opset {opset}: the ONNX exporter cannot write this model "
-                            f"({_first_line(err)}); the default --opset {OPSET} does") from err
+                            f"({_first_line(err)}){hint}") from err
 
 
 @contextlib.contextmanager
@@ -241,6 +244,8 @@ def _export_torchscript(wrapper: nn.Module, tensors: tuple[torch.Tensor, ...], o
             traced = torch.jit.trace(  # type: ignore[no-untyped-call]
                 wrapper, tensors, check_trace=False)
         traced.save(str(out))
+    except OSError:  # the disk, not the model
+        raise
     except Exception as err:  # torch's tracer and writer raise RuntimeError for either
         raise TrainingError(f"TorchScript cannot write this model ({_first_line(err)})"
                             ) from err

@@ -65,7 +65,7 @@ def test_an_exporter_failure_is_one_line_and_prints_nothing(checkpoint, tmp_path
         export._export_onnx(wrapper, tensors, inputs, tmp_path / "m.onnx", 13)
     text = str(caught.value)
     assert "\n" not in text and text.startswith("--opset 13: the ONNX exporter cannot write")
-    assert "scaled_dot_product_attention" in text and "the default --opset 20" in text
+    assert "scaled_dot_product_attention" in text and "try the default --opset 20" in text
     out, _ = capfd.readouterr()
     assert "graph(" not in out and out == ""
 
