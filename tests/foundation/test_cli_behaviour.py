@@ -165,9 +165,8 @@ def test_help_names_arguments_as_the_docstrings_do_and_flags_take_no_value() -> 
     docs do (not typer's lower-case parameter names); a flag shows no metavar."""
     import re
 
-    from typer.testing import CliRunner
-
     from paad_data.cli.main import COMMANDS, app
+    from typer.testing import CliRunner
 
     for command in COMMANDS:
         out = CliRunner().invoke(app, [command, "--help"], env={"COLUMNS": "200"})
@@ -192,6 +191,7 @@ def test_log_lines_name_the_urls_local_copies_stand_for(monkeypatch, tmp_path) -
 
     from paad_data.cli import _storage
     from paad_data.cli.main import LOG_FORMAT, _ShownFormatter
+
     from paad_data.storage.session import Locations
 
     where = Locations()
