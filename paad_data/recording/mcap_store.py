@@ -223,7 +223,7 @@ class _RecordScan:
             except DamagedChunkError as err:  # whole, so the next record can be read
                 records, damage = [], _Damage(str(err), _chunk_times(body))
             except Exception as err:  # a damaged record ends what can be read
-                log.info("%s: scan stopped at byte %d: %s", self._file, self.end, err)
+                log.debug("%s: scan stopped at byte %d: %s", self._file, self.end, err)
                 return
             pos, self.end = self.end, self.end + _PREFIX.size + length
             if op in (OP_DATA_END, OP_FOOTER):
@@ -390,9 +390,9 @@ class McapStore(RecordingReader):
             try:
                 return self._index_from_summary(idx, src)
             except _NoIndexError as err:
-                log.info("%s: %s; scanning", file, err)
+                log.debug("%s: %s; scanning", file, err)
             except Exception as err:  # damaged summary: scan the records instead
-                log.info("%s: damaged summary (%s); scanning", file, err)
+                log.debug("%s: damaged summary (%s); scanning", file, err)
                 damaged = describe(err)
             src.seek(0)
             return self._index_by_scan(idx, file, src, damaged)

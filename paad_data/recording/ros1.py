@@ -55,7 +55,7 @@ class Ros1Bag(RecordingReader):
             self._open_indexed()
         except Exception as err:  # damaged or missing index: scan the records instead
             self._close_reader()
-            log.info("%s: indexed read failed (%s); scanning records", path, err)
+            log.debug("%s: indexed read failed (%s); scanning records", path, err)
             self._open_scanned(describe(err))
 
     # -- indexed ------------------------------------------------------------------------
@@ -102,7 +102,7 @@ class Ros1Bag(RecordingReader):
                         break
                     self._scan_record(rec, src.tell())
                 except (scan.ScanError, ValueError, OSError, EOFError) as err:
-                    log.info("%s: scan stopped at byte %d: %s", self.path, pos, err)
+                    log.debug("%s: scan stopped at byte %d: %s", self.path, pos, err)
                     break
                 good_end = src.tell()
         orphans = self._orphans()

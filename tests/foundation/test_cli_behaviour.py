@@ -202,3 +202,17 @@ def test_log_lines_name_the_urls_local_copies_stand_for(monkeypatch, tmp_path) -
                                "%s: the chunk at byte 10 is damaged", (str(staged),), None)
     line = _ShownFormatter(LOG_FORMAT).format(record)
     assert line == "WARNING: s3://bucket/field/run.mcap: the chunk at byte 10 is damaged"
+
+
+@pytest.mark.parametrize("suffix", [".bag", ".mcap"])
+def test_a_damaged_recording_is_one_line_on_stderr(tmp_path: Path, suffix: str) -> None:
+    """The readers' notes on how they fell back to scanning are debug lines: without -v, a
+    recording that cannot be read prints its error line and nothing else."""
+    magic = b"#ROSBAG V2.0\n" if suffix == ".bag" else b"\x89MCAP0\r\n"
+    bad = tmp_path / f"bad{suffix}"
+    bad.write_bytes(magic + b"\x13\x00\x00\x00" + bytes(range(256)) * 12)
+    done = subprocess.run([sys.executable, "-m", "paad_data", "inspect", str(bad)],
+                          capture_output=True, text=True, check=False, timeout=120)
+    assert done.returncode != 0 and done.stdout == ""
+    assert done.stderr.count("\n") == 1, done.stderr
+    assert done.stderr.startswith(f"paad-data: error: {bad}: ")

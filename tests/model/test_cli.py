@@ -146,8 +146,8 @@ def test_flags_override_the_recipe(cli, captured, tiny_dataset, tmp_path) -> Non
 def test_flag_names_come_from_the_cli(cli, tiny_dataset, tmp_path) -> None:
     (tmp_path / "dataset").symlink_to(tiny_dataset.root)
     for args, text in ((("--modalities", "radar"), "modalities radar"),
-                       (("--arch", "resnet50"), "'--arch': Value error, 'resnet50'"),
-                       (("--recipe", "fast"), "'--recipe': Value error, 'fast'")):
+                       (("--arch", "resnet50"), "'--arch': 'resnet50' is not one of"),
+                       (("--recipe", "fast"), "'--recipe': 'fast' is not one of")):
         out = cli("train", *args, cwd=tmp_path)
         assert out.returncode == 2 and text in out.stderr, out.stderr
     gone = cli("train", "--shuffle-labels", cwd=tmp_path)
