@@ -17,30 +17,17 @@ Publishes: ``/paad/score`` (std_msgs/Float32, per scored step), ``/paad/alarm``
 
 from __future__ import annotations
 
-import argparse
-import sys
 import threading
-from pathlib import Path
 from typing import Any
 
-from paad_data.deploy.onboard import OnboardDetector, StepResult, check_node_start
-from paad_data.errors import PaadError
+from paad_data.deploy.onboard import OnboardDetector, StepResult, start_node
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("model", type=Path, help="paad.onnx of paad-data export-model")
-    parser.add_argument("--threshold", type=float, default=0.5)
-    parser.add_argument("--consecutive", type=int, default=3)
-    parser.add_argument("--select", default="receive", choices=("receive", "stamp"))
-    args, _ = parser.parse_known_args(argv)
-    try:  # the model first, then ROS: one line each, not a traceback
-        check_node_start(args.model, "rospy", "ROS 1")
-        core = OnboardDetector(args.model, encoding="ros1", threshold=args.threshold,
-                               consecutive=args.consecutive, select=args.select)
-    except PaadError as err:
-        sys.stderr.write(f"ros1_node: error: {err}\n")
-        raise SystemExit(err.exit_code) from None
+    # The model first, then ROS: one line each, not a traceback.
+    core: OnboardDetector
+    core, _ = start_node(argv, name="ros1_node", description=__doc__.splitlines()[0],
+                         ros_module="rospy", ros="ROS 1", encoding="ros1")
 
     import rospy
     from std_msgs.msg import Bool, Float32, Float32MultiArray

@@ -18,15 +18,11 @@ built in the workspace (its definition: paad_data/schemas/msg/fpn_msgs/msg/Terra
 
 from __future__ import annotations
 
-import argparse
 import importlib
-import sys
 from functools import partial
-from pathlib import Path
 from typing import Any
 
-from paad_data.deploy.onboard import OnboardDetector, StepResult, check_node_start
-from paad_data.errors import PaadError
+from paad_data.deploy.onboard import OnboardDetector, StepResult, start_node
 
 
 def message_class(msgtype: str) -> Any:
@@ -36,19 +32,10 @@ def message_class(msgtype: str) -> Any:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("model", type=Path, help="paad.onnx of paad-data export-model")
-    parser.add_argument("--threshold", type=float, default=0.5)
-    parser.add_argument("--consecutive", type=int, default=3)
-    parser.add_argument("--select", default="receive", choices=("receive", "stamp"))
-    args, ros_args = parser.parse_known_args(argv)
-    try:  # the model first, then ROS: one line each, not a traceback
-        check_node_start(args.model, "rclpy", "ROS 2")
-        core = OnboardDetector(args.model, encoding="cdr", threshold=args.threshold,
-                               consecutive=args.consecutive, select=args.select)
-    except PaadError as err:
-        sys.stderr.write(f"ros2_node: error: {err}\n")
-        raise SystemExit(err.exit_code) from None
+    # The model first, then ROS: one line each, not a traceback.
+    core: OnboardDetector
+    core, ros_args = start_node(argv, name="ros2_node", description=__doc__.splitlines()[0],
+                                ros_module="rclpy", ros="ROS 2", encoding="cdr")
 
     import rclpy
     from rclpy.node import Node

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -148,6 +149,30 @@ def check_node_start(model: Path, ros_module: str, ros: str) -> None:
         importlib.import_module(ros_module)
     except ImportError:
         raise MissingRosError(ros_module, ros) from None
+
+
+def start_node(argv: list[str] | None, *, name: str, description: str, ros_module: str,
+               ros: str, encoding: str) -> tuple[OnboardDetector, list[str]]:
+    """The example nodes' start: their arguments (the model, ``--threshold``,
+    ``--consecutive``, ``--select``; the rest is left for ROS), then, before ROS starts,
+    the model checked and loaded and ``ros_module`` imported. What fails is one line,
+    ``NAME: error: ...``, and the error's exit code."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog=name, description=description)
+    parser.add_argument("model", type=Path, help="paad.onnx of paad-data export-model")
+    parser.add_argument("--threshold", type=float, default=0.5)
+    parser.add_argument("--consecutive", type=int, default=3)
+    parser.add_argument("--select", default="receive", choices=("receive", "stamp"))
+    args, rest = parser.parse_known_args(argv)
+    try:
+        check_node_start(args.model, ros_module, ros)
+        core = OnboardDetector(args.model, encoding=encoding, threshold=args.threshold,
+                               consecutive=args.consecutive, select=args.select)
+    except PaadError as err:
+        sys.stderr.write(f"{name}: error: {err}\n")
+        raise SystemExit(err.exit_code) from None
+    return core, rest
 
 
 class OnboardDetector:
