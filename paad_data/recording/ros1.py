@@ -119,8 +119,9 @@ class Ros1Bag(RecordingReader):
         elif "not indexed" in reason.lower():
             self.warn("not indexed (the recording was not closed): read by scanning")
         else:
+            every = "" if self._n_damaged or orphans else "all "
             self.warn(f"truncated: its index is cut off or damaged ({' '.join(reason.split())});"
-                      f" all {n_msgs} messages were read by scanning")
+                      f" {every}{n_msgs} messages were read by scanning")
         self._lose_orphans(orphans)
         counts: dict[int, int] = {}
         for chunk in self._chunks:
