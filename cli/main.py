@@ -128,15 +128,16 @@ def _main(
 
 
 class _ShownFormatter(logging.Formatter):
-    """Log lines as the error lines are: the local copies of the command's URLs named by
-    those URLs, and no signed URL's query or secret from the environment."""
+    """Log records as the error lines are: the local copies of the command's URLs named by
+    those URLs, and no signed URL's query or secret from the environment (a record's
+    lines, a traceback's among them, kept as they are)."""
 
     def format(self, record: logging.LogRecord) -> str:
         from paad_data.cli._storage import shown_text
 
-        from paad_data.storage.fs import scrub
+        from paad_data.storage.fs import redact_secrets
 
-        return scrub(shown_text(super().format(record)))
+        return redact_secrets(shown_text(super().format(record)))  # lines kept (tracebacks)
 
 
 # The storage libraries log their credential look-ups at INFO and, at DEBUG, every request

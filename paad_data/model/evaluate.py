@@ -192,6 +192,7 @@ def evaluate(
     result = EvalResult(table, out, predictions, out / REPORT_FILE, curve, density)
     report = {"checkpoint": shown(checkpoint), "split": shown(split_file),
               "dataset": shown(data_dir), **result.to_dict()}
+    report["files"] = {k: shown(getattr(result, k)) for k in report["files"]}
     result.report.write_text(json.dumps(json_safe(report), indent=2), encoding="utf-8")
     log.info("evaluated %s on %s: F1 %.4f, PR-AUC %.4f", shown(checkpoint), shown(split_file),
              result.overall.f1, result.overall.pr_auc)

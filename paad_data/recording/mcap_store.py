@@ -540,9 +540,9 @@ class McapStore(RecordingReader):
                       f"({100 * lost / max(size, 1):.1f} % of {size}) could not be read; "
                       f"{n_msgs} messages recovered")
         elif damaged:
+            every = "" if bad_chunks or orphans else "all "
             self.warn(f"truncated: {file.name}: its summary section is cut off or damaged "
-                      f"({damaged}); {'' if bad_chunks else 'all '}{n_msgs} messages were "
-                      "read by scanning")
+                      f"({damaged}); {every}{n_msgs} messages were read by scanning")
         if n_msgs:
             ix.start_ns, ix.end_ns = start_ns, end_ns
         self._lose_scanned(file, ix, bad_chunks, ix.start_ns if n_msgs else None)

@@ -57,10 +57,10 @@ def resolve_topic(
     lost = any(DEFINITIONS_LOST in w for w in info.warnings)
     raise TopicError(
         f"{path}: no {role} topic {wanted}, and {why} of type {' or '.join(types)}; "
-        f"topics present: {topic_table(info)}; " + (
-            "a damaged chunk held the definitions of some channels, whose messages were "
-            "skipped (see the warning above)" if lost
-            else f"set topics.{role}.topic in the config")
+        f"topics present: {topic_table(info)}; set topics.{role}.topic in the config"
+        + ("; or the topic was lost: a damaged chunk held the definitions of some channels "
+           "(connections, in a ROS1 bag), whose messages were skipped (see the warning)"
+           if lost else "")
     )
 
 

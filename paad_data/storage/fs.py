@@ -196,13 +196,18 @@ def _filesystem(url: str) -> tuple[Any, str]:
 
 def scrub(text: str) -> str:
     """``text`` on one line, with every secret of the environment cut out."""
+    return " ".join(redact_secrets(text).split())
+
+
+def redact_secrets(text: str) -> str:
+    """``text`` (its lines and spacing kept) without the environment's secrets, signed
+    URLs' queries or URLs' user:password@."""
     for name in _SECRET_ENV:
         value = os.environ.get(name)
         if value and len(value) >= 4:
             text = text.replace(value, "***")
     text = _QUERY.sub(r"\1", text)  # signed URLs carry their signature in the query
-    text = _USERINFO.sub(r"\1", text)  # user:password@
-    return " ".join(text.split())
+    return _USERINFO.sub(r"\1", text)  # user:password@
 
 
 def _reason(err: BaseException) -> str:

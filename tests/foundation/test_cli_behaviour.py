@@ -175,7 +175,9 @@ def test_help_names_arguments_as_the_docstrings_do_and_flags_take_no_value() -> 
         assert usage.startswith(f"Usage: paad-data {command} [OPTIONS]"), usage
         names_shown = re.findall(r"[\[{]([^\]}]+)[\]}]", usage.split("[OPTIONS]", 1)[1])
         assert all(name.isupper() for name in names_shown), (command, usage)
-        assert "<bool>" not in out.output and "<list[Path]>" not in out.output, command
+        assert "<bool>" not in out.output, command
+        options = [line for line in out.output.splitlines() if line.lstrip().startswith("-")]
+        assert not any("<list[" in line for line in options), (command, options)
 
 
 def test_a_value_outside_the_choices_is_named_without_the_validators_category(cli) -> None:
@@ -202,6 +204,17 @@ def test_log_lines_name_the_urls_local_copies_stand_for(monkeypatch, tmp_path) -
                                "%s: the chunk at byte 10 is damaged", (str(staged),), None)
     line = _ShownFormatter(LOG_FORMAT).format(record)
     assert line == "WARNING: s3://bucket/field/run.mcap: the chunk at byte 10 is damaged"
+    # A record's own lines (a traceback with -v) are kept; a signed URL's query is cut.
+    try:
+        int("  indented detail")
+    except ValueError as err:
+        failed = logging.LogRecord("paad_data", logging.DEBUG, __file__, 1,
+                                   "fetching https://h/k?X-Amz-Signature=abc failed", (),
+                                   (ValueError, err, err.__traceback__))
+    text = _ShownFormatter(LOG_FORMAT).format(failed)
+    assert text.startswith("DEBUG: fetching https://h/k failed\nTraceback (most recent")
+    assert text.endswith("invalid literal for int() with base 10: '  indented detail'")
+    assert "Signature" not in text
 
 
 @pytest.mark.parametrize("suffix", [".bag", ".mcap"])

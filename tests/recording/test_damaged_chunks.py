@@ -135,7 +135,8 @@ def test_a_damaged_chunk_holding_definitions_loses_their_channels_loudly(
     assert warnings.index(chunk) < warnings.index(orphans)
     in_chunk = int(chunk.split("; its ")[1].split()[0])
     assert n_orphans > 0 and len(got) + n_orphans + in_chunk == len(good)
-    with pytest.raises(TopicError, match="a damaged chunk held the definitions"):
+    with pytest.raises(TopicError, match="or the topic was lost: a damaged chunk held the "
+                                         "definitions"):
         extract([scanned_file], tmp_path / "ds", workers=1)
 
 

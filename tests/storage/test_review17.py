@@ -177,6 +177,8 @@ def test_a_run_trained_from_a_url_names_and_finds_its_dataset(
     report = json.loads(s3fs_of.cat_file(f"{root}/runs/r1/eval-test/metrics.json"))
     assert (report["checkpoint"], report["split"], report["dataset"]) == (
         f"{run}/best.pt", split, ds)  # the URLs, not the scratch copies they were read from
+    assert report["files"]["report"] == f"{run}/eval-test/metrics.json"
+    assert all(v.startswith(f"{run}/eval-test/") for v in report["files"].values())
 
     # A run whose recorded dataset is gone: the dataset holding the split file.
     local_ds = tmp_path / "ds"
