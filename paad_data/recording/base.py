@@ -17,6 +17,16 @@ from typing import Any, NamedTuple, Protocol
 DEFINITIONS_LOST = "whose definitions were in a damaged chunk"
 
 
+def orphan_note(orphans: dict[int, int], kind: str) -> str:
+    """For the error that no message could be recovered: the messages on ``kind``
+    (channels, connections) that were found but never defined, if any."""
+    if not orphans:
+        return ""
+    return (f" (besides {sum(orphans.values())} on {kind} "
+            f"{', '.join(map(str, sorted(orphans)))}, which are never defined: their "
+            "definitions were lost with a damaged chunk or are missing)")
+
+
 @dataclass(frozen=True)
 class TopicInfo:
     """One topic of a recording. ``msgtype`` is normalised as ``pkg/msg/Name`` for ROS

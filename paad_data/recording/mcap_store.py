@@ -28,7 +28,7 @@ from mcap.records import Channel, Chunk, ChunkIndex, Message, Schema
 from mcap.summary import Summary
 
 from paad_data.errors import PaadError, TruncatedRecordingError
-from paad_data.recording.base import DEFINITIONS_LOST, RawMessage
+from paad_data.recording.base import DEFINITIONS_LOST, RawMessage, orphan_note
 from paad_data.recording.merge import merge_chunks
 from paad_data.recording.reader import RecordingReader, TopicSpec, describe
 from paad_data.recording.types import (
@@ -534,7 +534,8 @@ class McapStore(RecordingReader):
         if lost > 0 and n_msgs == 0:
             raise TruncatedRecordingError(
                 f"{self.path}: {file.name} is truncated or damaged ({damaged or 'no index'});"
-                f" no complete message could be recovered from its {size} bytes")
+                f" no complete message could be recovered from its {size} bytes"
+                + orphan_note(orphans, "channels"))
         if lost > 0:
             self.warn(f"truncated: {file.name}: the last {lost} bytes "
                       f"({100 * lost / max(size, 1):.1f} % of {size}) could not be read; "

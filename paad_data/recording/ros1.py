@@ -13,7 +13,7 @@ from rosbags.rosbag1 import Reader as Ros1Reader
 
 from paad_data.errors import TruncatedRecordingError
 from paad_data.recording import ros1_scan as scan
-from paad_data.recording.base import DEFINITIONS_LOST, RawMessage
+from paad_data.recording.base import DEFINITIONS_LOST, RawMessage, orphan_note
 from paad_data.recording.merge import merge_chunks
 from paad_data.recording.reader import RecordingReader, TopicSpec, describe
 from paad_data.recording.types import ENC_ROS1, Definition, normalize_msgtype
@@ -112,6 +112,7 @@ class Ros1Bag(RecordingReader):
             raise TruncatedRecordingError(
                 f"{self.path}: truncated or damaged ({' '.join(reason.split())}); no "
                 f"complete message could be recovered from its {size} bytes"
+                + orphan_note(orphans, "connections")
             )
         if lost > 0:
             self.warn(f"truncated: the last {lost} bytes ({100 * lost / size:.1f} % of "

@@ -255,3 +255,12 @@ def test_bare_storage_file_warns_about_its_name(tmp_path: Path) -> None:
     with open_recording(db) as rec:
         (text,) = [t for t in rec.info.warnings if "metadata.yaml" in t]
     assert f"named {db.name}" in text and folder.name in text
+
+
+def test_the_nothing_recovered_error_mentions_messages_without_definitions() -> None:
+    from paad_data.recording.base import orphan_note
+
+    assert orphan_note({}, "channels") == ""
+    assert orphan_note({4: 3, 2: 5}, "connections") == (
+        " (besides 8 on connections 2, 4, which are never defined: their definitions were "
+        "lost with a damaged chunk or are missing)")
