@@ -166,7 +166,10 @@ def export_model(checkpoint: Path, output: Path, *, fmt: str = "onnx", opset: in
             _export_onnx(wrapper, tensors, inputs, tmp, opset)
         else:
             _export_torchscript(wrapper, tensors, tmp)
-        diff = _verify(wrapper, tmp, fmt, inputs, horizon) if verify else None
+        try:
+            diff = _verify(wrapper, tmp, fmt, inputs, horizon, name=output) if verify else None
+        except TrainingError as err:  # named by the file it becomes, not the temporary
+            raise TrainingError(str(err).replace(str(tmp), str(output))) from None
         if diff is not None and not diff < 1e-4:
             raise TrainingError(f"{output}: the exported model differs from the checkpoint's "
                                 f"by {diff:.3g} (max abs) on a random batch; nothing written")
@@ -258,10 +261,11 @@ def _first_line(err: BaseException) -> str:
     return f"{type(err).__name__}: {text}" if text else type(err).__name__
 
 
-def _verify(wrapper: nn.Module, path: Path, fmt: str, inputs: list[str], horizon: int
-            ) -> float | None:
+def _verify(wrapper: nn.Module, path: Path, fmt: str, inputs: list[str], horizon: int,
+            *, name: Path) -> float | None:
     """Max abs difference of the written model's probabilities from torch's, on a random
-    batch of another size than the export's (so the batch axis is checked dynamic)."""
+    batch of another size than the export's (so the batch axis is checked dynamic);
+    ``path`` is the file written, ``name`` what messages call it."""
     batch = example_batch(inputs, batch=3, seed=1)
     with torch.inference_mode():
         want = wrapper(*(torch.from_numpy(batch[k]) for k in inputs)).numpy()
@@ -271,7 +275,7 @@ def _verify(wrapper: nn.Module, path: Path, fmt: str, inputs: list[str], horizon
 
             import_onnxruntime()
         except MissingExtraError:
-            log.warning("%s: onnxruntime is not installed; the export was not verified", path)
+            log.warning("%s: onnxruntime is not installed; the export was not verified", name)
             return None
         spec = Sidecar(path, {"horizon": horizon, "inputs": [
             {"name": k, "dtype": INPUT_SPECS[k][1]} for k in inputs]})

@@ -95,7 +95,7 @@ def test_a_failed_check_writes_nothing(checkpoint, tmp_path, monkeypatch) -> Non
     needs_deploy()
     from paad_data.deploy import export
 
-    monkeypatch.setattr(export, "_verify", lambda *a: 0.5)
+    monkeypatch.setattr(export, "_verify", lambda *a, **k: 0.5)
     with pytest.raises(TrainingError, match=r"differs from the checkpoint's by 0\.5"):
         export.export_model(checkpoint, tmp_path / "m.onnx")
     assert list(tmp_path.iterdir()) == []
@@ -117,3 +117,32 @@ def test_a_bev_model_is_refused_as_the_checkpoints_fault(tmp_path) -> None:
         export_model(bev, tmp_path / "m.onnx")
     assert not isinstance(caught.value, UsageError) and caught.value.exit_code == 12
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bev.pt"]
+
+
+def test_the_verification_names_the_output_not_its_temporary(checkpoint, tmp_path,
+                                                             monkeypatch, caplog) -> None:
+    needs_deploy()
+    import logging
+
+    from paad_data.deploy import runtime
+    from paad_data.deploy.export import export_model
+    from paad_data.errors import MissingExtraError
+
+    def refuse(path, **_):
+        raise TrainingError(f"{path}: not an ONNX model onnxruntime can load (test)")
+
+    monkeypatch.setattr(runtime, "OnnxModel", refuse)
+    out = tmp_path / "m.onnx"
+    with pytest.raises(TrainingError) as caught:
+        export_model(checkpoint, out)
+    assert str(caught.value).startswith(f"{out}: not an ONNX model")
+    assert ".tmp-" not in str(caught.value) and not out.exists() and not _left(tmp_path)
+
+    def missing() -> None:
+        raise MissingExtraError("onnxruntime", "deploy")
+
+    monkeypatch.setattr(runtime, "import_onnxruntime", missing)
+    with caplog.at_level(logging.WARNING):
+        done = export_model(checkpoint, out)
+    assert done.max_abs_diff is None and out.is_file()
+    assert f"{out}: onnxruntime is not installed; the export was not verified" in caplog.text
