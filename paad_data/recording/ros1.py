@@ -100,7 +100,7 @@ class Ros1Bag(RecordingReader):
                     rec = scan.read_record(src)
                     if rec is None:
                         break
-                    self._scan_record(rec, src.tell())
+                    self._scan_record(rec, pos, src.tell())
                 except (scan.ScanError, ValueError, OSError, EOFError) as err:
                     log.debug("%s: scan stopped at byte %d: %s", self.path, pos, err)
                     break
@@ -160,7 +160,8 @@ class Ros1Bag(RecordingReader):
                       f"connections {', '.join(map(str, sorted(orphans)))} {why} were "
                       "skipped (their topics are unknown)", None, listed=False)
 
-    def _scan_record(self, rec: tuple[dict[str, bytes], bytes], end: int) -> None:
+    def _scan_record(self, rec: tuple[dict[str, bytes], bytes], pos: int, end: int) -> None:
+        """One top-level record (starting at byte ``pos``, its data ending at ``end``)."""
         fields, data = rec
         op = fields.get("op", b"\xff")[0]
         if op == scan.OP_CONNECTION:
@@ -179,8 +180,9 @@ class Ros1Bag(RecordingReader):
                     times.append(time_ns)
             except Exception as err:  # whole but damaged: skipped, the scan goes on
                 self._n_damaged += 1
-                self.lose(f"damaged chunk: {self.path.name}: the chunk at byte "
-                          f"{entry.data_pos} does not decompress or parse ({describe(err)});"
+                # Named by its record's offset, as the indexed path and MCAP name chunks.
+                self.lose(f"damaged chunk: {self.path.name}: the chunk at byte {pos} does "
+                          f"not decompress or parse ({describe(err)});"
                           " its messages (how many is unknown) were skipped", None,
                           listed=False)
                 return

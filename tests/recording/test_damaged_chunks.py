@@ -183,13 +183,20 @@ def _bz2_bag(path: Path) -> tuple[Path, list[int]]:
             if s.topic not in conns:
                 conns[s.topic] = writer.add_connection(s.topic, s.msgtype, typestore=store)
             writer.write(conns[s.topic], s.log_time_ns, store.serialize_ros1(s.msg, s.msgtype))
-    chunks = []
+    chunks, _RECORD_STARTS[path] = [], []
     with path.open("rb") as src:
         src.seek(len(scan.ROS1_MAGIC))
-        while (rec := scan.read_record(src)) is not None:
+        while True:
+            start = src.tell()
+            if (rec := scan.read_record(src)) is None:
+                break
             if rec[0].get("op") == bytes([scan.OP_CHUNK]):
                 chunks.append(src.tell() - len(rec[1]))
+                _RECORD_STARTS[path].append(start)
     return path, chunks
+
+
+_RECORD_STARTS: dict[Path, list[int]] = {}  # per bag of _bz2_bag: its chunk records' offsets
 
 
 _ROS1_ITEMS = w.samples(w.typestore(True), True, 8)
@@ -224,6 +231,9 @@ def test_a_damaged_ros1_chunk_holding_connections_loses_them_loudly(tmp_path: Pa
         warnings = rec.info.warnings
         listed = rec.info.message_count
         got = list(rec.raw_messages(sorted(rec.info.topics)))
+    first = _RECORD_STARTS[path][0]  # named by its record's offset, as indexed and MCAP
+    assert any(t.startswith(f"damaged chunk: cut.bag: the chunk at byte {first} does not")
+               for t in warnings), warnings
     (orphans,) = [t for t in warnings if t.startswith("damaged: cut.bag: ")]
     assert "whose definitions were in a damaged chunk were skipped" in orphans
     assert int(orphans.split(": ")[2].split()[0]) > 0
