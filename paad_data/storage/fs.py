@@ -173,25 +173,26 @@ def _filesystem(url: str) -> tuple[Any, str]:
     except ImportError as err:  # pragma: no cover - fsspec comes with the cloud extra
         raise MissingExtraError("fsspec", "cloud") from err
     options = json.dumps(storage_options(url), sort_keys=True)
-    try:
+    with _back_end(url, scheme):
         cls = fsspec.get_filesystem_class(scheme)
-    except ImportError as err:
-        raise MissingExtraError(PACKAGES.get(scheme, f"the fsspec back end for {scheme}://"),
-                                "cloud") from err
-    except ValueError as err:  # fsspec: "Protocol not known"
-        raise StorageError(f"{redact(url)}: no storage back end for {scheme}:// ({err})"
-                           ) from err
     _check_option_names(scheme, cls, project_options(scheme))
-    try:
+    with _back_end(url, scheme):
         fs = _cached(scheme, options)
-    except ImportError as err:
-        raise MissingExtraError(PACKAGES.get(scheme, f"the fsspec back end for {scheme}://"),
-                                "cloud") from err
-    except ValueError as err:  # fsspec: "Protocol not known"
-        raise StorageError(f"{redact(url)}: no storage back end for {scheme}:// ({err})"
-                           ) from err
     path = fs._strip_protocol(url)
     return fs, str(path).rstrip("/")
+
+
+@contextlib.contextmanager
+def _back_end(url: str, scheme: str) -> Iterator[None]:
+    """fsspec's errors for a back end it cannot load or does not know, as one line."""
+    try:
+        yield
+    except ImportError as err:
+        raise MissingExtraError(PACKAGES.get(scheme, f"the fsspec back end for {scheme}://"),
+                                "cloud") from err
+    except ValueError as err:  # fsspec: "Protocol not known"
+        raise StorageError(f"{redact(url)}: no storage back end for {scheme}:// ({err})"
+                           ) from err
 
 
 def scrub(text: str) -> str:

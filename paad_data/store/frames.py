@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import functools
 import struct
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -57,28 +57,43 @@ def _jpeg_size(data: bytes | memoryview) -> tuple[int, int] | None:
     view = memoryview(data)
     if len(view) < 4 or view[0] != 0xFF or view[1] != 0xD8:
         return None
-    pos = 2
-    while pos + 4 <= len(view):
-        if view[pos] != 0xFF:
-            return None
-        marker = view[pos + 1]
-        if marker == 0xFF:  # fill byte
-            pos += 1
-            continue
-        if marker in (0x01, *range(0xD0, 0xD8)):  # markers without a length
-            pos += 2
-            continue
-        length = (view[pos + 2] << 8) | view[pos + 3]
+    # A second SOI is read as a segment with a length here, as it always was (such a file
+    # does not decode either way).
+    for pos, marker, _ in _jpeg_headers(view, no_length=_NO_LENGTH - {0xD8}):
         if marker in _SOF:
             if pos + 9 > len(view):
                 return None
             height = (view[pos + 5] << 8) | view[pos + 6]
             width = (view[pos + 7] << 8) | view[pos + 8]
             return int(width), int(height)
-        if marker in (0xD9, 0xDA) or length < 2:  # end of image, or scan data before SOF
+        if marker == 0xDA:  # scan data before any SOF
             return None
-        pos += 2 + length
     return None
+
+
+def _jpeg_headers(view: memoryview, no_length: frozenset[int] = _NO_LENGTH
+                  ) -> Iterator[tuple[int, int, int]]:
+    """``(offset, marker, length)`` of each segment of a JPEG's header that has a length,
+    after its SOI, the first scan's SOS being the last; it stops early (without an SOS) at
+    an end of image, a length under 2 or bytes that are no marker."""
+    pos = 2
+    while pos + 4 <= len(view):
+        if view[pos] != 0xFF:
+            return
+        marker = view[pos + 1]
+        if marker == 0xFF:  # fill byte
+            pos += 1
+            continue
+        if marker in no_length:
+            pos += 2
+            continue
+        if marker == 0xD9:  # end of image
+            return
+        length = (view[pos + 2] << 8) | view[pos + 3]
+        yield pos, marker, length
+        if marker == 0xDA or length < 2:
+            return
+        pos += 2 + length
 
 
 def frame_decodes(data: bytes | memoryview) -> bool:
@@ -210,25 +225,11 @@ def _has_exif(data: U8) -> bool:
     segment, whose orientation cv2.imdecode applies; True where the headers do not parse
     (then cv2 decides)."""
     view = memoryview(data.data)
-    pos = 2
-    while pos + 4 <= len(view):
-        if view[pos] != 0xFF:
-            return True
-        marker = view[pos + 1]
-        if marker == 0xFF:  # fill byte
-            pos += 1
-            continue
+    for pos, marker, _ in _jpeg_headers(view):
         if marker == 0xDA:  # start of scan: no more header segments
             return False
-        if marker in _NO_LENGTH:
-            pos += 2
-            continue
-        length = (view[pos + 2] << 8) | view[pos + 3]
         if marker == 0xE1 and bytes(view[pos + 4 : pos + 10]) == b"Exif\x00\x00":
             return True
-        if marker == 0xD9 or length < 2:
-            return True
-        pos += 2 + length
     return True
 
 
