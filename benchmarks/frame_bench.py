@@ -8,12 +8,18 @@ median of 3): ``cv2.imdecode`` (IMREAD_COLOR), the same plus BGR to RGB, and
 ``IMREAD_REDUCED_COLOR_8`` / ``IMREAD_REDUCED_GRAYSCALE_8`` (1/8 scale). Then damages
 ``--damaged`` frames many ways (truncated at many points, single bytes changed, 64-byte
 runs overwritten) and counts where the reduced decode and the full decode disagree about
-whether the frame decodes.
+whether the frame decodes; and, for ``paad_data.store.frames.jpeg_warning`` (simplejpeg,
+``strict``, at 1/8 scale, the check source extraction makes first, also timed), where a
+frame it calls clean is refused by the full decode, and where libjpeg prints a warning on
+stderr during the full decode of a frame that decodes but ``jpeg_warning`` found no warning
+in it, or the other way round.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import tempfile
 import time
 from pathlib import Path
 
@@ -22,6 +28,7 @@ import numpy as np
 
 from paad_data.config import ExtractConfig
 from paad_data.recording import open_recording
+from paad_data.store.frames import jpeg_warning
 
 
 def frames_of(recording: Path, n: int) -> list[bytes]:
@@ -81,6 +88,7 @@ def main() -> None:
                                                          cv2.IMREAD_REDUCED_COLOR_8),
         "IMREAD_REDUCED_GRAYSCALE_8": lambda b: cv2.imdecode(np.frombuffer(b, np.uint8),
                                                              cv2.IMREAD_REDUCED_GRAYSCALE_8),
+        "jpeg_warning (simplejpeg 1/8)": jpeg_warning,
     }
     for name, way in ways.items():
         times = []
@@ -98,6 +106,34 @@ def main() -> None:
         disagree += full != decodes(data, cv2.IMREAD_REDUCED_COLOR_8)
     print(f"{len(cases)} damaged frames: the full decode refuses {refused}; the 1/8-scale "
           f"decode disagrees with it on {disagree}")
+    warned = undetermined = clean_refused = missed = false_alarm = 0
+    for data in cases:
+        decoded, printed = _decode_watching_stderr(data)
+        warning = jpeg_warning(data)
+        undetermined += warning is None
+        clean_refused += warning == "" and decoded is None
+        if decoded is not None and warning is not None:
+            warned += bool(warning)
+            missed += printed and not warning
+            false_alarm += bool(warning) and not printed
+    print(f"jpeg_warning: {warned} decodable frames with a warning, {undetermined} left to "
+          f"cv2; clean but refused by the full decode {clean_refused}; libjpeg printed where "
+          f"no warning was found {missed}; a warning found where libjpeg printed nothing "
+          f"{false_alarm}")
+
+
+def _decode_watching_stderr(data: bytes) -> tuple[object, bool]:
+    """cv2's full decode of ``data``, and whether libjpeg wrote anything on fd 2 meanwhile."""
+    with tempfile.TemporaryFile() as sink:
+        saved = os.dup(2)
+        os.dup2(sink.fileno(), 2)
+        try:
+            decoded = (cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+                       if data else None)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        return decoded, sink.tell() > 0
 
 
 if __name__ == "__main__":

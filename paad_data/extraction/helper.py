@@ -44,11 +44,13 @@ _BATCH = 32  # jobs per message to the helper
 @dataclass(frozen=True)
 class Summary:
     """What the per-sample work found: rows written, frames that did not decode (in the
-    order found), samples dropped because no frame decoded."""
+    order found), samples dropped because no frame decoded, and damaged frames kept as
+    PNG (``SampleMaker.damaged``)."""
 
     n_written: int
     bad_frames: tuple[int, ...]
     n_damaged: int
+    damaged_frames: tuple[tuple[int, str], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -255,4 +257,4 @@ def _serve(src: IO[bytes]) -> Summary | None:
     except BaseException:
         writer.abort()
         raise
-    return Summary(n, tuple(bad), damaged)
+    return Summary(n, tuple(bad), damaged, tuple(maker.damaged))

@@ -218,12 +218,22 @@ class RecordingPass:
             summary = self.writer.finish()
             out.n_samples -= summary.n_damaged
             self._found(out, summary.bad_frames, summary.n_damaged)
+            self._kept_damaged(out, summary.damaged_frames)
             return
         while self._queued:
             self._write_next(out)
         if self._decoder is not None:
             self._decoder.shutdown()
             self._decoder = None
+        if self._maker is not None:
+            self._kept_damaged(out, self._maker.damaged)
+
+    def _kept_damaged(self, out: Outcome, frames: Sequence[tuple[int, str]]) -> None:
+        """Count and report the damaged frames kept (stored as PNG of their pixels)."""
+        for time_ns, warning in frames:
+            out.skips["damaged_image"] += 1
+            log.warning("%s: camera frame at %d ns is damaged (libjpeg: %s); kept as cv2 "
+                        "decodes it, stored as PNG", self.path, time_ns, warning)
 
     def _found(self, out: Outcome, bad_frames: Sequence[int], n_damaged: int) -> None:
         """Count and report frames that did not decode and samples left with none."""

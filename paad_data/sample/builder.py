@@ -49,7 +49,7 @@ from paad_data.sample.decode import (
     scan_of,
 )
 from paad_data.sample.topics import RoleTopic, resolve_camera_info
-from paad_data.store.frames import encode_frame, frame_decodes, frame_size
+from paad_data.store.frames import encode_frame, frame_decodes, frame_size, jpeg_warning
 
 log = logging.getLogger(__name__)
 U8 = npt.NDArray[np.uint8]
@@ -247,7 +247,10 @@ class SampleMaker:
     then it is the frame's JPEG/PNG file, the source bytes as they are where the frame is
     a JPEG/PNG at the camera's size that decodes (checked at 1/8 scale, without a full
     decode), else the frame decoded, resized and encoded once (``output.image_reencode``
-    at ``output.jpeg_quality``). Without ``output`` (replay, ``preview --at``): decoded.
+    at ``output.jpeg_quality``). A JPEG that libjpeg decodes only with a warning (damaged,
+    grey where data is missing) is stored as a PNG of cv2's pixels instead, so that no
+    reader of the dataset makes libjpeg print again; ``damaged`` lists those frames.
+    Without ``output`` (replay, ``preview --at``): decoded.
     """
 
     def __init__(self, camera: CameraConfig, output: OutputConfig | None = None) -> None:
@@ -257,6 +260,9 @@ class SampleMaker:
         self._bad: set[int] = set()
         self._last: tuple[int, Any] | None = None  # the last frame decoded, by its time
         self.render_s = 0.0  # seconds spent drawing path images
+        # Frames kept that libjpeg decodes with a warning, stored as PNG (source output):
+        # (time_ns, the warning), in the order found.
+        self.damaged: list[tuple[int, str]] = []
 
     def make(self, job: Job) -> tuple[dict[str, Any] | None, list[int]]:
         """The row for the writer (None when no frame decodes) and the newly bad frames."""
@@ -292,7 +298,16 @@ class SampleMaker:
         image: Any
         if self._source and isinstance(frame, bytes | memoryview) and frame_size(frame) == (
                 cam.width_px, cam.height_px):
-            image = bytes(frame) if frame_decodes(frame) else None
+            warning = jpeg_warning(frame)
+            if warning is None:  # not a JPEG simplejpeg reads: cv2 decides
+                image = bytes(frame) if frame_decodes(frame) else None
+            elif not warning:  # a clean JPEG
+                image = bytes(frame)
+            else:  # damaged but readable: cv2's pixels, stored losslessly, read silently
+                rgb = decode_compressed(frame, cam.width_px, cam.height_px)
+                image = None if rgb is None else encode_frame(rgb, "png")
+                if image is not None:
+                    self.damaged.append((time_ns, warning))
         else:
             if isinstance(frame, bytes | memoryview):
                 image = decode_compressed(frame, cam.width_px, cam.height_px)

@@ -44,6 +44,9 @@ class BagSpec:
     manual: list[tuple[float, float]] = field(default_factory=list)  # [from_s, to_s) manual
     camera_gaps: list[tuple[float, float]] = field(default_factory=list)
     bad_frames: set[int] = field(default_factory=set)  # frame indices with garbage bytes
+    # frame indices whose JPEG is cut inside its data and closed with EOI: damaged, yet
+    # libjpeg decodes it (grey below the cut) with a warning
+    cut_frames: set[int] = field(default_factory=set)
     n_beams: int = 1081
     short_plan_at: set[int] = field(default_factory=set)
     topics: dict[str, str] = field(default_factory=dict)  # role -> topic name override
@@ -61,6 +64,13 @@ def plan_xy(time_ns: int) -> np.ndarray:
     x = 0.2 * np.arange(1, 20)
     y = 0.05 * np.sin(time_ns / S) * x
     return np.stack([x, y], axis=1)
+
+
+def cut_jpeg(jpeg: bytes) -> bytes:
+    """``jpeg`` cut halfway through its entropy-coded data and closed with EOI: libjpeg
+    decodes it with "Corrupt JPEG data: premature end of data segment"."""
+    scan = jpeg.index(b"\xff\xda")
+    return jpeg[: (scan + len(jpeg)) // 2] + b"\xff\xd9"
 
 
 def write_bag(path: Path, spec: BagSpec | None = None) -> Path:
@@ -82,6 +92,8 @@ def write_bag(path: Path, spec: BagSpec | None = None) -> Path:
         img = np.full((h, w, 3), frame_level(i), dtype=np.uint8)
         _, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 95])
         data = np.frombuffer(b"garbage!" * 20, np.uint8) if i in spec.bad_frames else buf
+        if i in spec.cut_frames:
+            data = np.frombuffer(cut_jpeg(buf.tobytes()), np.uint8)
         msg = t["sensor_msgs/msg/CompressedImage"](
             header=_header(store, stamp), format="jpeg", data=np.asarray(data, np.uint8)
         )
