@@ -213,17 +213,25 @@ class Ros1Bag(RecordingReader):
     def _raw_indexed(self, topics: Collection[str]) -> Iterator[RawMessage]:
         """The messages of ``topics`` through rosbags' parsed index, in the order of its
         ``messages()`` (receive time; ties in connection order, then index order), read
-        straight from each decompressed chunk: the data are views of the chunk's bytes."""
+        straight from each decompressed chunk: the data are views of the chunk's bytes.
+
+        A chunk's records are all located when it is loaded, before any of its messages
+        is given: a chunk that does not decompress, or one of whose indexed records does
+        not parse (damaged bytes in an uncompressed chunk; ROS1 has no checksum), is
+        skipped whole, warned about and counted, as MCAP's damaged chunks are."""
         reader = self._reader
         entries = [(e.time, e.chunk_pos, e.offset, c.id, c.topic)
                    for c in reader.connections if c.topic in topics
                    for e in reader.indexes[c.id]]
         entries.sort(key=itemgetter(0))  # stable, as rosbags' heapq.merge of sorted lists
+        in_chunk: dict[int, list[tuple[int, int]]] = {}
+        for _, chunk_pos, offset, conn_id, _ in entries:
+            in_chunk.setdefault(chunk_pos, []).append((offset, conn_id))
         bio = reader.bio
         current = -1
-        chunk = memoryview(b"")
+        views: dict[int, memoryview] = {}
         bad: set[int] = set()
-        for time_ns, chunk_pos, offset, conn_id, topic in entries:
+        for time_ns, chunk_pos, offset, _, topic in entries:
             if chunk_pos in bad:
                 continue
             if chunk_pos != current:
@@ -236,10 +244,18 @@ class Ros1Bag(RecordingReader):
                     chunk = memoryview(info.decompressor(stored))
                 except Exception as err:  # damaged compressed data: skip the chunk
                     bad.add(chunk_pos)
-                    self._lose_chunk(chunk_pos, entries, describe(err))
+                    self._lose_chunk(chunk_pos, entries,
+                                     f"its data do not decompress ({describe(err)})")
+                    continue
+                try:
+                    views = {at: scan.message_at(chunk, at, conn)
+                             for at, conn in in_chunk[chunk_pos]}
+                except scan.ScanError as err:  # damaged records: skip the chunk
+                    bad.add(chunk_pos)
+                    self._lose_chunk(chunk_pos, entries, f"its records do not parse ({err})")
                     continue
                 current = chunk_pos
-            yield RawMessage(topic, time_ns, scan.message_at(chunk, offset, conn_id))
+            yield RawMessage(topic, time_ns, views[offset])
 
     def _lose_chunk(self, chunk_pos: int, entries: list[tuple[int, int, int, int, str]],
                     reason: str) -> None:
@@ -256,8 +272,8 @@ class Ros1Bag(RecordingReader):
                 f"{(min(times) - self._start_ns) / 1e9:.1f}-"
                 f"{(max(times) - self._start_ns) / 1e9:.1f} s after the start)")
         self.lose(f"damaged chunk: {self.path.name}: the chunk at byte {chunk_pos}{when}: "
-                  f"its data do not decompress ({reason}); its {sum(counts.values())} "
-                  f"messages ({per}) were skipped", counts, listed=True)
+                  f"{reason}; its {sum(counts.values())} messages ({per}) were skipped",
+                  counts, listed=True)
 
     def _close(self) -> None:
         self._close_reader()

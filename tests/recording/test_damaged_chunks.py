@@ -168,14 +168,16 @@ def test_damaged_chunk_counted_in_extraction_skips_and_inspect(tmp_path: Path) -
     assert skips["damaged_chunk"] == report["extract"]["skips"]["damaged_chunk"]
 
 
-def _bz2_bag(path: Path) -> tuple[Path, list[int]]:
-    """A bz2-chunked ROS1 bag of the test messages, and its chunk records' data offsets."""
+def _bz2_bag(path: Path, compress: bool = True) -> tuple[Path, list[int]]:
+    """A bz2-chunked (or uncompressed) ROS1 bag of the test messages, and its chunk
+    records' data offsets."""
     from rosbags.rosbag1 import Writer as Writer1
 
     store = w.typestore(True)
     items = w.samples(store, True, 8)
     writer = Writer1(path)
-    writer.set_compression(Writer1.CompressionFormat.BZ2)
+    if compress:
+        writer.set_compression(Writer1.CompressionFormat.BZ2)
     writer.chunk_threshold = 4096
     with writer:
         conns = {}
@@ -215,6 +217,28 @@ def test_ros1_chunk_that_does_not_decompress_is_skipped(tmp_path: Path) -> None:
         warnings = rec.info.warnings
     assert skipped > 0 and len(got) + skipped == len(items)
     assert any(t.startswith("damaged chunk: rec.bag: the chunk at byte") for t in warnings)
+
+
+def test_an_uncompressed_ros1_chunk_whose_records_do_not_parse_is_skipped(
+        tmp_path: Path) -> None:
+    """Bytes overwritten in an uncompressed chunk (no checksum in ROS1): the index still
+    opens, a record in the chunk no longer parses; that chunk is skipped whole, warned
+    about and counted, and the others are read."""
+    path, chunks = _bz2_bag(tmp_path / "rec.bag", compress=False)
+    data = bytearray(path.read_bytes())
+    # The chunk's first message record (its connection records come first): its header
+    # length becomes huge.
+    at = data.index(b"\x04\x00\x00\x00op=\x02", chunks[1]) - 4
+    assert at < chunks[2]
+    data[at : at + 64] = b"\x5a" * 64
+    path.write_bytes(bytes(data))
+    with open_recording(path) as rec:
+        got = list(rec.raw_messages(_TOPICS))
+        skipped = rec.damaged_skips(_TOPICS)
+        warnings = rec.info.warnings
+    assert 0 < skipped < len(_ROS1_ITEMS) and len(got) + skipped == len(_ROS1_ITEMS)
+    (text,) = [t for t in warnings if t.startswith("damaged chunk: rec.bag: the chunk at byte")]
+    assert "its records do not parse" in text and f"its {skipped} messages" in text
 
 
 def test_a_damaged_ros1_chunk_holding_connections_loses_them_loudly(tmp_path: Path) -> None:

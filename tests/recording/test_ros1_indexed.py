@@ -8,7 +8,6 @@ from pathlib import Path
 import pytest
 from rosbags.rosbag1 import Reader
 
-from paad_data.errors import RecordingError
 from paad_data.recording import open_recording
 from tests.recording.writers import TOPICS, samples, typestore, write_ros1
 
@@ -41,14 +40,23 @@ def test_same_messages_and_order_as_rosbags(tmp_path: Path, chunk_bytes: int) ->
     assert _ours(bag, topics[:2]) == _rosbags(bag, topics[:2])
 
 
-def test_a_damaged_chunk_is_a_recording_error_naming_the_file(tmp_path: Path) -> None:
+def test_a_chunk_with_a_damaged_record_is_skipped_whole_naming_the_file(
+        tmp_path: Path) -> None:
+    """A message record of the (only) chunk no longer parses: the chunk is skipped whole,
+    before any of its messages is given, and the count of its messages is known."""
     store = typestore(ros1=True)
-    bag = write_ros1(tmp_path / "d.bag", samples(store, ros1=True), store, chunk_bytes=1 << 20)
+    items = samples(store, ros1=True)
+    bag = write_ros1(tmp_path / "d.bag", items, store, chunk_bytes=1 << 20)
     data = bytearray(bag.read_bytes())
-    at = data.find(b"op=\x02")  # the first message record's header, inside the chunk
+    at = data.rfind(b"op=\x02")  # the last message record's header, inside the chunk
     assert at > 0
     data[at : at + 4] = b"op=\x09"
     bag.write_bytes(bytes(data))
-    with pytest.raises(RecordingError, match=r"d\.bag: cannot read further") as err:
-        _ours(bag, list(TOPICS))
-    assert "\n" not in str(err.value)
+    topics = list(TOPICS)
+    with open_recording(bag) as rec:
+        got = list(rec.raw_messages(topics))
+        skipped = rec.damaged_skips(topics)
+        warnings = rec.info.warnings
+    assert got == [] and skipped == len(items)
+    (text,) = [t for t in warnings if t.startswith("damaged chunk: d.bag: the chunk at byte")]
+    assert "its records do not parse" in text and "\n" not in text
