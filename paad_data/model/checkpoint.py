@@ -191,6 +191,31 @@ def export_checkpoint(checkpoint: Path, out: Path, layout: str = "reference") ->
         raise TrainingError(f"{checkpoint}: {err}") from err
 
 
+# Each input's shape after the batch axis, as the shards hold it.
+_SHAPES: dict[str, tuple[int, ...]] = {
+    names.ARR_PATH_IMAGE: (names.PATH_IMAGE_H, names.IMAGE_W),
+    names.ARR_IMAGE: (names.IMAGE_H, names.IMAGE_W, 3),
+    names.ARR_LIDAR: (names.N_LIDAR_BEAMS,),
+}
+
+
+def _check_shapes(tensors: Mapping[str, torch.Tensor]) -> None:
+    """TrainingError naming the first input whose shape is not (B, the shard's shape), or
+    whose batch size differs from the others'."""
+    sizes = set()
+    for key, tensor in tensors.items():
+        want = _SHAPES[key]
+        got = tuple(tensor.shape)
+        if got[1:] != want or len(got) != len(want) + 1:
+            shown = " x ".join(map(str, want))
+            raise TrainingError(f"predict: {key!r} has shape {got}, expected (B, "
+                                f"{', '.join(map(str, want))}): B samples of {shown}")
+        sizes.add(got[0])
+    if len(sizes) > 1:
+        raise TrainingError(f"predict: the inputs hold different numbers of samples "
+                            f"({', '.join(f'{k} {t.shape[0]}' for k, t in tensors.items())})")
+
+
 def predict(
     model: PAAD, batch: Mapping[str, npt.ArrayLike | torch.Tensor]
 ) -> npt.NDArray[np.float32]:
@@ -212,6 +237,7 @@ def predict(
         if key not in batch:
             raise TrainingError(f"predict: the batch lacks {key!r}, which this model reads")
         tensors[key] = torch.as_tensor(np.asarray(batch[key]))
+    _check_shapes(tensors)
     device = next(model.parameters()).device
     was_training = model.training
     model.eval()

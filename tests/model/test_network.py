@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from paad_data import names
-from paad_data.errors import UsageError
+from paad_data.errors import TrainingError, UsageError
 from paad_data.model.augment import prepare
 from paad_data.model.checkpoint import predict
 from paad_data.model.loss import paad_loss
@@ -127,3 +127,30 @@ def test_bad_modalities_and_archs_are_usage_errors_without_flag_names() -> None:
     assert "--" not in str(err.value)  # the library says what is wrong; the CLI names flags
     with pytest.raises(UsageError, match="architecture 'resnet50'"):
         ModelConfig(arch="resnet50")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(("key", "shape"), [
+    (names.ARR_IMAGE, (2, 100, 100, 3)),
+    (names.ARR_LIDAR, (2, 1000)),
+    (names.ARR_PATH_IMAGE, (2, 240, 320)),
+    (names.ARR_IMAGE, (240, 320, 3)),  # one sample without its batch axis
+])
+def test_predict_refuses_inputs_of_another_shape(key: str, shape: tuple[int, ...]) -> None:
+    model = PAAD(ModelConfig(arch="tiny"))
+    batch = {names.ARR_PATH_IMAGE: np.zeros((2, 128, 320), np.uint8),
+             names.ARR_IMAGE: np.zeros((2, 240, 320, 3), np.uint8),
+             names.ARR_LIDAR: np.ones((2, 1081), np.float32)}
+    assert predict(model, batch).shape == (2, 10)
+    batch[key] = np.zeros(shape, batch[key].dtype)
+    with pytest.raises(TrainingError, match=rf"predict: '{key}' has shape \(") as err:
+        predict(model, batch)
+    assert "\n" not in str(err.value)
+
+
+def test_predict_refuses_inputs_of_different_batch_sizes() -> None:
+    model = PAAD(ModelConfig(arch="tiny"))
+    batch = {names.ARR_PATH_IMAGE: np.zeros((2, 128, 320), np.uint8),
+             names.ARR_IMAGE: np.zeros((3, 240, 320, 3), np.uint8),
+             names.ARR_LIDAR: np.ones((2, 1081), np.float32)}
+    with pytest.raises(TrainingError, match="different numbers of samples"):
+        predict(model, batch)
