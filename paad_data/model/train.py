@@ -100,8 +100,18 @@ def default_run_dir(root: Path = Path("runs")) -> Path:
 
 
 def resume_config(run_dir: Path, epochs: int | None = None) -> TrainConfig:
-    """The config of the run in ``run_dir`` (from last.pt), with ``epochs`` raised if given."""
-    config = _config_from(read_checkpoint(run_dir / LAST_FILE))
+    """The config of the run in ``run_dir`` (from last.pt), with ``epochs`` raised if given.
+    TrainingError where no epoch would be left to train (``epochs`` at or below those done,
+    or, without it, the run complete)."""
+    state = read_checkpoint(run_dir / LAST_FILE)
+    config = _config_from(state)
+    done = len(state.get("history", []))
+    if epochs is not None and epochs <= done:
+        raise TrainingError(f"{run_dir}: {done} epoch(s) already trained; --epochs {epochs} "
+                            f"leaves none to resume: give more than {done}")
+    if epochs is None and config.epochs <= done:
+        raise TrainingError(f"{run_dir}: the run is complete ({done} of {config.epochs} "
+                            f"epochs); give --epochs above {done} to train on")
     return dataclasses.replace(config, epochs=epochs) if epochs is not None else config
 
 
@@ -138,7 +148,9 @@ def _train(config: TrainConfig, run_dir: Path, progress: Progress | None, *, res
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
         run.history = [EpochRecord(**r) for r in state["history"]]
-        run.best = (float(state["best"][0]), int(state["best"][1]), float(state["best"][2]))
+        best = float(state["best"][0])  # -1.0: undefined, in runs saved before NaN was kept
+        run.best = (math.nan if best == -1.0 else best, int(state["best"][1]),
+                    float(state["best"][2]))
     elif ranks.is_main:
         _write_text(run_dir / CONFIG_FILE, json.dumps(config.to_dict(), indent=2))
 
@@ -176,6 +188,12 @@ def _train(config: TrainConfig, run_dir: Path, progress: Progress | None, *, res
     return TrainResult(run_dir, config, run.history, best_epoch, best_score, best_f1,
                        run_dir / BEST_FILE, run_dir / LAST_FILE, run_dir / METRICS_FILE,
                        run_dir / run.curve_file)
+
+
+def _rank(pr_auc: float) -> float:
+    """Where a PR-AUC ranks: itself, an undefined one (NaN; -1.0 in runs saved before
+    this) -1, none yet -inf."""
+    return pr_auc if math.isfinite(pr_auc) or pr_auc == -math.inf else -1.0
 
 
 @dataclass
@@ -218,10 +236,11 @@ class _Run:
                              seen / train_s if train_s > 0 else math.nan)
         self.history.append(record)
         metrics = dataclasses.asdict(record)
-        score = pr_auc if math.isfinite(pr_auc) else -1.0
-        improved = score > self.best[0]
+        # An undefined PR-AUC (no failure among the eval rows) ranks below every defined
+        # one and is kept as NaN: the first epoch is best until one scores.
+        improved = _rank(pr_auc) > _rank(self.best[0])
         if improved:
-            self.best = (score, epoch, f1)
+            self.best = (pr_auc, epoch, f1)
         if self.ranks.is_main:  # under torchrun, the other ranks write nothing
             if improved:
                 save_checkpoint(run_dir / BEST_FILE, self.model, config, epoch=epoch,
@@ -262,6 +281,12 @@ def _build(config: TrainConfig, device: torch.device) -> tuple[PAAD, torch.optim
     if config.init_from is not None:
         what = init_weights(model, config.init_from)
         log.info("starting from %s (%s)", config.init_from, what)
+    elif config.backbone_weights is None and model.fixed():
+        log.warning("the frozen %s starts from random weights (neither --init-from nor "
+                    "--backbone-weights given): a fixed random projection of the image. "
+                    "The paper starts from the authors' row-following network (--init-from "
+                    "FILE); or train it with --unfreeze (docs/training.md)",
+                    "trunk and conv" if config.model.arch == "paad" else "trunk")
     model.to(device)
     if device.type == "cuda":
         model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]

@@ -63,6 +63,50 @@ def test_run_folder_holds_what_the_issue_lists(learned) -> None:
     assert config["alpha"] == 10.0 and config["bce_reduction"] == "sum"
 
 
+def test_a_finished_run_is_not_resumed_to_no_epoch(tiny_dataset, tmp_path) -> None:
+    config = _config(tiny_dataset, model=ModelConfig(modalities=("lidar",)), jitter=False)
+    train(config, tmp_path / "run")
+    for epochs in (None, 1):
+        with pytest.raises(TrainingError, match=r"already trained|the run is complete") as err:
+            resume_config(tmp_path / "run", epochs=epochs)
+        assert "\n" not in str(err.value)
+    assert resume_config(tmp_path / "run", epochs=2).epochs == 2
+
+
+def test_an_eval_split_without_failures_gives_an_undefined_best_not_a_placeholder(
+        tiny_dataset, tmp_path) -> None:
+    import shutil
+
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    from paad_data import names
+
+    split = tmp_path / "split"
+    shutil.copytree(tiny_dataset.splits, split)
+    test = pq.read_table(split / "test.parquet")
+    pq.write_table(test.filter(pc.invert(test[names.COL_ANOMALOUS])), split / "test.parquet")
+    config = _config(tiny_dataset, split=split, epochs=2,
+                     model=ModelConfig(modalities=("lidar",)), jitter=False)
+    result = train(config, tmp_path / "run")
+    assert all(np.isnan(r.pr_auc) for r in result.history)
+    assert np.isnan(result.best_pr_auc) and result.best_epoch == 1
+
+
+def test_a_frozen_trunk_without_starting_weights_is_warned_about(tiny_dataset, tmp_path,
+                                                                 caplog) -> None:
+    import logging
+
+    frozen = _config(tiny_dataset, model=ModelConfig(arch="tiny", freeze_backbone=True))
+    with caplog.at_level(logging.WARNING, logger="paad_data.model.train"):
+        train(frozen, tmp_path / "frozen")
+        (text,) = [r.getMessage() for r in caplog.records if "random weights" in r.getMessage()]
+        assert "--init-from" in text and "--unfreeze" in text
+        caplog.clear()
+        train(_config(tiny_dataset), tmp_path / "trained")  # nothing frozen: no warning
+        assert not [r for r in caplog.records if "random weights" in r.getMessage()]
+
+
 def test_fixed_seeds_give_the_same_metrics_twice(tiny_dataset, tmp_path) -> None:
     config = _config(tiny_dataset)
     a = train(config, tmp_path / "a").history[-1]
