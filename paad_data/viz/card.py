@@ -351,4 +351,22 @@ def write_card(dataset: Path, *, n_preview: int = 8, seed: int = 0,
     tmp = readme.with_name(f"{names.TMP_PREFIX}{readme.name}")
     tmp.write_text(text, encoding="utf-8")
     tmp.replace(readme)
+    written = {timeline_file.name, *pictures.values()}
+    if preview_png is not None:
+        written.add(preview_png.name)
+    _remove_stale(folder, written)
     return CardResult(readme, timeline_file, preview_png, sources)
+
+
+def _remove_stale(folder: Path, written: set[str]) -> None:
+    """Remove the card's pictures of an earlier run that this one did not write (another
+    ``--figure-format``, a shard gone, no preview): the folder holds this card only."""
+    stems = (Path(names.CARD_TIMELINE).stem, "health-")
+    for path in folder.iterdir():
+        if path.name in written or not path.is_file():
+            continue
+        ours = (path.name == names.CARD_PREVIEW
+                or (path.suffix.lstrip(".") in {f.value for f in plot.FigureFormat}
+                    and (path.stem == stems[0] or path.stem.startswith(stems[1]))))
+        if ours:
+            path.unlink(missing_ok=True)

@@ -63,7 +63,7 @@ def learning_curve_figure(
         bottom.set_ylim(0.0, 1.02)
         bottom.set_ylabel(f"{eval_name} metric")
         bottom.set_xlabel("epoch")
-        bottom.legend(loc="lower right")
+        fig.legend(loc="outside lower center", ncols=3)  # below: never over a curve
         bottom.xaxis.set_major_locator(MaxNLocator(integer=True))
         lo, hi = (float(x.min()), float(x.max())) if len(x) else (1.0, 1.0)
         if hi - lo < 1:  # one epoch: a point in the middle, not a singular axis

@@ -150,3 +150,18 @@ def test_card_writes_the_timeline_in_the_format_asked(bag_dataset, fmt):
     text = (dataset / names.CARD_FILE).read_text()
     assert f"({names.CARD_DIR}/timeline.{fmt})" in text
     assert ("![" in text.split("## Timeline")[1].splitlines()[2]) == (fmt == "svg")
+
+
+def test_a_card_in_another_format_replaces_the_earlier_pictures(bag_dataset) -> None:
+    _, ds = bag_dataset
+    write_card(ds, n_preview=2, figure_format="png")
+    folder = ds / names.CARD_DIR
+    (folder / "notes.txt").write_text("mine")  # not the card's: left alone
+    first = sorted(p.name for p in folder.iterdir())
+    assert "timeline.png" in first and "preview.png" in first
+    write_card(ds, n_preview=0, figure_format="svg")
+    names_now = sorted(p.name for p in folder.iterdir())
+    assert "timeline.svg" in names_now and "notes.txt" in names_now
+    assert not [n for n in names_now if n.endswith(".png")], names_now
+    text = (ds / names.CARD_FILE).read_text()
+    assert "timeline.svg" in text and "timeline.png" not in text
