@@ -7,6 +7,7 @@ every shard, and its hash decides whether a recording must be extracted again.
 from __future__ import annotations
 
 import dataclasses
+import datetime as dt
 import hashlib
 import json
 import tomllib
@@ -171,6 +172,7 @@ class ExtractConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "config") -> ExtractConfig:
         validate_config_dict(data, source)
+        _check_days(data.get("days", {}), source)
         topics = data.get("topics", {})
         default = TopicsConfig()
         return cls(
@@ -187,6 +189,20 @@ class ExtractConfig:
             health=_merge(HealthConfig(), data.get("health", {})),
             days=dict(data.get("days", {})),
         )
+
+
+def _check_days(days: dict[str, str], source: str) -> None:
+    """ConfigError naming the ``[days]`` entries that are not calendar dates (the schema
+    checks their form only: ``2021-13-45`` has it)."""
+    bad = []
+    for name, day in days.items():
+        try:
+            dt.date.fromisoformat(day)
+        except ValueError:
+            bad.append(f"{json.dumps(name)} = {json.dumps(day)}")
+    if bad:
+        raise ConfigError(f"{source}: days: not a calendar date (YYYY-MM-DD): "
+                          f"{', '.join(bad)}")
 
 
 def _merge(default: _T, values: dict[str, Any]) -> _T:

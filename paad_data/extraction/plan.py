@@ -14,7 +14,12 @@ from paad_data.config import ExtractConfig, HealthConfig
 from paad_data.errors import IncompleteRunError
 from paad_data.extraction.executors import Executor, Failure, Job, shown
 from paad_data.extraction.pipeline import ProgressFn
-from paad_data.extraction.shard import ExtractResult, recording_key, size_mtime
+from paad_data.extraction.shard import (
+    ExtractResult,
+    recording_day,
+    recording_key,
+    size_mtime,
+)
 from paad_data.health import summary_line
 from paad_data.storage.location import Location, is_url, text
 from paad_data.store import layout
@@ -52,6 +57,17 @@ def health_changes(attrs: dict[str, Any], config: ExtractConfig) -> list[str]:
     return [f"{k} {was.get(k)} -> {v}" for k, v in now.items() if was.get(k) != v]
 
 
+def day_change(attrs: dict[str, Any], config: ExtractConfig) -> str:
+    """``old -> new`` where the config now gives the shard's recording another day than
+    the shard holds (a ``[days]`` entry added, changed or removed), else ``""``."""
+    name = (attrs.get(names.ATTR_RECORDING) or {}).get("name")
+    start_ns = attrs.get(names.ATTR_START_NS)
+    if not isinstance(name, str) or not isinstance(start_ns, int):
+        return ""
+    was, now = attrs.get(names.ATTR_DAY), recording_day(start_ns, name, config)
+    return "" if was == now else f"{was} -> {now}"
+
+
 def _up_to_date(path: Location, attrs: dict[str, Any], config: ExtractConfig) -> bool:
     if attrs.get(names.ATTR_CONFIG_HASH) != config.sha256():
         return False
@@ -72,21 +88,30 @@ def plan(paths: Sequence[Location], existing: dict[str, tuple[str, dict[str, Any
     and a job for each of the others (None in its slot)."""
     results: list[ExtractResult | None] = []
     jobs: list[Job] = []
+    given = {str(p).rstrip("/").rsplit("/", 1)[-1] for p in paths}
+    if unknown := sorted(set(config.days) - given):
+        log.warning("the config's [days] names recordings not given here (a typo?): %s; "
+                    "those entries are not used", ", ".join(unknown))
     for path in paths:
         known = existing.get(recording_key(path))
         if known is not None and not force and _up_to_date(path, known[1], config):
             changed = health_changes(known[1], config)
-            if not changed:
+            day = day_change(known[1], config)
+            if day:  # the day is not in the config hash: a [days] entry changed it
+                log.info("%s: day changed since shard %s (%s, [days] of the config); "
+                         "extracting again", text(path), known[0], day)
+            elif not changed:
                 log.info("%s: already extracted into %s; unchanged", text(path), known[0])
                 attrs = known[1]
                 results.append(ExtractResult(
                     shown(path), known[0], attrs[names.ATTR_N_SAMPLES], attrs[names.ATTR_DROPS],
                     attrs[names.ATTR_SKIPS], True, summary_line(attrs.get(names.ATTR_HEALTH))))
                 continue
-            # Same samples, another report: extracted again (the only exact way to have
-            # the findings, the index's flags and validate --health as the new settings say).
-            log.info("%s: health settings changed since shard %s (%s); extracting again",
-                     text(path), known[0], ", ".join(changed))
+            else:
+                # Same samples, another report: extracted again (the only exact way to have
+                # the findings, the index's flags and validate --health as the settings say).
+                log.info("%s: health settings changed since shard %s (%s); extracting again",
+                         text(path), known[0], ", ".join(changed))
         jobs.append(Job(len(results), path, known[0] if known else None))
         results.append(None)
     return results, jobs

@@ -67,3 +67,38 @@ def test_two_extractions_have_equal_checksums(extracted, tmp_path: Path) -> None
     again = tmp_path / "again"
     extract(paths, again, config, workers=1)
     assert array_checksums(again) == array_checksums(dataset)
+
+
+def test_a_changed_day_override_extracts_the_recording_again(tmp_path, caplog) -> None:
+    import logging
+
+    bag = bags.write_bag(tmp_path / "moved.bag", bags.BagSpec(duration_s=5.0))
+    ds = tmp_path / "ds"
+
+    def days() -> set[str]:
+        return set(pq.read_table(ds / names.INDEX_FILE)[names.COL_DAY].to_pylist())
+
+    extract([bag], ds, ExtractConfig(), workers=1)
+    assert days() == {"2022-04-15"}
+    extract([bag], ds, ExtractConfig(days={"moved.bag": "2022-04-20"}), workers=1)
+    assert days() == {"2022-04-20"}  # the day is not in the config hash: still noticed
+    with caplog.at_level(logging.INFO):
+        (again,) = extract([bag], ds, ExtractConfig(days={"moved.bag": "2022-04-20"}),
+                           workers=1)
+    assert again.up_to_date  # unchanged now
+    extract([bag], ds, ExtractConfig(), workers=1)
+    assert days() == {"2022-04-15"}
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        extract([bag], ds, ExtractConfig(days={"moved.bag ": "2022-04-20"}), workers=1)
+    assert any("[days] names recordings not given here (a typo?): moved.bag ;"
+               in r.getMessage() for r in caplog.records)
+    assert days() == {"2022-04-15"}
+
+
+def test_a_day_override_that_is_no_calendar_date_is_a_config_error() -> None:
+    from paad_data.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r'days: not a calendar date .*"a.bag" = "2021-13-45"'):
+        ExtractConfig.from_dict({"days": {"a.bag": "2021-13-45", "b.bag": "2021-06-01"}},
+                                source="x.toml")
