@@ -8,6 +8,7 @@ with the same content and config is left alone unless ``force``.
 from __future__ import annotations
 
 import logging
+import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -26,7 +27,7 @@ from paad_data.extraction.shard import (
 from paad_data.recording.remote import locations
 from paad_data.storage.location import Location, is_url
 from paad_data.store import layout
-from paad_data.store.index import write_index
+from paad_data.store.index import complete_shards, write_index
 from paad_data.store.install import NewDataset, recover_installs
 
 __all__ = ["HELPER_MIN_BYTES", "ExtractResult", "extract", "extract_recording",
@@ -77,4 +78,19 @@ def extract(
         # index is rebuilt from the complete shards (an earlier dataset's stay as they were).
         if not created.discard_if_empty():
             write_index(dataset)
+            warn_same_content(dataset)
     return outcome_of(dataset, paths, results, failures)
+
+
+def warn_same_content(dataset: Path) -> None:
+    """Warn about shards of recordings with the same content (a copy, or a link under
+    another name): their samples would count twice in a split."""
+    by_content: dict[str, list[str]] = {}
+    for shard in complete_shards(dataset):
+        by_content.setdefault(shard.rsplit("-", 1)[-1], []).append(shard)
+    for content, shards in sorted(by_content.items()):
+        if len(shards) > 1 and re.fullmatch("[0-9a-f]{12}", content):
+            log.warning("%s: shards %s hold recordings of the same content (sha256 %s...): "
+                        "a copy or a link under another name? Their samples are in the "
+                        "dataset %d times; remove all but one (and its shard)", dataset,
+                        ", ".join(shards), content, len(shards))

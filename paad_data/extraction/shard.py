@@ -4,6 +4,7 @@ name, and its atomic install (``paad_data.store.install``)."""
 from __future__ import annotations
 
 import datetime as dt
+import hashlib
 import logging
 import os
 import re
@@ -84,6 +85,15 @@ def recording_day(start_ns: int, name: str, config: ExtractConfig) -> str:
     return dt.datetime.fromtimestamp(start_ns / _NS, tz=dt.UTC).date().isoformat()
 
 
+def _tmp_shard(shards: Path, path: Path) -> Path:
+    """Where ``path``'s shard is written before it is complete: named by the recording's
+    file name and its resolved path, so that recordings of the same name in other folders,
+    extracted in parallel, never share it, and a rerun of the same one clears its own."""
+    safe = re.sub(r"[^A-Za-z0-9_.-]", "_", path.name)
+    where = hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:10]
+    return shards / f"{names.TMP_PREFIX}{safe}-{where}{names.SHARD_SUFFIX}"
+
+
 def extract_recording(
     path: Path,
     dataset: Path,
@@ -109,9 +119,8 @@ def extract_recording(
                           and size_mtime(path)[0] >= HELPER_MIN_BYTES)
     shards = layout.shards_dir(dataset)
     shards.mkdir(parents=True, exist_ok=True)
-    safe = re.sub(r"[^A-Za-z0-9_.-]", "_", path.name)
-    tmp = shards / f"{names.TMP_PREFIX}{safe}{names.SHARD_SUFFIX}"
-    if tmp.exists():
+    tmp = _tmp_shard(shards, path)
+    if tmp.exists():  # left by an interrupted run of this recording
         shutil.rmtree(tmp)
     hasher = RecordingHash(path)
     # Beside the helper process both cores are busy: the hash takes what they leave idle.

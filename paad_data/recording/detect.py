@@ -92,24 +92,26 @@ def _looks_like_rosbag2_db(path: Path) -> bool:
 
 
 def find_recordings(paths: Sequence[Path]) -> list[Path]:
-    """Every recording named by ``paths``, folders expanded; a ROS2 bag folder is one."""
-    found: set[Path] = set()
+    """Every recording named by ``paths``, folders expanded; a ROS2 bag folder is one. A
+    recording reached twice (named twice, under another spelling, through a symbolic link,
+    or inside a folder also given) is listed once, as it was first reached."""
+    found: dict[Path, Path] = {}  # resolved path: the path as first reached
     for path in paths:
         if not path.exists():
             raise UsageError(f"{path}: no such file or folder")
         if path.is_file():
-            found.add(path)
+            found.setdefault(path.resolve(), path)
             continue
         _walk(path, found)
-    return sorted(found)
+    return sorted(found.values())
 
 
-def _walk(folder: Path, found: set[Path]) -> None:
+def _walk(folder: Path, found: dict[Path, Path]) -> None:
     if (folder / METADATA_FILE).is_file():
-        found.add(folder)
+        found.setdefault(folder.resolve(), folder)
         return
     for entry in sorted(folder.iterdir()):
         if entry.is_dir():
             _walk(entry, found)
         elif entry.is_file() and _is_recording_file(entry):
-            found.add(entry)
+            found.setdefault(entry.resolve(), entry)

@@ -1,0 +1,59 @@
+"""Recordings that share a file name, a recording reached twice, and copies of one."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import pytest
+
+from paad_data.extraction.run import extract
+from paad_data.extraction.shard import _tmp_shard
+from paad_data.recording import find_recordings
+from paad_data.store.index import complete_shards
+from tests.extract.bags import BagSpec, write_bag
+
+
+@pytest.fixture(scope="module")
+def two_runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    root = tmp_path_factory.mktemp("names")
+    (root / "a").mkdir()
+    (root / "b").mkdir()
+    a = write_bag(root / "a" / "run.bag", BagSpec(duration_s=6.0))
+    b = write_bag(root / "b" / "run.bag", BagSpec(duration_s=7.0))
+    return a, b
+
+
+def test_same_named_recordings_get_their_own_temporary_shards(two_runs, tmp_path) -> None:
+    a, b = two_runs
+    assert _tmp_shard(tmp_path, a) != _tmp_shard(tmp_path, b)
+    assert _tmp_shard(tmp_path, a) == _tmp_shard(tmp_path, a.parent / ".." / "a" / "run.bag")
+
+
+def test_same_named_recordings_extract_side_by_side_in_parallel(two_runs, tmp_path) -> None:
+    a, b = two_runs
+    for attempt in range(3):  # the collision was a race: give it its chances
+        ds = tmp_path / f"ds{attempt}"
+        results = extract([a, b], ds, workers=2)
+        assert len(results) == 2 and len(complete_shards(ds)) == 2
+        assert sorted(r.n_samples for r in results) == sorted(
+            r.n_samples for r in (*extract([a], tmp_path / f"a{attempt}", workers=1),
+                                  *extract([b], tmp_path / f"b{attempt}", workers=1)))
+
+
+def test_a_recording_reached_twice_is_listed_once(two_runs, tmp_path) -> None:
+    a, _ = two_runs
+    link = tmp_path / "link.bag"
+    link.symlink_to(a)
+    found = find_recordings([a, a.parent / ".." / "a" / "run.bag", link, a.parent])
+    assert found == [a]
+
+
+def test_copies_of_one_recording_are_warned_about(two_runs, tmp_path, caplog) -> None:
+    a, _ = two_runs
+    copy = tmp_path / "copy.bag"
+    copy.write_bytes(a.read_bytes())
+    with caplog.at_level(logging.WARNING):
+        extract([a, copy], tmp_path / "ds", workers=1)
+    (text,) = [r.getMessage() for r in caplog.records if "same content" in r.getMessage()]
+    assert "copy.bag-" in text and "run.bag-" in text and "2 times" in text
