@@ -15,7 +15,7 @@ import io
 import logging
 import struct
 import zlib
-from collections.abc import Collection, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO
@@ -363,9 +363,12 @@ class McapStore(RecordingReader):
     """One or several MCAP files read as one recording (a split ROS2 bag)."""
 
     def __init__(self, path: Path, files: Sequence[Path], msg_dirs: Sequence[Path] = (),
-                 format_name: str | None = None) -> None:
+                 format_name: str | None = None,
+                 decompress: Callable[[bytes], bytes] | None = None) -> None:
         super().__init__(path, msg_dirs)
         self._files = list(files)
+        # Each message's data compressed on its own (a ROS2 bag's compression_mode message).
+        self._decompress = decompress
         self._segments: list[Segment] = []
         self._topic_of: dict[tuple[int, int], str] = {}
         indexes = [self._index_file(i, f) for i, f in enumerate(self._files)]
@@ -659,6 +662,7 @@ class McapStore(RecordingReader):
                     if s.channels is None
                     or any((s.file_idx, c) in wanted for c in s.channels)]
         handles = [f.open("rb") for f in self._files]
+        unpack = self._decompress
         try:
 
             def load(seg: Segment) -> Iterator[tuple[int, RawMessage]]:
@@ -683,7 +687,8 @@ class McapStore(RecordingReader):
                                          f"its chunk's indexed start {seg.start_ns} ns")
                     if (seg.file_idx, rec.channel_id) in wanted:
                         topic = self._topic_of[(seg.file_idx, rec.channel_id)]
-                        yield rec.log_time, RawMessage(topic, rec.log_time, rec.data)
+                        data = rec.data if unpack is None else unpack(rec.data)
+                        yield rec.log_time, RawMessage(topic, rec.log_time, data)
 
             for _, item in merge_chunks(segments, load):
                 yield item

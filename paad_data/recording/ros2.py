@@ -221,11 +221,13 @@ def open_ros2(path: Path, msg_dirs: Sequence[Path] = ()) -> RecordingReader:
     temps = _TempFiles()
     try:
         plain = [temps.plain(f) for f in files]
+        per_message = str(meta.get("compression_mode") or "").lower() == "message"
         if kinds == {"mcap"}:
-            rec: RecordingReader = McapStore(path, plain, msg_dirs, format_name="ros2-mcap")
+            rec: RecordingReader = McapStore(
+                path, plain, msg_dirs, format_name="ros2-mcap",
+                decompress=zstd.decompress if per_message else None)
         else:
-            mode = str(meta.get("compression_mode") or "").lower()
-            rec = SqliteStore(path, plain, msg_dirs, message_zstd=mode == "message")
+            rec = SqliteStore(path, plain, msg_dirs, message_zstd=per_message)
     except BaseException:
         temps.close()
         raise

@@ -248,3 +248,37 @@ def test_ros2_zstd_file_compression(tmp_path: Path) -> None:
     copy = tmp_path / "copy"
     shutil.copytree(path, copy)
     assert find_recordings([tmp_path]) == [copy, path]
+
+
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_ros2_zstd_message_compression(tmp_path: Path, storage: str) -> None:
+    """compression_mode MESSAGE: each message's data is zstd-compressed on its own, in
+    either storage; read like the plain bag, the same decoded messages."""
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
+    from rosbags.rosbag2 import Writer as Writer2
+
+    store = w.typestore(False)
+    items = w.samples(store, False, 3)
+    paths = {}
+    for mode in (None, CompressionMode.MESSAGE):
+        path = tmp_path / f"bag-{mode}"
+        plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+        writer = Writer2(path, version=9, storage_plugin=plugin)
+        if mode is not None:
+            writer.set_compression(mode, CompressionFormat.ZSTD)
+        with writer:
+            conns = {t: writer.add_connection(t, m, typestore=store)
+                     for t, m in w.TOPICS.items()}
+            for s in items:
+                writer.write(conns[s.topic], s.log_time_ns,
+                             store.serialize_cdr(s.msg, s.msgtype))
+        paths[mode] = path
+    assert "compression_mode: message" in (paths[CompressionMode.MESSAGE] /
+                                           "metadata.yaml").read_text().lower()
+
+    def decoded(path: Path) -> list[tuple[str, int, str]]:
+        with open_recording(path) as rec:
+            return [(m.topic, m.log_time_ns, repr(m.msg)) for m in rec.messages(list(w.TOPICS))]
+
+    got = decoded(paths[CompressionMode.MESSAGE])
+    assert len(got) == len(items) and got == decoded(paths[None])
