@@ -1,4 +1,4 @@
-"""Message type resolution: from the recording, then schemas/msg, then --msg-dir folders.
+"""Message type resolution: from the recording, then --msg-dir folders, then schemas/msg.
 
 Types are resolved lazily, per requested topic, so a recording with an unknown custom type
 still opens (``info`` works) and fails only when that topic's messages are asked for.
@@ -116,17 +116,16 @@ class TypeResolver:
     def sources_text(self) -> str:
         """Where definitions were looked for, for error messages."""
         dirs = ", ".join(str(d) for d in self._msg_dirs) or "none given"
-        return f"the recording, paad-data's schemas/msg, --msg-dir folders ({dirs}), " \
+        return f"the recording, --msg-dir folders ({dirs}), paad-data's schemas/msg, " \
             f"rosbags' built-in standard types"
 
     def _from_pool(self, msgtype: str) -> Typesdict | None:
-        """One type from schemas/msg, then --msg-dir, then rosbags' standard types."""
+        """One type from --msg-dir (the user's definitions win), then schemas/msg, then
+        rosbags' standard types."""
         if msgtype in self._pool_cache:
             return self._pool_cache[msgtype]
         typs: Typesdict | None = None
-        if msgtype in self._packaged:
-            typs = dict(get_types_from_msg(self._packaged[msgtype], msgtype))
-        elif msgtype in self._dir_files:
+        if msgtype in self._dir_files:
             file = self._dir_files[msgtype]
             try:
                 text = file.read_text(encoding="utf-8")
@@ -134,6 +133,8 @@ class TypeResolver:
             except (OSError, UnicodeDecodeError, TypesysError) as err:
                 raise MessageTypeError(
                     f"{file}: cannot parse {msgtype}: {' '.join(str(err).split())}") from err
+        elif msgtype in self._packaged:
+            typs = dict(get_types_from_msg(self._packaged[msgtype], msgtype))
         elif msgtype in self._builtin:
             typs = {msgtype: self._builtin[msgtype]}
         if typs is not None:

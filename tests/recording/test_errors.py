@@ -282,3 +282,22 @@ def test_ros2_zstd_message_compression(tmp_path: Path, storage: str) -> None:
 
     got = decoded(paths[CompressionMode.MESSAGE])
     assert len(got) == len(items) and got == decoded(paths[None])
+
+
+def test_a_msg_dir_definition_wins_over_the_packaged_one(tmp_path: Path) -> None:
+    """A recording without stored definitions whose Terrabot has another field order: the
+    definition the user gives with --msg-dir is used, not paad-data's schemas/msg."""
+    from paad_data.recording.types import ENC_CDR, TypeResolver
+
+    alt = ("std_msgs/Header header\nint8 drive_mode\nint8 robot_controller_selection\n"
+           "int8 datalog_switch\n")
+    folder = tmp_path / "defs" / "fpn_msgs" / "msg"
+    folder.mkdir(parents=True)
+    (folder / "Terrabot.msg").write_text(alt)
+    msgtype = "fpn_msgs/msg/Terrabot"
+    packaged = TypeResolver(tmp_path / "x", ENC_CDR).typestore(msgtype, "/mode", None)
+    given = TypeResolver(tmp_path / "x", ENC_CDR, [tmp_path / "defs"]).typestore(
+        msgtype, "/mode", None)
+    names_of = [name for name, _ in given.fielddefs[msgtype][1]]
+    assert names_of == ["header", "drive_mode", "robot_controller_selection", "datalog_switch"]
+    assert names_of != [name for name, _ in packaged.fielddefs[msgtype][1]]
