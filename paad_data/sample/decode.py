@@ -30,12 +30,19 @@ from paad_data.recording.raw import (
 log = logging.getLogger(__name__)
 U8 = npt.NDArray[np.uint8]
 F32 = npt.NDArray[np.float32]
-_RAW_ENCODINGS = {"rgb8": 3, "bgr8": 3, "mono8": 1}
+# Raw sensor_msgs/Image encodings read (as cv_bridge converts them to rgb8): bytes per
+# pixel. 16-bit grey is scaled by 1/256 (rounded), as cv_bridge's conversion to 8 bits.
+RAW_ENCODINGS: dict[str, int] = {
+    "rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8UC1": 1, "mono16": 2,
+    "16UC1": 2, "bayer_rggb8": 1, "bayer_bggr8": 1, "bayer_gbrg8": 1, "bayer_grbg8": 1,
+    "yuv422": 2, "uyvy": 2, "yuv422_yuy2": 2, "yuyv": 2,
+}
 
 
 def decode_image(msg: Any, width: int, height: int) -> U8 | None:
     """An RGB ``(height, width, 3)`` frame from a CompressedImage (JPEG/PNG) or a raw
-    Image (rgb8, bgr8, mono8), resized with INTER_AREA if needed; None if undecodable."""
+    Image (an encoding of ``RAW_ENCODINGS``), resized with INTER_AREA if needed; None if
+    undecodable."""
     encoding = getattr(msg, "encoding", None)
     if encoding is None:  # CompressedImage
         return decode_compressed(msg.data, width, height)
@@ -67,17 +74,35 @@ def _sized(rgb: Any, width: int, height: int) -> U8:
 def _raw_to_rgb(msg: Any, encoding: str) -> U8 | None:
     import cv2
 
-    channels = _RAW_ENCODINGS.get(encoding)
+    size = RAW_ENCODINGS.get(encoding)
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
     data = np.frombuffer(msg.data, dtype=np.uint8)
-    if channels is None or h == 0 or w == 0 or step < w * channels or data.size < h * step:
+    if size is None or h == 0 or w == 0 or step < w * size or data.size < h * step:
         return None
-    pixels = data[: h * step].reshape(h, step)[:, : w * channels].reshape(h, w, channels)
-    if encoding == "rgb8":
-        return np.ascontiguousarray(pixels)
-    if encoding == "bgr8":
-        return np.ascontiguousarray(pixels[:, :, ::-1])
-    return np.ascontiguousarray(cv2.cvtColor(pixels, cv2.COLOR_GRAY2RGB))
+    pixels = data[: h * step].reshape(h, step)[:, : w * size].reshape(h, w, size)
+    if encoding in ("rgb8", "rgba8"):
+        return np.ascontiguousarray(pixels[:, :, :3])
+    if encoding in ("bgr8", "bgra8"):
+        return np.ascontiguousarray(pixels[:, :, 2::-1])
+    if encoding in ("mono16", "16UC1"):
+        order = ">" if int(getattr(msg, "is_bigendian", 0) or 0) else "<"
+        wide = np.ascontiguousarray(pixels).view(f"{order}u2")[:, :, 0]
+        grey = np.clip(np.rint(wide / 256.0), 0, 255).astype(np.uint8)
+        return np.ascontiguousarray(cv2.cvtColor(grey, cv2.COLOR_GRAY2RGB))
+    code = _CV2_CODES.get(encoding)
+    if code is not None:
+        source = np.ascontiguousarray(pixels if size == 2 else pixels[:, :, 0])
+        return np.ascontiguousarray(cv2.cvtColor(source, getattr(cv2, code)))
+    return np.ascontiguousarray(cv2.cvtColor(pixels, cv2.COLOR_GRAY2RGB))  # 8-bit grey
+
+
+# cv2's conversions to RGB of the Bayer and YUV 4:2:2 encodings (ROS's "yuv422" is UYVY).
+_CV2_CODES = {
+    "bayer_rggb8": "COLOR_BayerRGGB2RGB", "bayer_bggr8": "COLOR_BayerBGGR2RGB",
+    "bayer_gbrg8": "COLOR_BayerGBRG2RGB", "bayer_grbg8": "COLOR_BayerGRBG2RGB",
+    "yuv422": "COLOR_YUV2RGB_UYVY", "uyvy": "COLOR_YUV2RGB_UYVY",
+    "yuv422_yuy2": "COLOR_YUV2RGB_YUY2", "yuyv": "COLOR_YUV2RGB_YUY2",
+}
 
 
 def lidar_ranges(msg: Any, n_beams: int, resample: bool) -> tuple[F32 | None, bool]:
@@ -199,6 +224,12 @@ class RawReader:
             value = self._from_msg(role, _checked(role, msg) if first else msg)
         except AttributeError as err:  # a definition that is not the standard one
             raise self._wrong_fields(role, raw, str(err)) from err
+        if first and role == "camera" and hasattr(msg, "encoding") \
+                and str(msg.encoding) not in RAW_ENCODINGS:
+            raise TopicError(
+                f"{self._rec.info.path}: topic {raw.topic} (camera): raw Image encoding "
+                f"{str(msg.encoding)!r} is not supported; supported: "
+                f"{', '.join(RAW_ENCODINGS)} (or a CompressedImage topic)")
         if first:
             self._fast[raw.topic] = self._trust(role, raw, stamp_ns, value)
         return stamp_ns, value
