@@ -36,7 +36,7 @@ from paad_data.interop.paad_csv import (
 from paad_data.render.projection import render_path_image
 from paad_data.store import layout
 from paad_data.store.atomic import replace_folder
-from paad_data.store.frames import encode_frame, frame_decodes, frame_size
+from paad_data.store.frames import cv2_frame_flags, encode_frame, frame_decodes, frame_size
 from paad_data.store.hashing import recording_sha256
 from paad_data.store.index import complete_shards, write_index
 from paad_data.store.install import install_shard, recover_installs
@@ -74,7 +74,7 @@ def _read_image(path: Path, camera: CameraConfig, output: OutputConfig) -> U8 | 
         if size is not None and frame_decodes(data):
             raise RowError(f"image {path} is {size[0]} x {size[1]}, expected "
                            f"{camera.width_px} x {camera.height_px}")
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    bgr = cv2.imread(str(path), cv2_frame_flags())
     if bgr is None:
         raise RowError(f"image {path} does not decode")
     if bgr.shape[:2] != (camera.height_px, camera.width_px):

@@ -26,6 +26,7 @@ from paad_data.recording.raw import (
     read_pose_array_xy,
     read_scan,
 )
+from paad_data.store.frames import cv2_frame_flags
 
 log = logging.getLogger(__name__)
 U8 = npt.NDArray[np.uint8]
@@ -57,7 +58,7 @@ def decode_compressed(data: Any, width: int, height: int) -> U8 | None:
     import cv2
 
     buf = np.frombuffer(data, dtype=np.uint8)
-    bgr: Any = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
+    bgr: Any = cv2.imdecode(buf, cv2_frame_flags()) if buf.size else None
     if bgr is None:
         return None
     return _sized(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), width, height)

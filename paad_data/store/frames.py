@@ -96,6 +96,16 @@ def _jpeg_headers(view: memoryview, no_length: frozenset[int] = _NO_LENGTH
         pos += 2 + length
 
 
+def cv2_frame_flags() -> int:
+    """How cv2 decodes a camera frame: colour (BGR), an EXIF orientation ignored. Frames
+    are kept in the sensor's geometry, which the path projection models, as cv_bridge
+    keeps them (its ``IMREAD_UNCHANGED`` ignores the orientation too); simplejpeg, which
+    decodes most frames, never applies it."""
+    import cv2
+
+    return int(cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
+
+
 def frame_decodes(data: bytes | memoryview) -> bool:
     """Whether cv2 decodes the JPEG or PNG: decoded at 1/8 scale, which walks the whole
     compressed stream (so it refuses what the full decode refuses; tested) at a fraction
@@ -157,7 +167,7 @@ def decode_frame(data: bytes | memoryview, out: U8 | None = None, *,
     A plain JPEG is decoded by simplejpeg straight into ``out`` (libjpeg-turbo, as in cv2,
     with the same integer DCT and upsampling, asked for RGB: the same pixels, tested, with
     neither cv2's copy of the frame nor its BGR to RGB pass); cv2 decodes everything else
-    (PNG, a JPEG with EXIF, which cv2 turns upright, anything simplejpeg refuses or warns
+    (PNG, anything simplejpeg refuses or warns
     about, or where simplejpeg is not installed), and decides what does not decode."""
     rgb = _simple_jpeg(np.frombuffer(data, dtype=np.uint8), None if flip else out)
     if rgb is not None:
@@ -190,7 +200,7 @@ def _cv2_frame(data: bytes | memoryview, out: U8 | None, *, flip: bool, forked: 
     import cv2
 
     buf = np.frombuffer(data, dtype=np.uint8)
-    bgr: Any = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
+    bgr: Any = cv2.imdecode(buf, cv2_frame_flags()) if buf.size else None
     if bgr is None:
         raise ValueError("the stored frame does not decode")
     if out is not None and out.shape != bgr.shape:
@@ -230,12 +240,13 @@ def _simplejpeg() -> Any:
 
 def _simple_jpeg(data: U8, out: U8 | None) -> U8 | None:
     """The frame (``data``: its file's bytes, 1-D) decoded by simplejpeg (into ``out``
-    where given), or None: not a JPEG, an EXIF orientation cv2 would apply, a warning or
-    error (``strict``), a frame of another size than ``out``, or no simplejpeg. None
+    where given), or None: not a JPEG, a warning or error (``strict``), a frame of another
+    size than ``out``, or no simplejpeg. simplejpeg ignores an EXIF orientation, as cv2
+    does here (``cv2_frame_flags``). None
     leaves the frame to cv2, which then gives what it gave before for that file (``out``
     may have been written to in between)."""
     sj = _simplejpeg()
-    if not sj or len(data) < 4 or data[0] != 0xFF or data[1] != 0xD8 or _has_exif(data):
+    if not sj or len(data) < 4 or data[0] != 0xFF or data[1] != 0xD8:
         return None
     try:
         rgb: U8 = sj.decode_jpeg(data, colorspace="RGB", strict=True, buffer=out)
@@ -244,19 +255,6 @@ def _simple_jpeg(data: U8, out: U8 | None) -> U8 | None:
     if out is not None and rgb.shape != out.shape:
         return None
     return out if out is not None else rgb
-
-
-def _has_exif(data: U8) -> bool:
-    """Whether the JPEG's header segments (before its first scan) include an APP1 Exif
-    segment, whose orientation cv2.imdecode applies; True where the headers do not parse
-    (then cv2 decides)."""
-    view = memoryview(data.data)
-    for pos, marker, _ in _jpeg_headers(view):
-        if marker == 0xDA:  # start of scan: no more header segments
-            return False
-        if marker == 0xE1 and bytes(view[pos + 4 : pos + 10]) == b"Exif\x00\x00":
-            return True
-    return True
 
 
 def decode_frames(chunk: Any, rows: Sequence[int] | npt.NDArray[np.integer[Any]] | None = None,

@@ -228,18 +228,25 @@ def _with_exif_orientation(data: bytes, orientation: int) -> bytes:
     return data[:2] + b"\xff\xe1" + struct.pack(">H", len(body) + 2) + body + data[2:]
 
 
-def test_an_exif_orientation_is_applied_as_cv2_applies_it() -> None:
+@pytest.mark.parametrize("simplejpeg", [True, False])
+def test_an_exif_orientation_is_ignored_frames_stay_in_the_sensors_geometry(
+        monkeypatch: pytest.MonkeyPatch, simplejpeg: bool) -> None:
+    """A 320 x 240 frame whose EXIF says "rotate": decoded as 320 x 240, the pixels of the
+    same frame without EXIF, by simplejpeg and by cv2 alike (cv_bridge ignores it too)."""
     import paad_data.store.frames as frames
+    from paad_data.sample.decode import decode_compressed
 
-    square = cv2.imencode(".jpg", _picture(22, 240, 240))[1].tobytes()
-    turned = _with_exif_orientation(square, 6)  # rotate 90 degrees clockwise to view
-    assert frames._has_exif(np.frombuffer(turned, np.uint8))
-    assert not frames._has_exif(np.frombuffer(square, np.uint8))
-    want = _cv2_reference(turned)
-    assert not np.array_equal(want, _cv2_reference(square))  # cv2 does turn it
+    if not simplejpeg:
+        monkeypatch.setattr(frames, "_SIMPLEJPEG", False)
+    plain = cv2.imencode(".jpg", _picture(22, 240, 320))[1].tobytes()
+    turned = _with_exif_orientation(plain, 6)  # rotate 90 degrees clockwise to view
+    assert cv2.imdecode(np.frombuffer(turned, np.uint8), cv2.IMREAD_COLOR).shape[:2] == (
+        320, 240)  # what cv2 would do by default
+    want = _cv2_reference(plain)
     assert np.array_equal(decode_frame(turned), want)
-    out = np.empty((240, 240, 3), np.uint8)
+    out = np.empty((240, 320, 3), np.uint8)
     assert np.array_equal(decode_frame(turned, out, flip=True), want[:, ::-1])
+    assert np.array_equal(decode_compressed(turned, 320, 240), want)  # extraction's decode
 
 
 def test_damaged_jpegs_decode_or_fail_as_cv2_decides() -> None:
