@@ -34,6 +34,7 @@ from paad_data import names
 from paad_data.align import AlignSettings, Sample, StampTracker
 from paad_data.align.stamps import DEFAULT_JUMP_NS
 from paad_data.config import CameraConfig, ExtractConfig, OutputConfig, TopicConfig
+from paad_data.errors import TopicError
 from paad_data.recording.base import RawMessage, Recording
 from paad_data.recording.raw import RawScan
 from paad_data.render.projection import render_path_image
@@ -186,9 +187,16 @@ class MessageReader:
             if points is None:
                 self.skips["damaged_plan"] += 1
             return points
-        auto = int(field_value(view, t.mode.field, self.topics["mode"].topic, self.path)) == (
-            t.mode.autonomous_value
-        )
+        topic = self.topics["mode"].topic
+        value = field_value(view, t.mode.field, topic, self.path)
+        try:
+            auto = int(value) == t.mode.autonomous_value
+        except (TypeError, ValueError):
+            raise TopicError(
+                f"{self.path}: topic {topic}: topics.mode.field {t.mode.field!r} holds "
+                f"{value!r} ({type(value).__name__}), not a drive mode number; set "
+                "topics.mode.field to the integer field that says autonomous or manual"
+            ) from None
         self.mode.add(time_ns, receive_ns, auto)
         return auto
 

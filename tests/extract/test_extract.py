@@ -241,3 +241,14 @@ def test_a_mode_field_the_type_lacks_names_the_file_and_the_fields(tmp_path) -> 
     with pytest.raises(TopicError, match=r"f\.bag: topic .*no field 'drive_modd'") as err:
         extract([bag], tmp_path / "ds", cfg)
     assert "drive_mode" in str(err.value) and "\n" not in str(err.value)
+
+
+def test_a_mode_field_that_holds_no_number_names_its_value(tmp_path) -> None:
+    bag = write_bag(tmp_path / "f.bag", BagSpec(duration_s=4))
+    base = ExtractConfig()
+    mode = dataclasses.replace(base.topics.mode, field="header.frame_id")
+    cfg = dataclasses.replace(base, topics=dataclasses.replace(base.topics, mode=mode))
+    with pytest.raises(TopicError, match=r"f\.bag: topic .*topics\.mode\.field "
+                                         r"'header\.frame_id' holds '' \(str\)") as err:
+        extract([bag], tmp_path / "ds", cfg)
+    assert "\n" not in str(err.value) and not (tmp_path / "ds").exists()
