@@ -61,6 +61,7 @@ class Outcome:
     autonomous_s: float = 0.0
     disengagements: list[int] = field(default_factory=list)
     silent_roles: list[str] = field(default_factory=list)
+    wrong_beams: dict[int, int] = field(default_factory=dict)  # skipped scans' range counts
     health: dict[str, Any] | None = None  # the recording-health report (paad_data.health)
 
 
@@ -169,6 +170,7 @@ class RecordingPass:
             out.skips["damaged_chunk"] += lost
         out.info = rec.info  # with the warnings found while reading
         out.autonomous_s = reader.mode.autonomous_s
+        out.wrong_beams = dict(reader.wrong_beams)
         out.disengagements = list(reader.mode.disengagements)
         self._finish(aligner, out, status, count)
         if self.monitor is not None:

@@ -129,7 +129,7 @@ def extract_recording(
     try:
         out = runner.run(tmp)
         sha = hasher.hexdigest()
-        _require_samples(path, out)
+        _require_samples(path, out, config)
         assert runner.writer is not None
         runner.writer.close(_attrs(path, sha, out, config, origin))
     except BaseException:
@@ -140,9 +140,12 @@ def extract_recording(
         raise
     # How logs and the result name the recording: a staged copy by its URL (no query).
     shown: Location = recording_key(origin.url) if origin else path
+    skipped = {k: v for k, v in out.skips.items() if not kept_kind(k)}
+    kept = {k: v for k, v in out.skips.items() if kept_kind(k)}
     if out.skips:
-        log.warning("%s: skipped damaged messages: %s (the shard's %s attribute)", shown,
-                    ", ".join(f"{k} {v}" for k, v in sorted(out.skips.items())),
+        parts = [f"skipped damaged messages: {_counts(skipped)}"] if skipped else []
+        parts += [f"counted, kept: {_counts(kept)}"] if kept else []
+        log.warning("%s: %s (the shard's %s attribute)", shown, "; ".join(parts),
                     names.ATTR_SKIPS)
     name = shard_name(path, sha)
     install_shard(dataset, tmp, name, replaces)
@@ -155,21 +158,45 @@ def extract_recording(
                          dict(sorted(out.skips.items())), health=health)
 
 
-def _require_samples(path: Path, out: Outcome) -> None:
+def kept_kind(kind: str) -> bool:
+    """Whether a ``skips`` kind counts messages that were kept (resampled scans, damaged
+    frames kept as decoded, a topic's switch to receive times), not skipped."""
+    return kind in ("resampled_beams", "damaged_image") or kind.endswith(
+        ("_stamp_backwards", "_stamp_jump"))
+
+
+def _counts(counts: dict[str, int]) -> str:
+    return ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
+
+
+def _require_samples(path: Path, out: Outcome, config: ExtractConfig) -> None:
     if out.n_samples == 0:
-        raise EmptyRecordingError(_empty_message(path, out))
+        raise EmptyRecordingError(_empty_message(path, out, config))
 
 
-def _empty_message(path: Path, out: Outcome) -> str:
-    drops = ", ".join(f"{k} {v}" for k, v in sorted(out.drops.items())) or "none"
-    skips = ", ".join(f"{k} {v}" for k, v in sorted(out.skips.items())) or "none"
+def _empty_message(path: Path, out: Outcome, config: ExtractConfig) -> str:
+    drops = _counts(out.drops) or "none"
+    skips = _counts(out.skips) or "none"
+    beams = ""
+    if out.wrong_beams:
+        seen = ", ".join(f"{n} ranges ({k} scans)" for n, k in sorted(out.wrong_beams.items()))
+        beams = (f"; the LaserScans have {seen}, topics.lidar.n_beams is "
+                 f"{config.topics.lidar.n_beams}: set n_beams, or on_wrong_beams = "
+                 '"resample"')
     if out.n_ticks == 0:
         silent = ", ".join(f"{r} ({out.topics[r].topic})" for r in out.silent_roles)
         return (f"{path}: no samples: no usable message on {silent or 'every stream at once'}; "
-                f"skipped messages: {skips}")
+                f"skipped messages: {skips}{beams}")
+    if set(out.drops) == {"censored_end"}:  # every tick too close to the end
+        span_s = config.sampling.horizon / config.sampling.rate_hz
+        length_s = (out.info.end_ns - out.info.start_ns) / _NS
+        return (f"{path}: no samples from {out.n_ticks} ticks: the recording is "
+                f"{length_s:.1f} s long, and each datapoint needs its "
+                f"{config.sampling.horizon}-step horizon ({span_s:.1f} s) recorded after "
+                f"it (dropped: {drops})")
     return (f"{path}: no samples from {out.n_ticks} ticks; dropped: {drops}; skipped "
-            f"messages: {skips}; check the topics' max_age_s and the drive mode's field and "
-            "autonomous_value")
+            f"messages: {skips}{beams}; check the topics' max_age_s and the drive mode's "
+            "field and autonomous_value")
 
 
 def _attrs(path: Path, sha: str, out: Outcome, config: ExtractConfig,

@@ -141,6 +141,7 @@ class MessageReader:
         # Per role, called with (header stamp, receive time, time or None for a
         # duplicate, view) for every message read: the recording-health monitor's hooks.
         self.observe: dict[str, Callable[[int, int, int | None, Any], None]] | None = None
+        self.wrong_beams: Counter[int] = Counter()  # skipped scans' range counts
 
     def read(self, raw: RawMessage) -> tuple[str, int, Any] | None:
         role = self.role_of[raw.topic]
@@ -179,6 +180,7 @@ class MessageReader:
             if beam_count(view) != t.lidar.n_beams:
                 if t.lidar.on_wrong_beams != "resample":
                     self.skips["wrong_beam_count"] += 1
+                    self.wrong_beams[beam_count(view)] += 1
                     return None
                 self.skips["resampled_beams"] += 1
             return view

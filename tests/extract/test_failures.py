@@ -79,3 +79,40 @@ def test_cli_exits_incomplete_and_lists_the_failure(
             assert "1 of 2 recording(s) failed" in out.err
         else:
             assert "wrong_beam_count" in out.err and "failed:" not in out.err
+
+
+def test_scans_of_another_beam_count_are_named_with_the_setting_to_change(
+        bags: tuple[Path, Path, Path], tmp_path: Path) -> None:
+    _, bad, _ = bags
+    with pytest.raises(EmptyRecordingError) as err:
+        extract([bad], tmp_path / "ds", workers=1)
+    text = str(err.value)
+    assert "the LaserScans have 320 ranges" in text and "n_beams is 1081" in text
+    assert 'on_wrong_beams = "resample"' in text and "\n" not in text
+
+
+def test_a_recording_shorter_than_the_horizon_says_so(tmp_path: Path) -> None:
+    short = write_bag(tmp_path / "short.bag", BagSpec(duration_s=3))
+    with pytest.raises(EmptyRecordingError, match=r"short\.bag: no samples from \d+ ticks: "
+                       r"the recording is 3\.0 s long, and each datapoint needs its "
+                       r"10-step horizon \(3\.3 s\)"):
+        extract([short], tmp_path / "ds", workers=1)
+
+
+def test_resampled_scans_are_reported_as_kept_not_skipped(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    import dataclasses
+    import logging
+
+    from paad_data.config import ExtractConfig
+
+    bad = write_bag(tmp_path / "narrow.bag", BagSpec(duration_s=5, n_beams=320))
+    base = ExtractConfig()
+    lidar = dataclasses.replace(base.topics.lidar, on_wrong_beams="resample")
+    config = dataclasses.replace(base, topics=dataclasses.replace(base.topics, lidar=lidar))
+    with caplog.at_level(logging.WARNING):
+        (result,) = extract([bad], tmp_path / "ds", config, workers=1)
+    assert result.skips["resampled_beams"] > 0
+    (line,) = [r.getMessage() for r in caplog.records if "the shard's skips" in r.getMessage()]
+    assert f"counted, kept: resampled_beams {result.skips['resampled_beams']}" in line
+    assert "skipped damaged messages" not in line
