@@ -12,11 +12,12 @@ from paad_data import names
 from paad_data.extraction.executors import TASK_PREFIX
 
 
-def temporary_shard(shards: Path, key: str) -> Path:
-    """The folder extract_recording writes the key's recording into before the rename."""
+def temporary_shards(shards: Path, key: str) -> list[Path]:
+    """The folders extract_recording writes the key's recording into before the rename
+    (named by the recording's file name, then a hash of its resolved path)."""
     recording = key[len(TASK_PREFIX):].split("-", 2)[2]
     safe = re.sub(r"[^A-Za-z0-9_.-]", "_", recording)
-    return shards / f"{names.TMP_PREFIX}{safe}{names.SHARD_SUFFIX}"
+    return sorted(shards.glob(f"{names.TMP_PREFIX}{safe}-*{names.SHARD_SUFFIX}"))
 
 
 class KillOnce(_KillOnce):
@@ -25,5 +26,5 @@ class KillOnce(_KillOnce):
         self.shards = shards
 
     def written(self, key: str) -> int:
-        tmp = temporary_shard(self.shards, key)
-        return sum(p.is_file() for p in tmp.rglob("*")) if tmp.is_dir() else 0
+        return sum(p.is_file() for tmp in temporary_shards(self.shards, key)
+                   for p in tmp.rglob("*"))

@@ -13,7 +13,7 @@ import pytest
 pytest.importorskip("distributed")
 
 from distributed import Client, LocalCluster
-from killer import KillOnce, temporary_shard
+from killer import KillOnce, temporary_shards
 
 from paad_data import names
 from paad_data.errors import IncompleteRunError, MissingExtraError
@@ -74,7 +74,7 @@ def test_a_worker_killed_mid_run_still_gives_the_local_dataset(
     key, n_files = marker.with_suffix(".fired").read_text().split()
     assert key.startswith(TASK_PREFIX)
     assert int(n_files) > 0  # the worker died with a shard half-written
-    assert not temporary_shard(layout.shards_dir(dataset), key).exists()
+    assert not temporary_shards(layout.shards_dir(dataset), key)
     assert_same_dataset(dataset, local_dataset)
     assert (statuses[-1].done, statuses[-1].failed) == (6, 0)
 
