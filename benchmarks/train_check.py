@@ -138,7 +138,10 @@ def shuffled_dataset(dataset: Path, out: Path, test_days: list[str], seed: int) 
         target = out / "shards" / f"{shard}.zarr"
         shutil.rmtree(target / "label" / "c")  # the hard links: never write through them
         group = zarr.open_group(str(target), mode="a")
-        group["label"][:] = pooled[start : start + len(original)]
+        # Every chunk written, as the shard writer writes them: zarr leaves out chunks of
+        # fill values by default, which paad-data's readers refuse as missing.
+        with zarr.config.set({"array.write_empty_chunks": True}):
+            group["label"][:] = pooled[start : start + len(original)]
         start += len(original)
     (out / "index.parquet").unlink()
     (out / "dataset.json").unlink()

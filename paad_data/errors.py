@@ -69,6 +69,19 @@ class DatasetError(PaadError):
     exit_code = 10
 
 
+class ChunkError(DatasetError):
+    """A shard array's chunk that is missing or does not decode (zarr would read a missing
+    one as its fill value). ``index`` is the chunk, ``rows`` the samples it holds
+    (start, stop), ``missing`` whether its file is absent, ``detail`` its file's key in
+    the array (``c/2/0``) and what is wrong with it; -1, (0, 0), False and "" where the
+    error was rebuilt from its message alone (a DataLoader worker's)."""
+
+    index: int = -1
+    rows: tuple[int, int] = (0, 0)
+    missing: bool = False
+    detail: str = ""
+
+
 class SplitError(PaadError, ValueError):
     """A split request that would leak a day or names a day that does not exist."""
 

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from paad_data.errors import DatasetError
+from paad_data.errors import ChunkError
 
 _DTYPES = frozenset({"bool", "int8", "int16", "int32", "int64", "uint8", "uint16", "uint32",
                      "uint64", "float32", "float64"})
@@ -28,7 +28,8 @@ class ChunkFiles:
     a one-dimensional ``variable_length_bytes`` array with the ``vlen-bytes`` codec alone,
     read as an object array of ``bytes``);
     ``open`` returns None for anything else, and the caller reads through zarr. A missing
-    chunk file is the fill value, as zarr reads it.
+    or undecodable chunk file is a ``ChunkError`` naming the shard, array, chunk and rows
+    (zarr would read a missing one as the fill value; the shard writer writes every chunk).
     """
 
     def __init__(self, folder: Path, *, shape: tuple[int, ...], chunks: tuple[int, ...],
@@ -81,25 +82,31 @@ class ChunkFiles:
         return cls(folder, shape=shape, chunks=chunks, dtype=np.dtype(meta["data_type"]),
                    fill=fill, blosc=len(codecs) == 2)
 
+    @property
+    def count(self) -> int:
+        """The number of chunks along the first axis."""
+        return -(-self.shape[0] // self.chunk_len)
+
+    def key(self, index: int) -> str:
+        """Chunk ``index``'s file, relative to the array's folder (``c/3/0/0``)."""
+        return "/".join(["c", str(index), *(["0"] * (len(self.shape) - 1))])
+
     def read(self, index: int) -> np.ndarray:
-        """Chunk ``index``, cut to the array's length (a view of the decoded chunk)."""
-        stop = min((index + 1) * self.chunk_len, self.shape[0]) - index * self.chunk_len
-        key = self.folder.joinpath("c", str(index), *(["0"] * (len(self.shape) - 1)))
+        """Chunk ``index``, cut to the array's length (a view of the decoded chunk); a
+        ``ChunkError`` where its file is missing or does not decode."""
+        rows = chunk_rows(index, self.chunk_len, self.shape[0])
+        key = self.key(index)
         try:
-            payload = key.read_bytes()
+            payload = self.folder.joinpath(key).read_bytes()
         except FileNotFoundError:
-            if self.vlen:
-                empty = np.empty(stop, dtype=object)
-                empty[:] = [b""] * stop
-                return empty
-            return np.full((stop, *self.chunk_shape[1:]), self.fill, dtype=self.dtype)
+            raise chunk_error(self.folder, index, rows, key, None) from None
         except OSError as err:
-            raise DatasetError(f"{key}: unreadable chunk file: {err}") from err
+            raise chunk_error(self.folder, index, rows, key,
+                              f"unreadable: {err.strerror or err}") from err
         try:
-            return self._decode(payload)[:stop]
+            return self._decode(payload)[: rows[1] - rows[0]]
         except (RuntimeError, ValueError) as err:
-            raise DatasetError(f"{key}: damaged chunk file ({err}); rerun `paad-data "
-                               "extract --force` for this recording") from err
+            raise chunk_error(self.folder, index, rows, key, str(err)) from err
 
     def _decode(self, payload: bytes) -> np.ndarray:
         """One whole chunk from its file's bytes; ValueError where the size is wrong."""
@@ -110,11 +117,16 @@ class ChunkFiles:
             from numcodecs.blosc import decompress
 
             # The blosc header: decoded bytes at offset 4, stored bytes at 12 (little-endian).
+            # Blosc itself decodes a frame cut by a few bytes without a word.
+            if len(payload) < 16:
+                raise ValueError(f"{len(payload)} bytes, shorter than a Blosc header")
             size = int.from_bytes(payload[4:8], "little")
             stored = int.from_bytes(payload[12:16], "little")
-            if size != out.nbytes or stored != len(payload):
-                raise ValueError(f"a frame of {size} bytes in {stored}, expected "
-                                 f"{out.nbytes} in {len(payload)}")
+            if stored != len(payload):
+                raise ValueError(f"{len(payload)} bytes of a {stored}-byte Blosc frame")
+            if size != out.nbytes:
+                raise ValueError(f"a Blosc frame of {size} bytes decoded, expected "
+                                 f"{out.nbytes}")
             decompress(payload, out)
             return out
         if len(payload) != out.nbytes:
@@ -143,3 +155,25 @@ def vlen_bytes_items(payload: bytes, expected: int) -> np.ndarray:
     if pos != len(view):
         raise ValueError(f"{len(view) - pos} bytes after the last item")
     return out
+
+
+def chunk_rows(index: int, chunk_len: int, n: int) -> tuple[int, int]:
+    """The rows (start, stop) that chunk ``index`` holds of an array of ``n`` samples."""
+    start = index * chunk_len
+    return start, min(start + chunk_len, n)
+
+
+def chunk_error(array: Path, index: int, rows: tuple[int, int], key: str,
+                why: str | None) -> ChunkError:
+    """The error for chunk ``index`` (file ``key``) of the shard array whose folder is
+    ``array``: missing where ``why`` is None, else undecodable for that reason."""
+    file = f"{array.name}/{key}"
+    what = (f"no chunk file {file} (zarr would read its rows as the fill value)"
+            if why is None else f"{file} does not decode ({why})")
+    err = ChunkError(f"{array.parent}: array {array.name}: chunk {index} (rows {rows[0]}-"
+                     f"{rows[1] - 1}): {what}; `paad-data validate` lists every damaged "
+                     "chunk, `paad-data extract --force` rewrites the shard from its "
+                     "recording")
+    err.index, err.rows, err.missing = index, rows, why is None
+    err.detail = key if why is None else f"{key}: {why}"
+    return err

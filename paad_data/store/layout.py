@@ -69,15 +69,20 @@ def quiet_vlen_warning() -> None:
 
 
 def open_shard(dataset: Path, shard: str) -> Any:
-    """The shard's Zarr group, opened read-only."""
+    """The shard's Zarr group, opened read-only, as a ``store.shard.ShardGroup``: its
+    arrays raise a ``ChunkError`` (naming shard, array, chunk and rows) for a chunk that is
+    missing or does not decode, where zarr alone would give fill values or its codec's
+    error."""
     import zarr
+
+    from paad_data.store.shard import ShardGroup
 
     quiet_vlen_warning()
     path = shard_path(dataset, shard)
     if not path.is_dir():
         raise DatasetError(f"{path}: shard named in the index is missing; rerun extraction")
     try:
-        return zarr.open_group(str(path), mode="r")
+        return ShardGroup(path, zarr.open_group(str(path), mode="r"))
     except Exception as err:
         raise DatasetError(f"{path}: unreadable shard: {err}") from err
 
@@ -110,8 +115,9 @@ def shard_attrs(dataset: Path, shard: str) -> dict[str, Any]:
 
 def read_shard_array(dataset: Path, shard: str, name: str) -> Any:
     """One whole shard array as numpy: from its chunk files where the layout is the shard
-    writer's (no zarr import), else through zarr. A source shard's ``image`` comes as an
-    object array of its stored files (``store.frames.decode_frames`` decodes them)."""
+    writer's (no zarr import), else through zarr; a missing or undecodable chunk is a
+    ``ChunkError``. A source shard's ``image`` comes as an object array of its stored
+    files (``store.frames.decode_frames`` decodes them)."""
     import numpy as np
 
     from paad_data.store.chunks import ChunkFiles

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from paad_data import names
-from paad_data.errors import DatasetError, SplitError
+from paad_data.errors import ChunkError, DatasetError, SplitError
 from paad_data.resources import load_json_schema
 from paad_data.store.frames import SOURCE, frame_decodes, frame_size, image_kind
 from paad_data.store.layout import (
@@ -28,6 +28,7 @@ from paad_data.store.layout import (
     shard_path,
     shards_dir,
 )
+from paad_data.store.shard import ShardArray, ShardGroup
 from paad_data.store.splits import read_split_table
 
 log = logging.getLogger(__name__)
@@ -167,7 +168,7 @@ def _check_shards(dataset: Path, report: ValidationReport) -> dict[str, ShardFac
     for shard in _shard_names(dataset, report):
         path = shard_path(dataset, shard)
         try:
-            group = zarr.open_group(str(path), mode="r")
+            group = ShardGroup(path, zarr.open_group(str(path), mode="r"))
         except Exception as err:  # zarr raises several types for damaged metadata
             report.problems.append(f"{path}: unreadable shard: {err}")
             continue
@@ -243,34 +244,48 @@ def _check_layout(
 
 
 def _check_contents(
-    path: Path, arrays: dict[str, Any], attrs: dict[str, Any], problems: list[str]
-) -> ShardFacts:
-    """Stamps increasing, labels 0/1 and monotone, NaN only past the plan's end, path image
-    0/255; returns what the index is checked against."""
-    stamp = np.asarray(arrays[names.ARR_STAMP][...], dtype=np.int64)
+    path: Path, arrays: dict[str, ShardArray], attrs: dict[str, Any], problems: list[str]
+) -> ShardFacts | None:
+    """Every chunk of every array there and decoding (each read once); stamps increasing,
+    labels 0/1 and monotone, NaN only past the plan's end, path image 0/255, stored frames
+    that decode; returns what the index is checked against, or None where the stamps or
+    labels cannot be read whole."""
+    whole: dict[str, list[npt.NDArray[Any]]] = {
+        names.ARR_STAMP: [], names.ARR_LABEL: [], names.ARR_PATH_XY: []}
+    path_image = _PathImageCheck()
+    frames = (_FrameCheck(_expected_tail(attrs)[names.ARR_IMAGE])
+              if image_kind(arrays[names.ARR_IMAGE]) == SOURCE else None)
+    visits: dict[str, Callable[[int, npt.NDArray[Any]], None] | None] = {
+        **{name: lambda _, block, kept=kept: kept.append(block) for name, kept in whole.items()},
+        names.ARR_PATH_IMAGE: path_image.visit, names.ARR_LIDAR: None,
+        names.ARR_IMAGE: frames.visit if frames is not None else None,
+    }
+    complete = {name: _scan(path, arrays[name], visit, problems)
+                for name, visit in visits.items()}
+    problems.extend(path_image.problems(path))
+    if frames is not None:
+        problems.extend(frames.problems(path))
+    if complete[names.ARR_PATH_XY]:
+        xy_nan = np.isnan(_joined(whole[names.ARR_PATH_XY], arrays[names.ARR_PATH_XY])
+                          ).any(axis=2)
+        gaps = np.flatnonzero((xy_nan[:, :-1] & ~xy_nan[:, 1:]).any(axis=1))
+        if len(gaps):
+            problems.append(f"{path}/path_xy: NaN before the end of the plan at row(s) "
+                            f"{_rows(gaps)}")
+    if not (complete[names.ARR_STAMP] and complete[names.ARR_LABEL]):
+        return None
+    stamp = np.asarray(_joined(whole[names.ARR_STAMP], arrays[names.ARR_STAMP]),
+                       dtype=np.int64)
     back = np.flatnonzero(np.diff(stamp) <= 0) + 1
     if len(back):
         problems.append(f"{path}/stamp_ns: not strictly increasing at row(s) {_rows(back)}")
-    label = np.asarray(arrays[names.ARR_LABEL][...])
+    label = _joined(whole[names.ARR_LABEL], arrays[names.ARR_LABEL])
     if not np.isin(label, (0, 1)).all():
         problems.append(f"{path}/label: values other than 0 and 1")
     falls = np.flatnonzero((np.diff(label.astype(np.int16), axis=1) < 0).any(axis=1))
     if len(falls):
         problems.append(f"{path}/label: not monotone within the horizon (1 then 0) at "
                         f"row(s) {_rows(falls)}")
-    xy_nan = np.isnan(np.asarray(arrays[names.ARR_PATH_XY][...])).any(axis=2)
-    gaps = np.flatnonzero((xy_nan[:, :-1] & ~xy_nan[:, 1:]).any(axis=1))
-    if len(gaps):
-        problems.append(f"{path}/path_xy: NaN before the end of the plan at row(s) {_rows(gaps)}")
-    for start, block in _blocks(arrays[names.ARR_PATH_IMAGE]):
-        bad = np.flatnonzero(((block != 0) & (block != 255)).reshape(len(block), -1).any(axis=1))
-        if len(bad):
-            problems.append(f"{path}/path_image: values other than 0 and 255 at row(s) "
-                            f"{_rows(bad + start)}")
-            break
-    if image_kind(arrays[names.ARR_IMAGE]) == SOURCE:
-        _check_frames(path, arrays[names.ARR_IMAGE], _expected_tail(attrs)[names.ARR_IMAGE],
-                      problems)
     anomalous: npt.NDArray[np.bool_] = np.asarray(label.astype(bool).any(axis=1))
     first = np.where(anomalous, label.argmax(axis=1), -1).astype(np.int64)
     return ShardFacts(
@@ -278,28 +293,93 @@ def _check_contents(
     )
 
 
-def _check_frames(path: Path, array: Any, shape: tuple[int, ...], problems: list[str]
-                  ) -> None:
+def _scan(path: Path, array: ShardArray, visit: Callable[[int, npt.NDArray[Any]], None] | None,
+          problems: list[str]) -> bool:
+    """Read every chunk of ``array`` once, giving each that decodes to ``visit`` (its first
+    row, its rows); list the missing ones and those that do not decode (by chunk and
+    rows) in ``problems``. True where every chunk was read."""
+    missing: list[ChunkError] = []
+    damaged: list[ChunkError] = []
+    for i in range(array.count):
+        try:
+            block = array.chunk(i)
+        except ChunkError as err:
+            (missing if err.missing else damaged).append(err)
+            continue
+        if visit is not None:
+            visit(array.rows(i)[0], block)
+    where = f"{path}/{array.folder.name}"
+    if missing:
+        problems.append(f"{where}: no chunk file for chunk(s) {_chunks(missing)} (zarr would "
+                        "read those rows as the fill value); rerun `paad-data extract "
+                        "--force` for this recording")
+    if damaged:
+        problems.append(f"{where}: chunk(s) {_chunks(damaged)} do not decode "
+                        f"({'' if len(damaged) == 1 else 'first: '}{damaged[0].detail}); "
+                        "rerun `paad-data extract --force` for this recording")
+    return not (missing or damaged)
+
+
+def _chunks(errors: list[ChunkError], limit: int = 5) -> str:
+    """``1 (rows 32-63), 4 (rows 128-159)``: the chunks of ``errors`` and their rows."""
+    shown = ", ".join(f"{e.index} (rows {e.rows[0]}-{e.rows[1] - 1})" for e in errors[:limit])
+    return f"{shown}, ... ({len(errors)} in all)" if len(errors) > limit else shown
+
+
+def _joined(blocks: list[npt.NDArray[Any]], array: ShardArray) -> npt.NDArray[Any]:
+    """The blocks of a whole array, end to end (an empty array for no samples)."""
+    if not blocks:
+        return np.zeros((0, *array.shape[1:]), dtype=array.dtype)
+    return np.concatenate(blocks)
+
+
+class _PathImageCheck:
+    """Path images hold 0 and 255 only: the rows of the first chunk that holds others."""
+
+    def __init__(self) -> None:
+        self.bad: npt.NDArray[np.int64] | None = None
+
+    def visit(self, start: int, block: npt.NDArray[Any]) -> None:
+        if self.bad is not None:
+            return
+        bad = np.flatnonzero(((block != 0) & (block != 255)).reshape(len(block), -1).any(axis=1))
+        if len(bad):
+            self.bad = bad + start
+
+    def problems(self, path: Path) -> list[str]:
+        if self.bad is None:
+            return []
+        return [f"{path}/path_image: values other than 0 and 255 at row(s) {_rows(self.bad)}"]
+
+
+class _FrameCheck:
     """Every stored frame of a source shard is a JPEG or PNG of the shard's size that
     decodes (``frames.frame_decodes``: the whole compressed stream, at 1/8 scale)."""
-    bad: list[int] = []
-    wrong: list[int] = []
-    want = (shape[1], shape[0])
-    for start, block in _blocks(array):
+
+    def __init__(self, shape: tuple[int, ...]) -> None:
+        self.want = (shape[1], shape[0])
+        self.bad: list[int] = []
+        self.wrong: list[int] = []
+
+    def visit(self, start: int, block: npt.NDArray[Any]) -> None:
         for k, item in enumerate(block):
             data = bytes(item)
             size = frame_size(data)
             if size is None or not frame_decodes(data):
-                bad.append(start + k)
-            elif size != want:
-                wrong.append(start + k)
-    if bad:
-        problems.append(f"{path}/image: stored frame(s) that do not decode at row(s) "
-                        f"{_rows(np.asarray(bad))}; rerun `paad-data extract --force` for "
-                        "this recording")
-    if wrong:
-        problems.append(f"{path}/image: stored frame(s) not {want[0]} x {want[1]} at row(s) "
-                        f"{_rows(np.asarray(wrong))}")
+                self.bad.append(start + k)
+            elif size != self.want:
+                self.wrong.append(start + k)
+
+    def problems(self, path: Path) -> list[str]:
+        out = []
+        if self.bad:
+            out.append(f"{path}/image: stored frame(s) that do not decode at row(s) "
+                       f"{_rows(np.asarray(self.bad))}; rerun `paad-data extract --force` "
+                       "for this recording")
+        if self.wrong:
+            out.append(f"{path}/image: stored frame(s) not {self.want[0]} x {self.want[1]} at "
+                       f"row(s) {_rows(np.asarray(self.wrong))}")
+        return out
 
 
 def _check_index(
@@ -457,19 +537,14 @@ def _check_split_rows(
         report.problems.append(f"{path}: weights must be finite and positive")
 
 
-def _blocks(array: Any) -> Iterator[tuple[int, npt.NDArray[Any]]]:
-    """``(first row, decoded block)`` per chunk along the sample axis: whole-chunk reads."""
-    step = max(int(array.chunks[0]), 1)
-    for start in range(0, int(array.shape[0]), step):
-        yield start, np.asarray(array[start : start + step])
-
-
-def array_sha256(array: Any) -> str:
+def array_sha256(array: ShardArray) -> str:
     """sha256 of an array's decoded contents in C order (independent of chunks and codecs);
     for a variable-length bytes array (stored frames), of each element's length (uint64,
-    little-endian) and its stored bytes, in order."""
+    little-endian) and its stored bytes, in order. A ``ChunkError`` for a chunk that is
+    missing or does not decode."""
     digest = hashlib.sha256()
-    for _, block in _blocks(array):
+    for i in range(array.count):
+        block = array.chunk(i)
         if block.dtype == object:
             for item in block.ravel():
                 data = bytes(item)
@@ -481,7 +556,9 @@ def array_sha256(array: Any) -> str:
 
 
 def array_checksums(dataset: Path) -> dict[str, dict[str, dict[str, Any]]]:
-    """``{shard: {array: {"sha256", "shape", "dtype"}}}`` for every complete shard."""
+    """``{shard: {array: {"sha256", "shape", "dtype"}}}`` for every complete shard; a
+    ``ChunkError`` (naming shard, array, chunk and rows) for a chunk that is missing or
+    does not decode: ``validate_dataset`` lists every such chunk."""
     import zarr
 
     quiet_vlen_warning()
@@ -489,7 +566,7 @@ def array_checksums(dataset: Path) -> dict[str, dict[str, dict[str, Any]]]:
     for shard in _shard_names(dataset, ValidationReport(dataset=dataset)):
         path = shard_path(dataset, shard)
         try:
-            group = zarr.open_group(str(path), mode="r")
+            group = ShardGroup(path, zarr.open_group(str(path), mode="r"))
         except Exception as err:  # reported by validate_dataset as well
             raise DatasetError(f"{path}: unreadable shard: {err}") from err
         out[shard] = {

@@ -1,5 +1,6 @@
 """Chunk files read without zarr: the same values as zarr for every codec the shard writer
-writes, zarr's fill where a chunk file is absent, zarr itself for any other layout."""
+writes, a ChunkError where a chunk file is absent (zarr would read its fill) or cut short,
+zarr itself for any other layout."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from zarr.codecs import BloscCodec, GzipCodec
 
-from paad_data.errors import DatasetError
+from paad_data.errors import ChunkError, DatasetError
 from paad_data.store.chunks import ChunkFiles
 from paad_data.store.writer import ArraySpec, ShardWriter
 
@@ -62,16 +63,20 @@ def test_every_writer_codec_reads_as_zarr_reads_it(
         assert last.shape[0] == (n % chunk or chunk)
 
 
-def test_an_absent_chunk_file_is_the_fill_value(tmp_path: Path) -> None:
+def test_an_absent_chunk_file_is_an_error_not_the_fill_value(tmp_path: Path) -> None:
     group = zarr.open_group(str(tmp_path / "s.zarr"), mode="w", zarr_format=3)
     array = group.create_array("lidar", shape=(10, 3), chunks=(4, 3), dtype="float32",
                                fill_value=float("nan"), compressors=BloscCodec(cname="lz4"))
     array[:4] = 1.0  # chunks 1 and 2 are never written: zarr reads them as its fill
+    assert np.isnan(np.asarray(array[4:])).all()
     files = ChunkFiles.open(tmp_path / "s.zarr" / "lidar")
     assert files is not None
     assert not (tmp_path / "s.zarr" / "lidar" / "c" / "1" / "0").exists()
-    np.testing.assert_array_equal(_read_all(files), np.asarray(array[:]))
-    assert files.read(2).shape == (2, 3)
+    np.testing.assert_array_equal(files.read(0), np.ones((4, 3), np.float32))
+    with pytest.raises(ChunkError, match=r"s.zarr: array lidar: chunk 2 \(rows 8-9\): no "
+                       "chunk file lidar/c/2/0") as caught:
+        files.read(2)
+    assert caught.value.missing and caught.value.index == 2 and caught.value.rows == (8, 10)
 
 
 def test_other_layouts_are_left_to_zarr(tmp_path: Path) -> None:
@@ -94,5 +99,8 @@ def test_a_damaged_chunk_file_names_itself(tmp_path: Path) -> None:
     files = ChunkFiles.open(folder / "lidar")
     assert files is not None
     files.read(0)
-    with pytest.raises(DatasetError, match=str(chunk)):
+    with pytest.raises(DatasetError, match=rf"{folder}: array lidar: chunk 1 \(rows 4-7\): "
+                       r"lidar/c/1/0 does not decode \(\d+ bytes of a \d+-byte Blosc frame"
+                       ) as caught:
         files.read(1)
+    assert isinstance(caught.value, ChunkError) and not caught.value.missing

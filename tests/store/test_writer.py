@@ -146,5 +146,6 @@ def test_chunk_files_read_variable_length_bytes(tmp_path) -> None:
     (tmp_path / "s.zarr" / "image" / "c" / "1").write_bytes(b"\x03\x00\x00\x00\xff")
     from paad_data.errors import DatasetError
 
-    with pytest.raises(DatasetError, match="damaged chunk file"):
+    with pytest.raises(DatasetError, match=r"array image: chunk 1 \(rows 3-5\): image/c/1 "
+                       "does not decode"):
         files.read(1)

@@ -32,10 +32,13 @@ def cli(monkeypatch: pytest.MonkeyPatch, *args: str) -> int:
 
 
 def rewrite_array(ds: SynthDataset, shard: str, name: str, data: np.ndarray) -> None:
+    """Replace one array through zarr, writing every chunk as the shard writer does (zarr
+    leaves out chunks of fill values by default: validate would report them missing)."""
     group = zarr.open_group(str(shard_path(ds.root, shard)), mode="a")
     chunk = group[name].chunks[0]
     group.create_array(name, shape=data.shape, dtype=data.dtype,
-                       chunks=(chunk, *data.shape[1:]), overwrite=True)[...] = data
+                       chunks=(chunk, *data.shape[1:]), overwrite=True,
+                       config={"write_empty_chunks": True})[...] = data
 
 
 def read_array(ds: SynthDataset, shard: str, name: str) -> np.ndarray:
