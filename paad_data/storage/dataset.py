@@ -232,10 +232,8 @@ class RemoteDataset:
                 target.parent.mkdir(parents=True, exist_ok=True)
                 remote.append(f"{self.shard_key(shard)}/{rel}")
                 local.append(target)
-                expect.append((target, size, sha, f"{shard}/{rel}"))
-        with self._translate():
-            if remote:
-                self.fs.get(remote, [str(p) for p in local])
+                expect.append((target, size, sha, f"{shard}{names.SHARD_SUFFIX}/{rel}"))
+        self._download(remote, local, [rel for _, _, _, rel in expect])
         for target, size, sha, rel in expect:
             if target.stat().st_size != size or file_sha256(target) != sha:
                 target.unlink(missing_ok=True)
@@ -245,6 +243,27 @@ class RemoteDataset:
             (state / f"{shard}.json").write_bytes(manifest.to_json())
         self._pull_top(mirror)
         return manifests
+
+    def _download(self, remote: list[str], local: list[Path], rels: list[str]) -> None:
+        """Get the objects ``remote`` (``rels`` under shards/) into ``local``; an object
+        that is not there (a manifest lists it, the store lacks it) is a DatasetError
+        naming it."""
+        if not remote:
+            return
+        gone: list[str] = []
+        with self._translate():
+            try:
+                self.fs.get(remote, [str(p) for p in local])
+            except FileNotFoundError:
+                gone = [rel for key, rel in zip(remote, rels, strict=True)
+                        if not self.fs.exists(key)]
+                if not gone:
+                    raise
+        if gone:
+            more = f" (and {len(gone) - 1} more)" if len(gone) > 1 else ""
+            raise DatasetError(f"{redact(self.url)}/{names.SHARDS_DIR}/{gone[0]}{more}: in its "
+                               "shard's manifest but not in the store (a chunk deleted?); "
+                               "rerun `paad-data extract --force` for this recording")
 
     def _pull_top(self, mirror: Path) -> None:
         """dataset.json, the index and the split files, as the store has them."""
