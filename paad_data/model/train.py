@@ -34,7 +34,7 @@ from paad_data.model.network import PAAD
 from paad_data.model.resnet import ResNet18, load_backbone_weights
 from paad_data.model.stream import KEY_WEIGHT, ChunkStream
 from paad_data.model.train_config import TrainConfig
-from paad_data.store.splits import SplitRows, read_split
+from paad_data.store.splits import SplitRows, read_split, warn_if_stale
 from paad_data.viz.figures import learning_curve
 from paad_data.viz.plot import with_format
 
@@ -242,6 +242,7 @@ def _read_rows(config: TrainConfig) -> tuple[SplitRows, str, SplitRows]:
     """The training rows and the rows scored after each epoch: val where the split has it,
     else test (the reference keeps the checkpoint with the best test average precision)."""
     split = config.split
+    warn_if_stale(config.dataset, split)  # recordings extracted after the split: left out
     train_rows = read_split(config.dataset, split / f"{names.SPLIT_TRAIN}.parquet")
     eval_name = names.SPLIT_VAL if (split / f"{names.SPLIT_VAL}.parquet").is_file() \
         else names.SPLIT_TEST

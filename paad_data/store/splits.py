@@ -5,6 +5,8 @@ validation)."""
 from __future__ import annotations
 
 import dataclasses
+import json
+import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,7 +17,9 @@ import numpy.typing as npt
 
 from paad_data import names
 from paad_data.errors import DatasetError, SplitError
-from paad_data.store.layout import open_shard, require_dataset
+from paad_data.store.layout import index_path, open_shard, require_dataset
+
+log = logging.getLogger(__name__)
 
 SPLIT_COLUMNS = (names.COL_SHARD, names.COL_ROW, names.COL_DAY, names.COL_FLIP, names.COL_WEIGHT)
 
@@ -104,3 +108,75 @@ def read_split(dataset: Path, split_file: Path) -> SplitRows:
         day=np.asarray(table.column(names.COL_DAY).to_pylist(), dtype=str),
         label=label,
     )
+
+
+@dataclass(frozen=True)
+class StaleSplit:
+    """A split made from an index other than the dataset's: ``made_from`` index rows then,
+    ``index_rows`` now, and the recordings (and their shards) that have a row in the index
+    but none in any of the split's files."""
+
+    folder: Path
+    made_from: int
+    index_rows: int
+    recordings: tuple[str, ...]
+    shards: tuple[str, ...]
+
+    def message(self, name: str) -> str:
+        """One line: what the split ``name`` leaves out, and what to do."""
+        head = (f"{self.folder}: split {name} was made from {self.made_from} index rows, the "
+                f"index now has {self.index_rows}")
+        if not self.recordings:
+            return f"{head}; rerun `paad-data split` to make it from this index"
+        shown = ", ".join(self.recordings[:5])
+        if len(self.recordings) > 5:
+            shown += f", ... ({len(self.recordings)} in all)"
+        return (f"{head}: it does not cover {len(self.recordings)} recording(s) extracted "
+                f"since: {shown}; rerun `paad-data split` to train and test on them")
+
+
+def stale_split(folder: Path, index: Any) -> StaleSplit | None:
+    """What the split in ``folder`` leaves out of ``index`` (a Table with at least shard and
+    recording), or None where it was made from an index of as many rows (its
+    ``summary.json`` ``index_rows``). Reads only the summary, then the split files' shard
+    column. The published partition (import-paad, ``source`` in its summary) covers the
+    imported shards by design and is never stale; a split without a summary cannot tell."""
+    import pyarrow.parquet as pq
+
+    try:
+        summary = json.loads((folder / names.SPLIT_SUMMARY_FILE).read_text(encoding="utf-8"))
+        made = summary["index_rows"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if not isinstance(made, int) or summary.get("source") or made == index.num_rows:
+        return None
+    covered: set[str] = set()
+    for part in (names.SPLIT_TRAIN, names.SPLIT_TEST, names.SPLIT_VAL):
+        path = folder / f"{part}.parquet"
+        if path.is_file():
+            try:
+                table = pq.read_table(path, columns=[names.COL_SHARD])
+            except Exception:  # unreadable: validate and the readers say so on their own
+                return None
+            covered.update(table[names.COL_SHARD].to_pylist())
+    recording = dict(zip(index[names.COL_SHARD].to_pylist(),
+                         index[names.COL_RECORDING].to_pylist(), strict=True))
+    left = sorted(s for s in recording if s not in covered)
+    return StaleSplit(folder, made, int(index.num_rows),
+                      tuple(dict.fromkeys(str(recording[s]) for s in left)), tuple(left))
+
+
+def warn_if_stale(dataset: Path, folder: Path) -> StaleSplit | None:
+    """Log one warning where the split in ``folder`` leaves out recordings of ``dataset``'s
+    index (``stale_split``); reads two columns of the index."""
+    import pyarrow.parquet as pq
+
+    try:
+        index = pq.read_table(index_path(dataset), columns=[names.COL_SHARD,
+                                                             names.COL_RECORDING])
+    except Exception:  # a missing or damaged index is the readers' error to give
+        return None
+    stale = stale_split(folder, index)
+    if stale is not None:
+        log.warning("%s", stale.message(folder.name))
+    return stale

@@ -29,7 +29,7 @@ from paad_data.store.layout import (
     shards_dir,
 )
 from paad_data.store.shard import ShardArray, ShardGroup
-from paad_data.store.splits import read_split_table
+from paad_data.store.splits import read_split_table, stale_split
 
 log = logging.getLogger(__name__)
 
@@ -475,7 +475,8 @@ def _split_folders(dataset: Path, report: ValidationReport) -> Iterator[Path]:
 
 
 def _check_splits(dataset: Path, index: Any, report: ValidationReport) -> None:
-    """Each split file's rows exist in the index; no day in two splits of one folder."""
+    """Each split file's rows exist in the index; no day in two splits of one folder; a
+    warning for a split made from an older index (recordings extracted since: left out)."""
     keys = {
         (s, int(r)): (int(t), bool(a))
         for s, r, t, a in zip(
@@ -499,6 +500,9 @@ def _check_splits(dataset: Path, index: Any, report: ValidationReport) -> None:
                 continue
             day_sets[split] = set(table[names.COL_DAY].to_pylist())
             _check_split_rows(path, split, table, keys, report)
+        stale = stale_split(folder, index)
+        if stale is not None:  # the split is consistent, only older than the index
+            report.warnings.append(stale.message(report.split_folders[-1]))
         splits = sorted(day_sets)
         for i, a in enumerate(splits):
             for b in splits[i + 1 :]:
