@@ -84,7 +84,7 @@ def test_the_learning_curve_shows_loss_above_and_average_precision_below() -> No
     assert list(top.lines[0].get_ydata()) == [2.0, 1.5, 1.2, 1.3]
     best = [line for line in bottom.lines if line.get_marker() == "*"]
     assert best and list(best[0].get_xdata()) == [2.0]  # best.pt: the highest AP
-    assert "best.pt: epoch 2" in [t.get_text() for t in bottom.get_legend().get_texts()][-1]
+    assert "best.pt: epoch 2" in [t.get_text() for t in fig.legends[0].get_texts()][-1]
 
 
 def test_one_epoch_draws_a_point_not_a_singular_axis() -> None:
