@@ -34,7 +34,11 @@ def demo(
 
     from paad_data.cli._storage import local_only
 
-    result = run_demo(local_only(workdir, "WORKDIR") or workdir, settings, on_stage)
+    from paad_data.paths import check_output_folder
+
+    workdir = local_only(workdir, "WORKDIR") or workdir
+    check_output_folder(workdir, "WORKDIR")
+    result = run_demo(workdir, settings, on_stage)
     console.print(
         f"[bold green]done[/bold green] in {result.seconds:.0f} s: test PR-AUC "
         f"{result.pr_auc:.3f}, F1 {result.f1:.3f}. Outputs: recordings {result.recordings}, "

@@ -20,8 +20,10 @@ def export_paad(
     """Write OUTPUT/labeled_data_<split>.csv and OUTPUT/images_<split>/ (all: whole dataset)."""
     from paad_data.cli._storage import session
 
+    from paad_data.paths import check_output
     from paad_data.project import dataset_location
 
+    check_output(output, "-o")
     where = session()
     local = where.dataset(dataset_location(dataset))
     from rich.progress import Progress, TextColumn, TimeElapsedColumn

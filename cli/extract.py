@@ -51,6 +51,7 @@ def extract(
 
     from paad_data.api import extract as run_extract
     from paad_data.errors import IncompleteRunError, UsageError
+    from paad_data.paths import check_output
     from paad_data.project import dataset_location
 
     if print_config:
@@ -59,6 +60,7 @@ def extract(
     if not recordings:
         raise UsageError("no recording given: `paad-data extract RECORDING... [-o DATASET]`")
     dataset = dataset_location(output)
+    check_output(dataset, "-o")
     started = time.perf_counter()
     incomplete: IncompleteRunError | None = None
     with _ProgressView() as view:

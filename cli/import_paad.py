@@ -38,8 +38,10 @@ def import_paad(
 
     from paad_data.config import load_config
     from paad_data.interop.importer import import_paad as run_import
+    from paad_data.paths import check_output
     from paad_data.project import dataset_location
 
+    check_output(dataset_location(output), "-o")
     where = session()
     dataset = where.dataset(dataset_location(output), write=True)
     csv_path, images = where.input(csv_file), where.input(images_dir)

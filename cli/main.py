@@ -196,6 +196,24 @@ def _tidy(err: Exception) -> None:
         err.message = message.replace("Value error, ", "")  # type: ignore[attr-defined]
 
 
+# An OSError that no check turned into a PaadError: sysexits.h's EX_IOERR, not 70 (EX_SOFTWARE,
+# an internal error), since the file named is at fault, not paad-data.
+OS_ERROR_EXIT = 74
+
+
+def os_error_text(err: OSError) -> str:
+    """``FILENAME: STRERROR`` (``FILENAME -> FILENAME2`` for a rename), the local copies
+    of the command's URLs named by those URLs, no signed URL's query."""
+    from paad_data.cli._storage import shown_text
+
+    from paad_data.storage.fs import scrub
+
+    reason = err.strerror or str(err) or type(err).__name__
+    names = [str(n) for n in (err.filename, err.filename2) if n is not None]
+    text = f"{' -> '.join(names)}: {reason}" if names else reason
+    return scrub(shown_text(text))
+
+
 def run() -> None:
     """Console entry point: run the app, turning library errors into one line."""
     try:
@@ -220,6 +238,14 @@ def run() -> None:
     except typer.Abort:
         typer.echo("paad-data: aborted", err=True)
         sys.exit(1)
+    except OSError as err:  # a file the checks before the work did not foresee
+        if _usage_error(err):  # click's own errors (a FileError is one)
+            err.show()  # type: ignore[attr-defined]
+            sys.exit(err.exit_code)  # type: ignore[attr-defined]
+        if _state["debug"]:
+            traceback.print_exc()
+        typer.echo(f"paad-data: error: {os_error_text(err)}", err=True)
+        sys.exit(OS_ERROR_EXIT)
     except Exception as err:  # click usage errors and the like
         if _usage_error(err):
             _tidy(err)

@@ -40,8 +40,10 @@ def preview(
 
     from paad_data.config import load_config
     from paad_data.errors import UsageError
+    from paad_data.paths import check_output
     from paad_data.viz.preview import Which, preview_dataset
 
+    check_output(output, "-o", file=True)
     where = session()
     picture = where.output_file(output)  # a URL: drawn locally, uploaded as the command ends
     if at is not None:

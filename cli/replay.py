@@ -78,6 +78,7 @@ def replay(
     from paad_data.cli._storage import local_only, session
 
     from paad_data.config import load_config
+    from paad_data.paths import check_output
     from paad_data.recording.remote import locations
     from paad_data.replay.report import ReplaySettings
     from paad_data.replay.run import replay as run_replay
@@ -88,7 +89,10 @@ def replay(
     settings.check()
     config = load_config(config_file) if config_file is not None else None
     where = session()
-    local = [where.recording(r) for r in locations(recordings)]
+    found = locations(recordings)
+    check_output(output, "-o")  # before any recording is staged or read
+    check_output(mcap, "--mcap", file=len(found) == 1)
+    local = [where.recording(r) for r in found]
     out_dir = where.output(output)
     weights = where.input(checkpoint) if checkpoint is not None else None
     if config is None and weights is not None:

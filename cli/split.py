@@ -70,6 +70,12 @@ def split(
 
     if not by_day:
         raise UsageError("only day splits are supported: add --by-day")
+    from paad_data.paths import check_output
+    from paad_data.project import dataset_location
+    from paad_data.storage.location import join
+
+    check_output(output if output is not None
+                 else join(str(dataset_location(dataset)), names.SPLITS_DIR), "-o")
     result = run_split(dataset, test_days=_days(test_days), test_count=test_count,
                        val_days=_days(val_days) or (), tz=tz,
                        balance=balance.value, seed=seed, folds=folds, name=name,

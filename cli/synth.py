@@ -41,9 +41,11 @@ def synth(
 ) -> None:
     """Write DAYS x RECORDINGS-PER-DAY simulated recordings (camera, LiDAR, MPC plan, drive
     mode), each with a <name>.truth.json of its failures, disengagements and occlusions."""
+    from paad_data.paths import check_output_folder
     from paad_data.synth.faults import parse_fault
 
     out_dir = local_only(out_dir, "OUT_DIR") or out_dir
+    check_output_folder(out_dir, "OUT_DIR")
     faults = [parse_fault(text) for text in fault]
     began = time.perf_counter()
     paths = synthesize(

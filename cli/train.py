@@ -112,8 +112,15 @@ def train(
     from paad_data.api import train_config
     from paad_data.model.device import place
     from paad_data.model.distributed import ranks_from_env
+    from paad_data.paths import check_output
 
     main = ranks_from_env(os.environ).is_main  # under torchrun, rank 0 alone prints
+    if resume is None and output is None:
+        from paad_data.model.train import default_run_dir
+
+        output = str(default_run_dir())
+    check_output(output, "-o")
+    check_output(resume, "--resume")
     where = session()  # URLs: the dataset pulled, the run folder uploaded as it ends
     if resume is not None:
         from paad_data.model.train import resume_config

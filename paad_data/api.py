@@ -291,18 +291,23 @@ def evaluate(
     import contextlib
 
     from paad_data.model.evaluate import evaluate as run_evaluate
+    from paad_data.paths import check_output
     from paad_data.storage.location import default_output
     from paad_data.viz.plot import check_format
 
     check_format(figure_format)
     checkpoint, split_file = as_location(checkpoint), as_location(split_file)
+    split_name = str(split_file).rstrip("/").rsplit("/", 1)[-1]
+    out = as_location(output) if output is not None else default_output(
+        str(checkpoint), f"eval-{split_name}")
+    if out is None and not is_url(checkpoint):  # RUN_DIR/eval-<split>, as model.evaluate
+        out = Path(checkpoint).parent / f"eval-{Path(split_name).stem}"
+    check_output(out, "-o")  # before anything is pulled or scored
     with contextlib.ExitStack() as stack:
         where = locations if locations is not None else stack.enter_context(Locations())
         weights = where.input(checkpoint)
         data_dir = (where.dataset(as_location(dataset)) if dataset is not None
                     else _trained_on(where, weights, split_file))
-        out = as_location(output) if output is not None else default_output(
-            str(checkpoint), f"eval-{str(split_file).rstrip('/').rsplit('/', 1)[-1]}")
         return run_evaluate(weights, where.input(split_file), dataset=data_dir,
                             out_dir=where.output(out) if out is not None else None,
                             device=device, figure_format=figure_format, arch=arch,
