@@ -72,6 +72,10 @@ def extract(
             )
         except IncompleteRunError as err:
             incomplete, results = err, list(err.completed)  # type: ignore[arg-type]
+        except KeyboardInterrupt:
+            from paad_data.cli.main import Interrupted
+
+            raise Interrupted(interrupted_note(recordings, dataset)) from None
     total = 0
     for r in results:
         total += r.n_samples
@@ -92,6 +96,28 @@ def extract(
             err_console.print(f"{failure.recording}: failed: {failure.error}",  # type: ignore[attr-defined]
                               highlight=False, soft_wrap=True)
         raise incomplete
+
+
+def interrupted_note(recordings: list[str], dataset: object) -> str:
+    """What an interrupted extraction kept: the index lists the recordings whose shards
+    completed (the library rebuilds it as it stops), and nothing in the dataset says that
+    the others are missing; so the line says so, and how to finish."""
+    from paad_data.extraction.plan import existing_shards
+    from paad_data.extraction.shard import recording_key
+    from paad_data.recording.remote import locations
+    from paad_data.storage.location import is_url
+
+    finish = "rerun the same command to finish (what is done is kept)"
+    if is_url(dataset):
+        return f"the dataset holds the shards committed so far; {finish}"
+    try:
+        paths = locations(recordings)
+        done = existing_shards(Path(str(dataset)))
+    except Exception:  # a count is a courtesy; the advice stands without it
+        return finish
+    n = sum(recording_key(p) in done for p in paths)
+    return (f"{n} of {len(paths)} recordings extracted (the dataset's index lists those "
+            f"only, and does not say that the run stopped); {finish}")
 
 
 MIN_RATE_S = 0.5  # a rate over less time than this is timer noise, not speed

@@ -57,6 +57,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+class Interrupted(Exception):  # noqa: N818 - what the user did, not an error
+    """Ctrl-C during a command; its message, where given, says what was done and how to go
+    on. ``run`` prints ``paad-data: interrupted; MESSAGE`` and exits 130."""
+
+
 class _LazyGroup(TyperGroup):
     """Commands imported on first use; the group's help lists them from ``COMMANDS``."""
 
@@ -79,6 +84,14 @@ class _LazyGroup(TyperGroup):
         command = typer.main.get_command(sub)
         command.name = cmd_name
         return command
+
+    def invoke(self, ctx: Any) -> Any:
+        # typer turns KeyboardInterrupt into a silent Exit(130): the command's own
+        # Interrupted (what was done, how to go on) or a plain one reaches ``run`` instead.
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt:
+            raise Interrupted() from None
 
     def format_help(self, ctx: Any, formatter: Any) -> None:
         self._listing = True
@@ -199,6 +212,7 @@ def _tidy(err: Exception) -> None:
 # An OSError that no check turned into a PaadError: sysexits.h's EX_IOERR, not 70 (EX_SOFTWARE,
 # an internal error), since the file named is at fault, not paad-data.
 OS_ERROR_EXIT = 74
+INTERRUPTED_EXIT = 130  # 128 + SIGINT, as a shell reports a command killed by Ctrl-C
 
 
 def os_error_text(err: OSError) -> str:
@@ -230,9 +244,16 @@ def run() -> None:
 
         typer.echo(f"paad-data: error: {scrub(shown_text(str(err)))}", err=True)
         sys.exit(err.exit_code)
-    except KeyboardInterrupt:
-        typer.echo("paad-data: interrupted", err=True)
-        sys.exit(130)
+    except (KeyboardInterrupt, Interrupted) as err:
+        note = ""
+        if isinstance(err, Interrupted) and str(err):
+            from paad_data.cli._storage import shown_text
+
+            from paad_data.storage.fs import scrub
+
+            note = scrub(shown_text(str(err)))
+        typer.echo(f"paad-data: interrupted{'; ' + note if note else ''}", err=True)
+        sys.exit(INTERRUPTED_EXIT)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
     except typer.Abort:

@@ -163,8 +163,14 @@ def train(
     if not main:
         run_train(**run)
         return
-    with _EpochBars(total) as bars:
-        result = run_train(**run, progress=bars)
+    try:
+        with _EpochBars(total) as bars:
+            result = run_train(**run, progress=bars)
+    except KeyboardInterrupt:
+        from paad_data.cli.main import Interrupted
+
+        folder = run_dir if resume is not None else output
+        raise Interrupted(_resume_note(where, folder, total)) from None
     console.print(
         f"{where.shown(result.run_dir)}: best {result.history[-1].eval_split} PR-AUC "
         f"{result.best_pr_auc:.4f} (F1 {result.best_f1:.4f}) at epoch {result.best_epoch} of "
@@ -172,6 +178,21 @@ def train(
         f"best.pt, last.pt, metrics.csv, {result.curve.name}",
         highlight=False, soft_wrap=True,
     )
+
+
+def _resume_note(where: Any, folder: Any, total: int) -> str:
+    """How to go on after Ctrl-C: the run folder keeps the last finished epoch."""
+    from paad_data.storage.location import is_url
+
+    shown = where.shown(folder)
+    if is_url(folder):
+        return (f"{shown} keeps the epochs finished (last.pt, uploaded); continue with "
+                f"`paad-data train --resume {shown}`")
+    local = Path(folder)
+    if not (local / "last.pt").is_file():
+        return f"no epoch finished, so {shown} holds nothing to resume; run the command again"
+    return (f"{shown} keeps epoch {_done(local)} of {total} (last.pt); continue with "
+            f"`paad-data train --resume {shown}`")
 
 
 def _describe(config: Any) -> str:

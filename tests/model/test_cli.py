@@ -152,3 +152,30 @@ def test_flag_names_come_from_the_cli(cli, tiny_dataset, tmp_path) -> None:
         assert out.returncode == 2 and text in out.stderr, out.stderr
     gone = cli("train", "--shuffle-labels", cwd=tmp_path)
     assert gone.returncode != 0 and "No such option: --shuffle-labels" in gone.stderr
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="SIGINT to a child process")
+def test_an_interrupted_train_points_to_resume(tiny_dataset, tmp_path) -> None:
+    """Ctrl-C after an epoch: one line naming the epoch kept and the --resume to go on."""
+    import signal
+    import subprocess
+    import time
+
+    run = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "paad_data", "train", "--dataset", str(tiny_dataset.root),
+         "--arch", "tiny", "--modalities", "lidar", "--workers", "1", "--epochs", "500",
+         "-o", str(run)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    while not (run / "metrics.csv").is_file():  # written after last.pt, each epoch
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    last = err.splitlines()[-1]
+    kept = (run / "metrics.csv").read_text().count("\n") - 1
+    assert last == (f"paad-data: interrupted; {run} keeps epoch {kept} of 500 (last.pt); "
+                    f"continue with `paad-data train --resume {run}`"), err
+    assert err.count("paad-data: interrupted") == 1 and "Traceback" not in err
+    assert "best test PR-AUC" not in out
