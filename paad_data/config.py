@@ -173,7 +173,7 @@ class ExtractConfig:
         validate_config_dict(data, source)
         topics = data.get("topics", {})
         default = TopicsConfig()
-        return cls(
+        config = cls(
             topics=TopicsConfig(
                 camera=_merge(default.camera, topics.get("camera", {})),
                 lidar=_merge(default.lidar, topics.get("lidar", {})),
@@ -187,6 +187,17 @@ class ExtractConfig:
             health=_merge(HealthConfig(), data.get("health", {})),
             days=dict(data.get("days", {})),
         )
+        check_camera(config.camera, source)
+        return config
+
+
+def check_camera(camera: CameraConfig, source: str = "config") -> None:
+    """The checks across keys that the schema, one key at a time, cannot make: the path
+    image is the camera view's rows from ``crop_top`` down to ``height_px``."""
+    if camera.crop_top >= camera.height_px:
+        raise ConfigError(f"{source}: camera.crop_top {camera.crop_top} must be below "
+                          f"camera.height_px {camera.height_px} (the path image is the camera "
+                          "view's rows from crop_top down)")
 
 
 def _merge(default: _T, values: dict[str, Any]) -> _T:
@@ -211,10 +222,18 @@ def load_config(path: Path | None) -> ExtractConfig:
     """Load a TOML config file, or the defaults when ``path`` is None."""
     if path is None:
         return ExtractConfig()
+    if path.is_dir():
+        raise ConfigError(f"{path} is a folder, not a config file; give a TOML file (`paad-data "
+                          "extract --print-config > paad-extract.toml` writes the defaults)")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"{path}: config file not found") from None
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not a text file (byte {err.start} is not UTF-8); give a TOML "
+                          "config file") from None
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot be read ({err.strerror or err})") from None
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML: {err}") from None
     # A paad.toml may hold other sections; the extraction config lives under [extract].

@@ -39,7 +39,7 @@ from paad_data.store.atomic import replace_folder
 from paad_data.store.frames import encode_frame, frame_decodes, frame_size
 from paad_data.store.hashing import recording_sha256
 from paad_data.store.index import complete_shards, write_index
-from paad_data.store.install import install_shard, recover_installs
+from paad_data.store.install import NewDataset, install_shard, recover_installs
 from paad_data.store.writer import ShardWriter
 
 log = logging.getLogger(__name__)
@@ -87,8 +87,15 @@ def _read_image(path: Path, camera: CameraConfig, output: OutputConfig) -> U8 | 
 
 
 def _check_inputs(csv_path: Path, images_dir: Path, split_name: str | None) -> None:
+    from paad_data.paths import require_file
+
+    require_file(csv_path, "a CSV file", inside=[p.name for p in sorted(csv_path.glob("*.csv"))],
+                 hint="give the published CSV (labeled_data_*.csv)")
     if not csv_path.is_file():
         raise UsageError(f"{csv_path}: no such CSV file")
+    if images_dir.is_file():
+        raise UsageError(f"{images_dir} is a file, not an image folder; give the folder of the "
+                         "images the CSV names (images_*/)")
     if not images_dir.is_dir():
         raise UsageError(f"{images_dir}: no such image folder")
     if split_name is not None and split_name not in PLACEHOLDER_DAYS:
@@ -171,31 +178,36 @@ def _write_rows(
     start_ns = day_start_ns(day)
     with csv_path.open(newline="", encoding="utf-8") as src:
         reader = csv.DictReader(src)
-        _read_header(csv_path, reader)
-        for fields in reader:
-            try:
-                row = parse_row(fields, n_points=cam.n_path_points,
-                                n_beams=config.topics.lidar.n_beams,
-                                horizon=config.sampling.horizon)
-                image = _read_image(images_dir / row.image_name, cam, config.output)
-            except RowError as err:
-                out.bad.append((reader.line_num, str(err)))
-                continue
-            if out.bad and not skip_bad:
-                continue
-            stamp = start_ns + round(len(out.image_names) * _NS / SAMPLE_RATE_HZ)
-            writer.append({
-                names.ARR_IMAGE: image,
-                names.ARR_PATH_IMAGE: render_path_image(reference_path_xy(row.path_xy), cam),
-                names.ARR_PATH_XY: row.path_xy,
-                names.ARR_LIDAR: row.lidar,
-                names.ARR_LABEL: row.label,
-                names.ARR_STAMP: np.int64(stamp),
-            })
-            out.image_names.append(row.image_name)
-            out.n_anomalous += int(row.label.any())
-            if progress is not None:
-                progress(len(out.image_names))
+        try:
+            _read_header(csv_path, reader)
+            for fields in reader:
+                try:
+                    row = parse_row(fields, n_points=cam.n_path_points,
+                                    n_beams=config.topics.lidar.n_beams,
+                                    horizon=config.sampling.horizon)
+                    image = _read_image(images_dir / row.image_name, cam, config.output)
+                except RowError as err:
+                    out.bad.append((reader.line_num, str(err)))
+                    continue
+                if out.bad and not skip_bad:
+                    continue
+                stamp = start_ns + round(len(out.image_names) * _NS / SAMPLE_RATE_HZ)
+                writer.append({
+                    names.ARR_IMAGE: image,
+                    names.ARR_PATH_IMAGE: render_path_image(reference_path_xy(row.path_xy), cam),
+                    names.ARR_PATH_XY: row.path_xy,
+                    names.ARR_LIDAR: row.lidar,
+                    names.ARR_LABEL: row.label,
+                    names.ARR_STAMP: np.int64(stamp),
+                })
+                out.image_names.append(row.image_name)
+                out.n_anomalous += int(row.label.any())
+                if progress is not None:
+                    progress(len(out.image_names))
+        except UnicodeDecodeError:  # a binary file given for the CSV (text is read in blocks)
+            where = f"after line {reader.line_num}" if reader.line_num else "in its first line"
+            raise DatasetError(f"{csv_path}: not a text CSV file (bytes that are not UTF-8 "
+                               f"{where}); give the published CSV (labeled_data_*.csv)") from None
     if out.bad and not skip_bad:
         raise DatasetError(_bad_rows_message(csv_path, out.bad))
     if not out.image_names:
@@ -225,6 +237,7 @@ def import_paad(
     csv_path, images_dir = Path(csv_path), Path(images_dir)
     _check_inputs(csv_path, images_dir, split_name)
     day = placeholder_day(split_name)
+    created = NewDataset(dataset)  # a first import that fails leaves no dataset folder
     shards = layout.shards_dir(dataset)
     shards.mkdir(parents=True, exist_ok=True)
     if recover_installs(dataset):
@@ -244,6 +257,7 @@ def import_paad(
     except BaseException:
         writer.abort()
         shutil.rmtree(tmp, ignore_errors=True)
+        created.discard_if_empty()
         raise
     name = shard_name(csv_path, sha)
     install_shard(dataset, tmp, name, _imported_shard_of(dataset, csv_path))

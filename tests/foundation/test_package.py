@@ -85,6 +85,36 @@ def test_config_not_toml(tmp_path) -> None:
         load_config(path)
 
 
+def test_a_config_that_is_no_text_file_is_named(tmp_path) -> None:
+    folder = tmp_path / "configs"
+    folder.mkdir()
+    with pytest.raises(ConfigError, match=rf"^{folder} is a folder, not a config file; give a "
+                                          "TOML file"):
+        load_config(folder)
+    binary = tmp_path / "run.bag"
+    binary.write_bytes(b"#ROSBAG V2.0\n\x00\xb9\xff" * 10)
+    with pytest.raises(ConfigError, match=rf"^{binary}: not a text file \(byte 14 is not "
+                                          r"UTF-8\); give a TOML config file$"):
+        load_config(binary)
+
+
+@pytest.mark.parametrize(("toml", "crop", "height"), [
+    ("[camera]\ncrop_top = 300\n", 300, 240),       # the default height_px
+    ("[camera]\nheight_px = 100\n", 112, 100),      # the default crop_top
+    ("[camera]\nheight_px = 120\ncrop_top = 120\n", 120, 120),
+])
+def test_crop_top_must_lie_inside_the_camera_view(tmp_path, toml, crop, height) -> None:
+    path = tmp_path / "camera.toml"
+    path.write_text(toml)
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    assert str(info.value) == (f"{path}: camera.crop_top {crop} must be below camera.height_px "
+                               f"{height} (the path image is the camera view's rows from "
+                               "crop_top down)")
+    path.write_text("[camera]\nheight_px = 120\ncrop_top = 119\n")
+    assert load_config(path).camera.crop_top == 119
+
+
 def test_every_error_has_distinct_exit_code() -> None:
     def subclasses(cls: type) -> list[type]:
         out = []

@@ -139,8 +139,7 @@ def test_malformed_rows_are_all_reported_by_line(tmp_path):
         assert f"line {line}:" in message
     assert "4 row(s)" in message and "--skip-bad" in message
     assert "\n" not in message
-    assert not layout.index_path(tmp_path / "ds").exists()
-    assert not list(layout.shards_dir(tmp_path / "ds").iterdir())
+    assert not (tmp_path / "ds").exists()  # a first import that fails leaves no dataset
 
 
 def test_skip_bad_skips_and_counts(tmp_path):
@@ -162,6 +161,33 @@ def test_missing_column_and_bad_split_name(tmp_path):
         import_paad(csv_path, images, tmp_path / "ds")
     with pytest.raises(UsageError, match="--split-name"):
         import_paad(csv_path, images, tmp_path / "ds", split_name="holdout")
+
+
+def test_inputs_of_the_wrong_kind_are_named(tmp_path):
+    csv_path, images = write_set(tmp_path / "src", make_rows(2))
+    ds = tmp_path / "ds"
+    with pytest.raises(UsageError) as err:
+        import_paad(csv_path.parent, images, ds)
+    assert str(err.value) == (f"{csv_path.parent} is a folder, not a CSV file; give "
+                              f"{csv_path.parent}/{csv_path.name}")
+    with pytest.raises(UsageError, match=rf"^{images} is a folder, not a CSV file; give the "
+                                         r"published CSV \(labeled_data_\*.csv\)$"):
+        import_paad(images, images, ds)
+    with pytest.raises(UsageError, match=rf"^{csv_path} is a file, not an image folder"):
+        import_paad(csv_path, csv_path, ds)
+    parquet = tmp_path / "index.parquet"
+    pq.write_table(pa.table({"x": list(range(1000))}), parquet)
+    with pytest.raises(DatasetError) as err:
+        import_paad(parquet, images, ds)
+    assert str(err.value) == (f"{parquet}: not a text CSV file (bytes that are not UTF-8 in "
+                              "its first line); give the published CSV (labeled_data_*.csv)")
+    assert not ds.exists()
+    text = csv_path.read_bytes()
+    csv_path.write_bytes(text + b"\xff\xfe" * 10_000)  # text, then bytes that are not
+    with pytest.raises(DatasetError, match=rf"^{csv_path}: not a text CSV file \(bytes that "
+                                           r"are not UTF-8 after line \d+\)"):
+        import_paad(csv_path, images, ds)
+    assert not ds.exists()
 
 
 def test_reimport_replaces_the_shard(published, tmp_path):
