@@ -160,14 +160,32 @@ STORAGE_LOGGERS = ("botocore", "aiobotocore", "boto3", "s3fs", "gcsfs", "fsspec"
 # Dask's LocalCluster announces its scheduler, workers and dashboard at INFO: shown with
 # --verbose only.
 CLUSTER_LOGGERS = ("distributed", "dask", "tornado", "bokeh")
+# The figures' back ends: fontTools logs each font it subsets into a PDF at INFO ("maxp
+# pruned", glyph IDs), matplotlib's font manager its font scores and Pillow its PNG chunks
+# at DEBUG; nothing a user acts on, so WARNING even with --verbose.
+PLOT_LOGGERS = ("fontTools", "matplotlib", "PIL")
+
+
+def _within(name: str, loggers: tuple[str, ...]) -> bool:
+    return any(name == n or name.startswith(n + ".") for n in loggers)
+
+
+def library_level(name: str, verbose: bool) -> int | None:
+    """The least level shown of logger ``name``: WARNING for the figures' back ends; for
+    the storage and cluster libraries WARNING, or with ``verbose`` INFO (never DEBUG, where
+    the storage libraries print request headers); None for any other logger."""
+    if _within(name, PLOT_LOGGERS):
+        return logging.WARNING
+    if _within(name, STORAGE_LOGGERS + CLUSTER_LOGGERS):
+        return logging.INFO if verbose else logging.WARNING
+    return None
 
 
 def quiet_libraries(verbose: bool) -> None:
-    """The libraries' loggers at WARNING, or with ``verbose`` at INFO (never at DEBUG,
-    where the storage libraries print request headers); and the same as a filter on the
+    """The libraries' loggers at their ``library_level``; and the same as a filter on the
     root's handlers, since distributed sets its loggers' levels again when imported."""
-    for name in STORAGE_LOGGERS + CLUSTER_LOGGERS:
-        logging.getLogger(name).setLevel(logging.INFO if verbose else logging.WARNING)
+    for name in STORAGE_LOGGERS + CLUSTER_LOGGERS + PLOT_LOGGERS:
+        logging.getLogger(name).setLevel(library_level(name, verbose) or logging.NOTSET)
     for handler in logging.getLogger().handlers:
         for old in [f for f in handler.filters if isinstance(f, _LibraryLevels)]:
             handler.removeFilter(old)
@@ -175,17 +193,15 @@ def quiet_libraries(verbose: bool) -> None:
 
 
 class _LibraryLevels(logging.Filter):
-    """Drops the libraries' records below their level: INFO with --verbose, else WARNING."""
+    """Drops the libraries' records below their ``library_level``."""
 
     def __init__(self, verbose: bool) -> None:
         super().__init__()
-        self.least = logging.INFO if verbose else logging.WARNING
+        self.verbose = verbose
 
     def filter(self, record: logging.LogRecord) -> bool:
-        name = record.name
-        if any(name == n or name.startswith(n + ".") for n in STORAGE_LOGGERS + CLUSTER_LOGGERS):
-            return record.levelno >= self.least
-        return True
+        least = library_level(record.name, self.verbose)
+        return least is None or record.levelno >= least
 
 
 def _usage_error(err: BaseException) -> bool:
