@@ -26,16 +26,13 @@ def inspect(
                                        help="Folder of .msg definitions (repeatable)."),
 ) -> None:
     """Summarise each recording without writing anything; a broken one gives one error line."""
-    from paad_data.errors import UsageError
     from paad_data.extraction.inspect import inspect_location
-    from paad_data.recording.remote import locations
+    from paad_data.recording.remote import found_recordings
     from paad_data.storage.fs import scrub
     from paad_data.storage.location import text
 
     config = load_config(config_file)
-    paths = locations(recordings)
-    if not paths:
-        raise UsageError("no recordings found in " + ", ".join(map(text, recordings)))
+    paths = found_recordings(recordings)
     reports: list[dict[str, Any]] = []
     failed: list[int] = []
     for path in paths:

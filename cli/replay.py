@@ -79,7 +79,7 @@ def replay(
 
     from paad_data.config import load_config
     from paad_data.paths import check_output
-    from paad_data.recording.remote import locations
+    from paad_data.recording.remote import found_recordings
     from paad_data.replay.report import ReplaySettings
     from paad_data.replay.run import replay as run_replay
 
@@ -89,7 +89,7 @@ def replay(
     settings.check()
     config = load_config(config_file) if config_file is not None else None
     where = session()
-    found = locations(recordings)
+    found = found_recordings(recordings)
     check_output(output, "-o")  # before any recording is staged or read
     check_output(mcap, "--mcap", file=len(found) == 1)
     local = [where.recording(r) for r in found]

@@ -23,7 +23,7 @@ from paad_data.extraction.shard import (
     shard_name,
     usable_cores,
 )
-from paad_data.recording.remote import locations
+from paad_data.recording.remote import found_recordings
 from paad_data.storage.location import Location, is_url
 from paad_data.store import layout
 from paad_data.store.index import write_index
@@ -62,7 +62,7 @@ def extract(
                                 workers=workers, force=force, progress=progress,
                                 executor=executor)
     dataset = Path(dataset)
-    paths = locations(recordings)
+    paths = found_recordings(recordings)  # none found: an error before anything is written
     created = NewDataset(dataset)
     layout.shards_dir(dataset).mkdir(parents=True, exist_ok=True)
     if recover_installs(dataset):

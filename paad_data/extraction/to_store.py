@@ -25,11 +25,11 @@ def extract_to_store(
     executor: Executor | None,
 ) -> list[ExtractResult]:
     """``extract.run.extract`` for a dataset at ``url``: the same results, byte for byte."""
-    from paad_data.recording.remote import locations
+    from paad_data.recording.remote import found_recordings
 
     store = RemoteDataset(url)
     store.check_reachable()
-    paths = locations(recordings)
+    paths = found_recordings(recordings)
     store.sweep()  # shards a killed run left uncommitted
     with tempfile.TemporaryDirectory(prefix="paad-index-") as tmp:
         mirror = Path(tmp) / "dataset"

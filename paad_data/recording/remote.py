@@ -235,6 +235,20 @@ def locations(given: Sequence[str | Path]) -> list[str | Path]:
     return out
 
 
+def found_recordings(given: Sequence[str | Path]) -> list[str | Path]:
+    """``locations(given)``; a ``UsageError`` naming ``given`` where none is found (an empty
+    folder, a folder of other files), so that a command writes nothing for it."""
+    from paad_data.errors import UsageError
+    from paad_data.storage.location import as_location, text
+
+    found = locations(given)
+    if not found:
+        raise UsageError("no recordings found in "
+                         + ", ".join(text(as_location(g)) for g in given)
+                         + " (ROS1 .bag files, ROS2 bag folders, .mcap files)")
+    return found
+
+
 # Ranged reads of a ROS1 bag seek to every chunk's header and index records: small
 # blocks, or each seek would fetch a whole chunk's worth of data.
 ROS1_BLOCK_BYTES = 64 * 1024

@@ -229,3 +229,22 @@ def test_a_damaged_recording_is_one_line_on_stderr(tmp_path: Path, suffix: str) 
     assert done.returncode != 0 and done.stdout == ""
     assert done.stderr.count("\n") == 1, done.stderr
     assert done.stderr.startswith(f"paad-data: error: {bad}: ")
+
+
+def test_a_folder_without_recordings_is_an_error_before_anything_is_written(
+        cli: Cli, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from paad_data import errors
+
+    monkeypatch.chdir(tmp_path)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (tmp_path / "notes").mkdir()
+    (tmp_path / "notes" / "README.txt").write_text("no recording here")
+    for given in (empty, tmp_path / "notes"):
+        r = cli("extract", given, "-o", tmp_path / "ds")
+        assert r.code == errors.UsageError.exit_code == 2, r
+        assert r.error_line() == (f"paad-data: error: no recordings found in {given} (ROS1 .bag "
+                                  "files, ROS2 bag folders, .mcap files)")
+        assert r.out == "" and not (tmp_path / "ds").exists()
+    assert cli("inspect", empty).error_line() == cli("extract", empty).error_line()
+    assert not (tmp_path / "dataset").exists()
