@@ -248,3 +248,24 @@ def test_a_folder_without_recordings_is_an_error_before_anything_is_written(
         assert r.out == "" and not (tmp_path / "ds").exists()
     assert cli("inspect", empty).error_line() == cli("extract", empty).error_line()
     assert not (tmp_path / "dataset").exists()
+
+
+def test_tables_written_to_a_pipe_are_not_cut_to_the_terminal_width(
+        cli: Cli, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Piped output (here: captured) holds every topic name and column whole; a terminal
+    keeps its width."""
+    import io
+
+    from paad_data.cli._common import _Console
+
+    monkeypatch.setenv("COLUMNS", "80")  # rich's width for a pipe, unless told otherwise
+    bag = write_recording(tmp_path / "field-recording-of-a-long-day.bag", fmt="bag", seed=0,
+                          minutes=0.1, knobs=Knobs(draft_camera=True))
+    r = cli("inspect", bag)
+    assert r.code == 0, r
+    assert "/terrasentia/usb_cam_node/rotated/compressed" in r.out
+    assert "sensor_msgs/msg/CompressedImage" in r.out and "rate_hz" in r.out
+    assert "…" not in r.out
+    assert max(len(line) for line in r.out.splitlines()) > 80
+    terminal = _Console(file=io.StringIO(), force_terminal=True)
+    assert terminal.width == 80
