@@ -24,9 +24,11 @@ def export_checkpoint(
     """Write CHECKPOINT's weights in the authors' layout (the paad architecture only)."""
     from paad_data.model.checkpoint import export_checkpoint as run_export
     from paad_data.model.layouts import REFERENCE_TENSORS
+    from paad_data.paths import require_checkpoint
 
     if layout != "reference":
         raise UsageError(f"--layout {layout}: only reference can be written")
+    require_checkpoint(checkpoint)
     from paad_data.cli._storage import local_only
 
     path = run_export(checkpoint, local_only(output, "--output") or output, layout)

@@ -31,8 +31,10 @@ def export_model(
     """Write the model of CHECKPOINT as ONNX with a dynamic batch size, and its sidecar."""
     from paad_data.deploy.export import check_opset
     from paad_data.deploy.export import export_model as run_export
+    from paad_data.paths import require_checkpoint
 
     check_opset(opset)
+    require_checkpoint(checkpoint)
     fmt = "torchscript" if torchscript else "onnx"
     from paad_data.cli._storage import local_only
 

@@ -29,12 +29,17 @@ def export_paad(
     from rich.progress import Progress, TextColumn, TimeElapsedColumn
 
     from paad_data.interop.exporter import export_paad as run_export
+    from paad_data.paths import require_split_file
+
+    split_file = where.input(split) if split else None
+    if split_file is not None:
+        require_split_file(split_file, shown=where.shown(split))
 
     with Progress(TextColumn("{task.description}"), TextColumn("{task.completed} rows"),
                   TimeElapsedColumn(), console=err_console, transient=True) as bar:
         task = bar.add_task("export", total=None)
         result = run_export(
-            local, where.output(output), split_file=where.input(split) if split else None,
+            local, where.output(output), split_file=split_file,
             progress=lambda n: bar.update(task, completed=n) if n % 64 == 0 else None,
         )
     console.print(f"wrote {where.shown(result.csv)}: {result.n_rows} rows "

@@ -40,7 +40,7 @@ def preview(
 
     from paad_data.config import load_config
     from paad_data.errors import UsageError
-    from paad_data.paths import check_output
+    from paad_data.paths import check_output, require_split_file
     from paad_data.viz.preview import Which, preview_dataset
 
     check_output(output, "-o", file=True)
@@ -66,7 +66,10 @@ def preview(
     if folder.is_file():
         raise UsageError(f"{where.shown(target)} is a file: a recording needs --at SECONDS")
     which = Which.ANOMALOUS if anomalous else Which.NORMAL if normal else Which.ANY
-    result = preview_dataset(folder, picture, split_file=where.input(split) if split else None,
+    split_file = where.input(split) if split else None
+    if split_file is not None:
+        require_split_file(split_file, shown=where.shown(split))
+    result = preview_dataset(folder, picture, split_file=split_file,
                              n=n, which=which, seed=seed, cols=cols, scale=scale)
     console.print(f"wrote {where.shown(result.path)}: {len(result.rows)} datapoints, "
                   f"{result.size[0]} x {result.size[1]} px", highlight=False, soft_wrap=True)

@@ -78,7 +78,7 @@ def replay(
     from paad_data.cli._storage import local_only, session
 
     from paad_data.config import load_config
-    from paad_data.paths import check_output
+    from paad_data.paths import check_output, require_checkpoint
     from paad_data.recording.remote import found_recordings
     from paad_data.replay.report import ReplaySettings
     from paad_data.replay.run import replay as run_replay
@@ -95,6 +95,8 @@ def replay(
     local = [where.recording(r) for r in found]
     out_dir = where.output(output)
     weights = where.input(checkpoint) if checkpoint is not None else None
+    if weights is not None:
+        require_checkpoint(weights, shown=where.shown(checkpoint), option="--checkpoint")
     if config is None and weights is not None:
         config = _trained_config(where, weights)
     annotated = None if mcap is None else (

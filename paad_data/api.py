@@ -191,11 +191,20 @@ def train_config(
     if is_url(where_data) and cache is None and locations is None:
         raise UsageError(f"{redact(str(where_data))}: a dataset URL needs cache=DIR (the local "
                          "copy is kept there) or locations=Locations()")
+    _check_weights(init_from, "--init-from", checkpoint=True)
+    _check_weights(backbone_weights, "--backbone-weights", checkpoint=False)
     where = locations if locations is not None else Locations()
     data = where.dataset(where_data, cache=_path(cache))
     split_dir = data / names.SPLITS_DIR / names.DEFAULT_SPLIT_NAME
     if split is not None:
-        split_dir = where.input(as_location(split))
+        split = _split_folder(as_location(split))
+        split_dir = where.input(split)
+        if split_dir.is_file():
+            shown = where.shown(split)
+            folder = shown.rstrip("/").rsplit("/", 1)[0] if "/" in shown else "."
+            raise UsageError(f"--split {shown} is a file, not a split folder; give the folder "
+                             f"holding {names.SPLIT_TRAIN}.parquet and {names.SPLIT_TEST}"
+                             f".parquet, e.g. {folder}")
         if locations is None and is_url(as_location(split)) \
                 and not split_dir.resolve().is_relative_to(data.resolve()):
             # A copy outside the dataset's would go with this throwaway Locations.
@@ -215,6 +224,30 @@ def train_config(
     frozen: dict[str, Any] = {"freeze_backbone": freeze, "bn_frozen": bn_frozen}
     return dataclasses.replace(config, model=dataclasses.replace(
         config.model, **{k: v for k, v in frozen.items() if v is not None}))
+
+
+def _split_folder(split: Location) -> Location:
+    """A split's training file given for ``--split`` stands for its folder."""
+    from paad_data.storage.location import basename, parent
+
+    train_file = f"{names.SPLIT_TRAIN}.parquet"
+    if is_url(split):
+        return parent(str(split)) if basename(str(split)) == train_file else split
+    local = Path(split)
+    return local.parent if local.name == train_file and local.is_file() else split
+
+
+def _check_weights(path: PathLike | None, option: str, *, checkpoint: bool) -> None:
+    """A folder given for a weights file: named, with the checkpoints it holds."""
+    from paad_data.paths import require_checkpoint, require_file
+
+    if path is None or is_url(as_location(path)):
+        return
+    if checkpoint:
+        require_checkpoint(Path(path), option=option)
+    else:
+        require_file(Path(path), "a weights file", option=option,
+                     hint="give the .pth or .pt file of the weights")
 
 
 def train(
@@ -291,7 +324,7 @@ def evaluate(
     import contextlib
 
     from paad_data.model.evaluate import evaluate as run_evaluate
-    from paad_data.paths import check_output
+    from paad_data.paths import check_output, require_checkpoint, require_split_file
     from paad_data.storage.location import default_output
     from paad_data.viz.plot import check_format
 
@@ -306,9 +339,12 @@ def evaluate(
     with contextlib.ExitStack() as stack:
         where = locations if locations is not None else stack.enter_context(Locations())
         weights = where.input(checkpoint)
+        require_checkpoint(weights, shown=where.shown(checkpoint))
+        split_local = where.input(split_file)
+        require_split_file(split_local, shown=where.shown(split_file))
         data_dir = (where.dataset(as_location(dataset)) if dataset is not None
                     else _trained_on(where, weights, split_file))
-        return run_evaluate(weights, where.input(split_file), dataset=data_dir,
+        return run_evaluate(weights, split_local, dataset=data_dir,
                             out_dir=where.output(out) if out is not None else None,
                             device=device, figure_format=figure_format, arch=arch,
                             shown=where.shown)

@@ -84,3 +84,9 @@ def require_checkpoint(path: Path, *, shown: str | None = None, option: str = ""
     """``require_file`` for a checkpoint: a run folder given names its best.pt/last.pt."""
     require_file(path, "a checkpoint file", shown=shown, option=option, inside=RUN_CHECKPOINTS,
                  hint="it holds no best.pt or last.pt; give RUN_DIR/best.pt of a train run")
+
+
+def require_split_file(path: Path, *, shown: str | None = None, option: str = "--split") -> None:
+    """``require_file`` for a split file: a split folder given names its files."""
+    require_file(path, "a split file", shown=shown, option=option, inside=SPLIT_FILES,
+                 hint="give a split file, e.g. DATASET/splits/default/test.parquet")

@@ -14,6 +14,7 @@ import numpy.typing as npt
 
 from paad_data.config import ExtractConfig
 from paad_data.errors import MissingExtraError, TrainingError
+from paad_data.paths import require_file
 
 DEPLOY_EXTRA = "deploy"
 
@@ -50,6 +51,9 @@ def read_sidecar(model_path: Path) -> Sidecar:
     """The sidecar of ``model_path``; a ``TrainingError`` naming the file if it is missing
     or not one of ``export-model``'s."""
     path = sidecar_of(model_path)
+    require_file(model_path, "a model file",
+                 inside=[p.name for p in sorted(model_path.glob("*.onnx"))],
+                 hint="write one with `paad-data export-model RUN/best.pt -o paad.onnx`")
     if not model_path.is_file():
         raise TrainingError(f"{model_path}: no such model file; write one with "
                             "`paad-data export-model RUN/best.pt -o paad.onnx`")

@@ -143,6 +143,15 @@ def test_flags_override_the_recipe(cli, captured, tiny_dataset, tmp_path) -> Non
     assert "BatchNorm fixed" in frozen.stderr
 
 
+def test_a_splits_training_file_stands_for_its_folder(cli, captured, tiny_dataset,
+                                                       tmp_path) -> None:
+    out = cli("train", "--dataset", str(tiny_dataset.root), "--arch", "tiny", "--split",
+              str(tiny_dataset.splits / "train.parquet"), "-o", str(tmp_path / "run"),
+              cwd=tmp_path)
+    assert out.returncode == 130, out.stderr  # the stand-in for training stops it
+    assert captured["config"].split == tiny_dataset.splits.resolve()
+
+
 def test_flag_names_come_from_the_cli(cli, tiny_dataset, tmp_path) -> None:
     (tmp_path / "dataset").symlink_to(tiny_dataset.root)
     for args, text in ((("--modalities", "radar"), "modalities radar"),
