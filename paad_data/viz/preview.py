@@ -243,14 +243,20 @@ def choose_rows(anomalous: npt.ArrayLike, n: int, which: Which, seed: int) -> li
     return sorted(picked)
 
 
+# Each format's own flags: OpenCV warns on stderr of a flag the format does not take (a
+# PNG compression level passed to a JPEG write).
+_WRITE_FLAGS = {".png": [cv2.IMWRITE_PNG_COMPRESSION, 9], ".jpg": [cv2.IMWRITE_JPEG_QUALITY, 95],
+                ".jpeg": [cv2.IMWRITE_JPEG_QUALITY, 95]}
+
+
 def write_png(path: Path, rgb: U8) -> None:
     """Write an RGB array as a PNG (or JPEG, by the suffix); UsageError for other suffixes."""
     path = Path(path)
-    if path.suffix.lower() not in {".png", ".jpg", ".jpeg"}:
+    suffix = path.suffix.lower()
+    if suffix not in _WRITE_FLAGS:
         raise UsageError(f"{path}: write pictures as .png (or .jpg)")
     path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR),
-                       [cv2.IMWRITE_PNG_COMPRESSION, 9]):
+    if not cv2.imwrite(str(path), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), _WRITE_FLAGS[suffix]):
         raise UsageError(f"{path}: cannot be written; check the folder")
 
 

@@ -191,3 +191,18 @@ def test_times_shown_are_never_minus_zero() -> None:
     assert f"{seconds_after(0, 3_000_000):.2f}" == "0.00"  # a tick 3 ms before the start
     assert f"{seconds_after(1_234_000_000, 0):.2f}" == "1.23"
     assert f"{seconds_after(0, 20_000_000):.2f}" == "-0.02"
+
+
+@pytest.mark.parametrize("suffix", [".png", ".jpg", ".jpeg", ".JPG"])
+def test_a_picture_is_written_with_its_formats_flags_only(tmp_path, capfd, suffix) -> None:
+    """OpenCV writes on stderr itself ("[ WARN:0@...] ... An unsupported key(16) was
+    specified") when a JPEG write gets the PNG compression flag."""
+    rgb = np.zeros((24, 32, 3), np.uint8)
+    rgb[:, :16] = (200, 30, 10)
+    path = tmp_path / f"picture{suffix}"
+    capfd.readouterr()
+    preview.write_png(path, rgb)
+    assert capfd.readouterr().err == ""
+    back = cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
+    error = np.abs(back.astype(int) - rgb)
+    assert error.max() == 0 if suffix == ".png" else error.mean() < 3  # JPEG at quality 95
