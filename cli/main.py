@@ -17,7 +17,7 @@ import traceback
 from typing import Any
 
 import typer
-from typer.core import TyperCommand, TyperGroup
+from typer.core import TyperArgument, TyperCommand, TyperGroup
 
 import paad_data
 from paad_data.errors import PaadError
@@ -62,6 +62,22 @@ class Interrupted(Exception):  # noqa: N818 - what the user did, not an error
     on. ``run`` prints ``paad-data: interrupted; MESSAGE`` and exits 130."""
 
 
+class _Argument(TyperArgument):
+    """A positional argument in the help as click shows one: ``RECORDINGS...``,
+    ``CHECKPOINT`` or ``[DATASET]`` in the usage line (typer's own marks a required one
+    ``{CHECKPOINT}``), and no Python type (``<list[str]>``) beside its help."""
+
+    def display_type_rich(self, ctx: Any) -> str | None:  # noqa: ARG002 - typer's signature
+        return None
+
+    def _rich_display_name(self) -> str:
+        return self.display_name_raw + ("..." if self.nargs != 1 else "")
+
+    def _usage_display_name(self) -> str:
+        name = self.display_name_raw if self.required else f"[{self.display_name_raw}]"
+        return name + ("..." if self.nargs != 1 else "")
+
+
 class _LazyGroup(TyperGroup):
     """Commands imported on first use; the group's help lists them from ``COMMANDS``."""
 
@@ -83,6 +99,9 @@ class _LazyGroup(TyperGroup):
         module.register(sub)
         command = typer.main.get_command(sub)
         command.name = cmd_name
+        for param in command.params:
+            if type(param) is TyperArgument:
+                param.__class__ = _Argument  # the same fields; only the help differs
         return command
 
     def invoke(self, ctx: Any) -> Any:

@@ -162,22 +162,34 @@ def test_debug_shows_the_traceback_and_keeps_the_exit_code(cli: Cli, tmp_path: P
 
 def test_help_names_arguments_as_the_docstrings_do_and_flags_take_no_value() -> None:
     """Each command's usage line names its arguments in capitals, as its docstring and the
-    docs do (not typer's lower-case parameter names); a flag shows no metavar."""
+    docs do (not typer's lower-case parameter names), as click shows them (``RECORDINGS...``,
+    ``CHECKPOINT``, ``[DATASET]``; not typer's ``{CHECKPOINT}``); no option or argument
+    shows a Python type (``<list[str]>``); a flag shows no metavar."""
     import re
 
     from paad_data.cli.main import COMMANDS, app
     from typer.testing import CliRunner
 
+    shown: dict[str, str] = {}
     for command in COMMANDS:
         out = CliRunner().invoke(app, [command, "--help"], env={"COLUMNS": "200"})
         assert out.exit_code == 0, (command, out.output)
         usage = out.output.splitlines()[0]
         assert usage.startswith(f"Usage: paad-data {command} [OPTIONS]"), usage
-        names_shown = re.findall(r"[\[{]([^\]}]+)[\]}]", usage.split("[OPTIONS]", 1)[1])
+        positionals = usage.split("[OPTIONS]", 1)[1]
+        assert "{" not in positionals and "}" not in positionals, usage
+        names_shown = re.findall(r"[A-Za-z_]+", positionals)
         assert all(name.isupper() for name in names_shown), (command, usage)
+        shown[command] = positionals.strip()
         assert "<bool>" not in out.output, command
         options = [line for line in out.output.splitlines() if line.lstrip().startswith("-")]
         assert not any("<list[" in line for line in options), (command, options)
+        listed = out.output.split("Arguments:", 1)[1].split("Options:", 1)[0] \
+            if "Arguments:" in out.output else ""
+        assert "<" not in listed, (command, listed)  # no <list[str]>, <str> or <path>
+    assert shown["extract"] == "[RECORDINGS]..." and shown["inspect"] == "RECORDINGS..."
+    assert shown["replay"] == "RECORDINGS..." and shown["evaluate"] == "CHECKPOINT"
+    assert shown["split"] == "[DATASET]" and shown["import-paad"] == "CSV_FILE IMAGES_DIR"
 
 
 def test_a_value_outside_the_choices_is_named_without_the_validators_category(cli) -> None:
