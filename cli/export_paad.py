@@ -4,7 +4,7 @@ format, CSV plus PNG images, for the reference training code."""
 from __future__ import annotations
 
 import typer
-from paad_data.cli._common import console, err_console
+from paad_data.cli._common import bars, console
 
 
 def export_paad(
@@ -26,7 +26,7 @@ def export_paad(
     check_output(output, "-o")
     where = session()
     local = where.dataset(dataset_location(dataset))
-    from rich.progress import Progress, TextColumn, TimeElapsedColumn
+    from rich.progress import TextColumn, TimeElapsedColumn
 
     from paad_data.interop.exporter import export_paad as run_export
     from paad_data.paths import require_split_file
@@ -35,8 +35,8 @@ def export_paad(
     if split_file is not None:
         require_split_file(split_file, shown=where.shown(split))
 
-    with Progress(TextColumn("{task.description}"), TextColumn("{task.completed} rows"),
-                  TimeElapsedColumn(), console=err_console, transient=True) as bar:
+    with bars(TextColumn("{task.description}"), TextColumn("{task.completed} rows"),
+              TimeElapsedColumn()) as bar:
         task = bar.add_task("export", total=None)
         result = run_export(
             local, where.output(output), split_file=split_file,

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import typer
-from paad_data.cli._common import console, err_console
+from paad_data.cli._common import bars, console, err_console
 
 from paad_data.config import config_to_toml, load_config
 
@@ -91,11 +91,17 @@ def extract(
         f"{dataset}: {total} samples from {len(results)} recording(s) in "
         f"{time.perf_counter() - started:.1f} s", highlight=False, soft_wrap=True,
     )
-    if incomplete is not None:
+    if incomplete is not None:  # each failure once: listed here, counted in the error line
+        from paad_data.storage.location import text
+
         for failure in incomplete.failed:
             err_console.print(f"{failure.recording}: failed: {failure.error}",  # type: ignore[attr-defined]
-                              highlight=False, soft_wrap=True)
-        raise incomplete
+                              highlight=False, soft_wrap=True, markup=False)
+        failed = len(incomplete.failed)
+        raise IncompleteRunError(
+            f"{text(dataset)}: {failed} of {failed + len(results)} recording(s) failed (listed "
+            f"above), the index holds the other {len(results)}; fix them and rerun (done ones "
+            "are kept)", completed=incomplete.completed, failed=incomplete.failed) from None
 
 
 def interrupted_note(recordings: list[str], dataset: object) -> str:
@@ -139,12 +145,12 @@ class _ProgressView:
     """
 
     def __init__(self) -> None:
-        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+        from rich.progress import BarColumn, TextColumn, TimeElapsedColumn
 
-        self.progress = Progress(
+        self.progress = bars(
             TextColumn("{task.description}"), BarColumn(),
             TextColumn("{task.fields[samples]} samples"), TextColumn("{task.fields[rate]} msg/s"),
-            TimeElapsedColumn(), console=err_console, transient=False,
+            TimeElapsedColumn(), transient=False,
         )
         # Per recording: its task id (rich's TaskID, an int), first update's time, count.
         self.tasks: dict[str, tuple[Any, float, int]] = {}
@@ -153,11 +159,11 @@ class _ProgressView:
         self.started = time.perf_counter()
 
     def __enter__(self) -> _ProgressView:
-        self.progress.start()
+        self.progress.__enter__()
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.progress.stop()
+    def __exit__(self, *exc: Any) -> None:
+        self.progress.__exit__(*exc)  # failed: cleared, so that the error line stands alone
 
     def update(self, status: object) -> None:
         name = status.recording  # type: ignore[attr-defined]

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from paad_data.cli._common import console, err_console
+from paad_data.cli._common import bars, console
 
 from paad_data import names
 
@@ -34,7 +34,7 @@ def import_paad(
 ) -> None:
     """Import CSV_FILE and IMAGES_DIR as one shard; bad rows are reported by line number."""
     from paad_data.cli._storage import session
-    from rich.progress import Progress, TextColumn, TimeElapsedColumn
+    from rich.progress import TextColumn, TimeElapsedColumn
 
     from paad_data.config import load_config
     from paad_data.interop.importer import import_paad as run_import
@@ -45,8 +45,8 @@ def import_paad(
     where = session()
     dataset = where.dataset(dataset_location(output), write=True)
     csv_path, images = where.input(csv_file), where.input(images_dir)
-    with Progress(TextColumn("{task.description}"), TextColumn("{task.completed} rows"),
-                  TimeElapsedColumn(), console=err_console, transient=True) as bar:
+    with bars(TextColumn("{task.description}"), TextColumn("{task.completed} rows"),
+              TimeElapsedColumn()) as bar:
         task = bar.add_task(csv_path.name, total=None)
         result = run_import(
             csv_path, images, dataset, split_name=split_name, skip_bad=skip_bad,

@@ -8,8 +8,8 @@ from pathlib import Path
 from typing import Any, Literal
 
 import typer
-from paad_data.cli._common import console, err_console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from paad_data.cli._common import bars, console
+from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from paad_data.viz.plot import FigureFormat
@@ -103,7 +103,7 @@ def replay(
         where.output_file(mcap) if len(local) == 1 else where.output(mcap))
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                TextColumn("steps"), TimeElapsedColumn())
-    with Progress(*columns, console=err_console, transient=True) as bar:
+    with bars(*columns) as bar:
         tasks: dict[str, Any] = {}
 
         def progress(name: str, done: int, total: int) -> None:

@@ -82,9 +82,8 @@ def split(
                        splits_dir=output)
     shown = _shown_folder(dataset, output, name) or str(result.folder)
     for sub, summary in result.summaries.items():
+        # Its warnings (a split with no anomalous datapoint) were logged on stderr as found.
         console.print(summary_table(f"{shown}/{sub}" if sub else shown, summary))
-        for warning in summary["warnings"]:
-            console.print(f"[yellow]warning:[/] {warning}")
     console.print(f"wrote {shown}", highlight=False, soft_wrap=True)
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import typer
-from paad_data.cli._common import console, err_console
+from paad_data.cli._common import bars, console, err_console
 
 from paad_data.viz.plot import FigureFormat
 
@@ -163,14 +163,22 @@ def train(
     if not main:
         run_train(**run)
         return
+    note = None
     try:
         with _EpochBars(total) as bars:
             result = run_train(**run, progress=bars)
     except KeyboardInterrupt:
+        note = _resume_note(where, run_dir if resume is not None else output, total)
+    if note is not None:
+        # Raised here, past the except, so that no traceback keeps the interrupted frames:
+        # the loader's generator in them is closed now and stops its threads, which would
+        # otherwise still run while the interpreter shuts down (a fatal error there).
+        import gc
+
         from paad_data.cli.main import Interrupted
 
-        folder = run_dir if resume is not None else output
-        raise Interrupted(_resume_note(where, folder, total)) from None
+        gc.collect()
+        raise Interrupted(note)
     console.print(
         f"{where.shown(result.run_dir)}: best {result.history[-1].eval_split} PR-AUC "
         f"{result.best_pr_auc:.4f} (F1 {result.best_f1:.4f}) at epoch {result.best_epoch} of "
@@ -227,27 +235,25 @@ class _EpochBars:
         from rich.progress import (
             BarColumn,
             MofNCompleteColumn,
-            Progress,
             TextColumn,
             TimeElapsedColumn,
             TimeRemainingColumn,
         )
 
         self.epochs = epochs
-        self.progress = Progress(
+        self.progress = bars(
             TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
             TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TimeRemainingColumn(),
-            console=err_console, transient=True,
         )
         self.task: Any = None
         self.t0 = 0.0
 
     def __enter__(self) -> _EpochBars:
-        self.progress.start()
+        self.progress.__enter__()
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.progress.stop()
+    def __exit__(self, *exc: Any) -> None:
+        self.progress.__exit__(*exc)
 
     def start(self, phase: str, epoch: int, total: int) -> None:
         if self.task is not None:

@@ -157,9 +157,9 @@ class LocalExecutor:
         failures = []
         for job, error in errors:
             failures.append(Failure(shown(job.path), _error_text(error), error))
-            if len(jobs) > 1:
-                log.error("%s: failed: %s", shown(job.path), failures[-1].error)
-            log.debug("%s: failure details", shown(job.path), exc_info=error)
+            # Reported in the run's IncompleteRunError (the command lists each): not logged
+            # above DEBUG, or the command would print each failure twice more.
+            log.debug("%s: failed: %s", shown(job.path), failures[-1].error, exc_info=error)
         return RunOutcome(results, failures)
 
 
@@ -314,7 +314,7 @@ class DaskExecutor:
                 err = _exception(future)
                 failures[job.slot] = Failure(shown(job.path),
                                              _error_text(err, retries=self.retries))
-                log.error("%s: failed: %s", shown(job.path), failures[job.slot].error)
+                log.debug("%s: failed: %s", shown(job.path), failures[job.slot].error)
                 status = dataclasses.replace(status, failed=status.failed + 1)
             self._show(dataclasses.replace(status, workers=_n_workers(client)))
         if topic is not None:

@@ -86,7 +86,17 @@ def inspect_location(
     """``inspect_recording`` for a path or a URL. A remote MCAP (its summary) or ROS1 bag
     (its index) is read with ranged requests (``bytes_read``, ``requests`` and ``size``
     say how much), and what extraction would make of it is left out unless ``full``;
-    other remote recordings, and any with ``full``, are staged first."""
+    other remote recordings, and any with ``full``, are staged first. The readers'
+    warnings are the report's ``warnings``, not log lines as well."""
+    from paad_data.recording.reader import warnings_reported
+
+    with warnings_reported():
+        return _inspect_location(location, config, msg_dirs, full=full)
+
+
+def _inspect_location(
+    location: Path | str, config: ExtractConfig | None, msg_dirs: Sequence[Path], *, full: bool,
+) -> dict[str, Any]:
     import tempfile
 
     from paad_data.recording.remote import origin, ranged, stage

@@ -7,9 +7,11 @@ decodes them one by one (``decode``), and streams decoded ``Message``s over both
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 from collections.abc import Callable, Collection, Iterator, Sequence
+from contextvars import ContextVar
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -32,6 +34,21 @@ def describe(err: BaseException) -> str:
     if len(text) > 160:
         text = text[:157] + "..."
     return f"{type(err).__name__}: {text}" if text else type(err).__name__
+
+
+# Set where the caller reports the readers' warnings itself (inspect's report): logging
+# them as well would print each twice (or more: inspect opens a recording more than once).
+_REPORTED: ContextVar[bool] = ContextVar("paad_warnings_reported", default=False)
+
+
+@contextlib.contextmanager
+def warnings_reported() -> Iterator[None]:
+    """Within: the readers' warnings go to ``info.warnings`` only (logged at DEBUG)."""
+    token = _REPORTED.set(True)
+    try:
+        yield
+    finally:
+        _REPORTED.reset(token)
 
 
 class TopicSpec(NamedTuple):
@@ -115,9 +132,11 @@ class RecordingReader:
         self.close()
 
     def warn(self, text: str) -> None:
-        """Record a problem that did not stop reading (shown in ``info.warnings``)."""
+        """Record a problem that did not stop reading (shown in ``info.warnings``); logged
+        as a warning too, unless the caller reports them (``warnings_reported``)."""
         if text not in self._warnings:
-            log.warning("%s: %s", self.path, text)
+            level = logging.DEBUG if _REPORTED.get() else logging.WARNING
+            log.log(level, "%s: %s", self.path, text)
             self._warnings.append(text)
 
     def lose(self, text: str, counts: dict[str, int] | None, *, listed: bool) -> None:

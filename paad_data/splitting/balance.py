@@ -84,11 +84,11 @@ def balance(
             # Each class carries half of the total weight n; the mean weight stays 1.
             sel.weight[anomalous] = n / (2.0 * n_anom)
             sel.weight[~anomalous] = n / (2.0 * n_norm)
-        else:
+        elif n_anom:  # no anomalous one: splitting.run warns of that, naming the days
             log.warning("training split holds only one class: weights left at 1")
         return sel
-    if n_anom == 0:
-        log.warning("training split has no anomalous datapoint: normals kept, nothing mirrored")
+    if n_anom == 0:  # splitting.run warns of it, naming the days
+        log.debug("training split has no anomalous datapoint: normals kept, nothing mirrored")
         return untouched(n)
     k = paad_k(n_norm, n_anom)
     if reference_k(n_norm, n_anom) < 1:

@@ -281,3 +281,46 @@ def test_tables_written_to_a_pipe_are_not_cut_to_the_terminal_width(
     assert max(len(line) for line in r.out.splitlines()) > 80
     terminal = _Console(file=io.StringIO(), force_terminal=True)
     assert terminal.width == 80
+
+
+def test_a_failed_extract_leaves_its_error_line_alone_on_stderr(cli: Cli, tmp_path: Path) -> None:
+    """The progress display is cleared when the command fails: no 'all ━━━ 0 samples'."""
+    garbage = tmp_path / "garbage.bag"
+    garbage.write_bytes(b"#ROSBAG V2.0\n" + b"\x00" * 300)
+    r = cli("extract", garbage, "-o", tmp_path / "ds")
+    assert r.code != 0
+    assert r.err.splitlines() == [r.error_line()], r.err
+    r = cli("extract", garbage, "-o", tmp_path / "afile" / "ds", "--config", tmp_path)
+    assert r.err.splitlines() == [r.error_line()], r.err
+
+
+def _run(*args: object) -> subprocess.CompletedProcess[str]:
+    """``paad-data ARGS`` in a child process: its logging set up as in a user's shell."""
+    return subprocess.run([sys.executable, "-m", "paad_data", *map(str, args)],
+                          capture_output=True, text=True, check=False, timeout=300)
+
+
+def test_a_recording_that_fails_among_others_is_reported_once(tmp_path: Path) -> None:
+    from paad_data import errors
+
+    folder = tmp_path / "recs"
+    _recordings(folder, 1)
+    (folder / "garbage.bag").write_bytes(b"#ROSBAG V2.0\n" + b"\x00" * 300)
+    done = _run("extract", folder, "-o", tmp_path / "ds", "--workers", "1")
+    assert done.returncode == errors.IncompleteRunError.exit_code, done.stderr
+    assert (done.stdout + done.stderr).count("no complete message could be recovered") == 1
+    assert f"{folder}/garbage.bag: failed: TruncatedRecordingError: " in done.stderr
+    assert done.stderr.splitlines()[-1] == (
+        f"paad-data: error: {tmp_path}/ds: 1 of 2 recording(s) failed (listed above), the "
+        "index holds the other 1; fix them and rerun (done ones are kept)")
+
+
+def test_inspect_states_a_recordings_warning_once(tmp_path: Path) -> None:
+    (bag,) = _recordings(tmp_path / "recs", 1)
+    cut = tmp_path / "cut.bag"
+    cut.write_bytes(bag.read_bytes()[: bag.stat().st_size * 2 // 3])
+    done = _run("inspect", cut)
+    assert done.returncode == 0, done.stderr
+    said = [line for line in (done.stdout + done.stderr).splitlines() if "truncated" in line]
+    assert len(said) == 1 and said[0].startswith("  warning: truncated: the last "), said
+    assert done.stderr == ""

@@ -62,6 +62,7 @@ def test_an_interrupted_extract_says_how_many_recordings_are_done(tmp_path: Path
         "only, and does not say that the run stopped); rerun the same command to finish (what "
         "is done is kept)"), done.stderr
     assert done.stderr.count("paad-data: interrupted") == 1 and "Traceback" not in done.stderr
+    assert "━" not in done.stderr  # the progress display went with the run
     assert "samples from" not in done.stdout  # no summary that looks like a finished run
     assert set(pq.read_table(ds / "index.parquet")["recording"].to_pylist()) == {"day0.bag"}
 

@@ -187,4 +187,5 @@ def test_an_interrupted_train_points_to_resume(tiny_dataset, tmp_path) -> None:
     assert last == (f"paad-data: interrupted; {run} keeps epoch {kept} of 500 (last.pt); "
                     f"continue with `paad-data train --resume {run}`"), err
     assert err.count("paad-data: interrupted") == 1 and "Traceback" not in err
+    assert "" not in err.splitlines()  # no empty line where the bars were cleared
     assert "best test PR-AUC" not in out

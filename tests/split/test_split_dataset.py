@@ -187,6 +187,21 @@ def test_val_split_and_weights(fresh_dataset: SynthDataset) -> None:
     np.testing.assert_allclose(w[a].sum(), w[~a].sum(), rtol=1e-5)
 
 
+def test_the_cli_says_each_split_without_anomalies_once(tmp_path: Path) -> None:
+    """One WARNING line per split (on stderr, as found), not a log line and a printed line,
+    nor the balancing's own note about the same split."""
+    import subprocess
+
+    ds = build_dataset(tmp_path / "d", days=SEVEN_DAYS[:3], samples=10, failure_rate=0.0)
+    done = subprocess.run([sys.executable, "-m", "paad_data", "split", str(ds.root), "--by-day"],
+                          capture_output=True, text=True, check=False, timeout=120)
+    assert done.returncode == 0, done.stderr
+    said = [line for line in (done.stdout + done.stderr).splitlines()
+            if "anomalous datapoint" in line]
+    assert said == ["WARNING: train split (2021-06-01, 2021-06-02) has no anomalous datapoint",
+                    "WARNING: test split (2021-06-03) has no anomalous datapoint"], said
+
+
 def test_rerun_replaces_the_split_and_is_deterministic(fresh_dataset: SynthDataset) -> None:
     from paad_data.splitting import SplitRequest, split_dataset
 
