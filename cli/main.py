@@ -295,9 +295,6 @@ def run() -> None:
         typer.echo("paad-data: aborted", err=True)
         sys.exit(1)
     except OSError as err:  # a file the checks before the work did not foresee
-        if _usage_error(err):  # click's own errors (a FileError is one)
-            err.show()  # type: ignore[attr-defined]
-            sys.exit(err.exit_code)  # type: ignore[attr-defined]
         if _state["debug"]:
             traceback.print_exc()
         typer.echo(f"paad-data: error: {os_error_text(err)}", err=True)
