@@ -110,7 +110,14 @@ class _LazyGroup(TyperGroup):
         try:
             return super().invoke(ctx)
         except KeyboardInterrupt:
-            raise Interrupted() from None
+            pass
+        # Raised past the except, so that no traceback keeps the interrupted frames alive:
+        # generators in them (a loader's) close now and stop their threads, which would
+        # otherwise still run as the interpreter shuts down.
+        import gc
+
+        gc.collect()
+        raise Interrupted()
 
     def format_help(self, ctx: Any, formatter: Any) -> None:
         self._listing = True
