@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import typer
-from paad_data.cli._common import console, err_console
+from paad_data.cli._common import bars, console, err_console
 
 from paad_data.config import config_to_toml, load_config
 
@@ -51,6 +51,7 @@ def extract(
 
     from paad_data.api import extract as run_extract
     from paad_data.errors import IncompleteRunError, UsageError
+    from paad_data.paths import check_output
     from paad_data.project import dataset_location
 
     if print_config:
@@ -59,6 +60,7 @@ def extract(
     if not recordings:
         raise UsageError("no recording given: `paad-data extract RECORDING... [-o DATASET]`")
     dataset = dataset_location(output)
+    check_output(dataset, "-o")
     started = time.perf_counter()
     incomplete: IncompleteRunError | None = None
     with _ProgressView() as view:
@@ -70,6 +72,10 @@ def extract(
             )
         except IncompleteRunError as err:
             incomplete, results = err, list(err.completed)  # type: ignore[arg-type]
+        except KeyboardInterrupt:
+            from paad_data.cli.main import Interrupted
+
+            raise Interrupted(interrupted_note(recordings, dataset)) from None
     total = 0
     for r in results:
         total += r.n_samples
@@ -85,11 +91,39 @@ def extract(
         f"{dataset}: {total} samples from {len(results)} recording(s) in "
         f"{time.perf_counter() - started:.1f} s", highlight=False, soft_wrap=True,
     )
-    if incomplete is not None:
+    if incomplete is not None:  # each failure once: listed here, counted in the error line
+        from paad_data.storage.location import text
+
         for failure in incomplete.failed:
             err_console.print(f"{failure.recording}: failed: {failure.error}",  # type: ignore[attr-defined]
-                              highlight=False, soft_wrap=True)
-        raise incomplete
+                              highlight=False, soft_wrap=True, markup=False)
+        failed = len(incomplete.failed)
+        raise IncompleteRunError(
+            f"{text(dataset)}: {failed} of {failed + len(results)} recording(s) failed (listed "
+            f"above), the index holds the other {len(results)}; fix them and rerun (done ones "
+            "are kept)", completed=incomplete.completed, failed=incomplete.failed) from None
+
+
+def interrupted_note(recordings: list[str], dataset: object) -> str:
+    """What an interrupted extraction kept: the index lists the recordings whose shards
+    completed (the library rebuilds it as it stops), and nothing in the dataset says that
+    the others are missing; so the line says so, and how to finish."""
+    from paad_data.extraction.plan import existing_shards
+    from paad_data.extraction.shard import recording_key
+    from paad_data.recording.remote import locations
+    from paad_data.storage.location import is_url
+
+    finish = "rerun the same command to finish (what is done is kept)"
+    if is_url(dataset):
+        return f"the dataset holds the shards committed so far; {finish}"
+    try:
+        paths = locations(recordings)
+        done = existing_shards(Path(str(dataset)))
+    except Exception:  # a count is a courtesy; the advice stands without it
+        return finish
+    n = sum(recording_key(p) in done for p in paths)
+    return (f"{n} of {len(paths)} recordings extracted (the dataset's index lists those "
+            f"only, and does not say that the run stopped); {finish}")
 
 
 MIN_RATE_S = 0.5  # a rate over less time than this is timer noise, not speed
@@ -111,12 +145,12 @@ class _ProgressView:
     """
 
     def __init__(self) -> None:
-        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+        from rich.progress import BarColumn, TextColumn, TimeElapsedColumn
 
-        self.progress = Progress(
+        self.progress = bars(
             TextColumn("{task.description}"), BarColumn(),
             TextColumn("{task.fields[samples]} samples"), TextColumn("{task.fields[rate]} msg/s"),
-            TimeElapsedColumn(), console=err_console, transient=False,
+            TimeElapsedColumn(), transient=False,
         )
         # Per recording: its task id (rich's TaskID, an int), first update's time, count.
         self.tasks: dict[str, tuple[Any, float, int]] = {}
@@ -125,11 +159,11 @@ class _ProgressView:
         self.started = time.perf_counter()
 
     def __enter__(self) -> _ProgressView:
-        self.progress.start()
+        self.progress.__enter__()
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.progress.stop()
+    def __exit__(self, *exc: Any) -> None:
+        self.progress.__exit__(*exc)  # failed: cleared, so that the error line stands alone
 
     def update(self, status: object) -> None:
         name = status.recording  # type: ignore[attr-defined]

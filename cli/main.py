@@ -17,7 +17,7 @@ import traceback
 from typing import Any
 
 import typer
-from typer.core import TyperCommand, TyperGroup
+from typer.core import TyperArgument, TyperCommand, TyperGroup
 
 import paad_data
 from paad_data.errors import PaadError
@@ -57,6 +57,27 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+class Interrupted(Exception):  # noqa: N818 - what the user did, not an error
+    """Ctrl-C during a command; its message, where given, says what was done and how to go
+    on. ``run`` prints ``paad-data: interrupted; MESSAGE`` and exits 130."""
+
+
+class _Argument(TyperArgument):
+    """A positional argument in the help as click shows one: ``RECORDINGS...``,
+    ``CHECKPOINT`` or ``[DATASET]`` in the usage line (typer's own marks a required one
+    ``{CHECKPOINT}``), and no Python type (``<list[str]>``) beside its help."""
+
+    def display_type_rich(self, ctx: Any) -> str | None:  # noqa: ARG002 - typer's signature
+        return None
+
+    def _rich_display_name(self) -> str:
+        return self.display_name_raw + ("..." if self.nargs != 1 else "")
+
+    def _usage_display_name(self) -> str:
+        name = self.display_name_raw if self.required else f"[{self.display_name_raw}]"
+        return name + ("..." if self.nargs != 1 else "")
+
+
 class _LazyGroup(TyperGroup):
     """Commands imported on first use; the group's help lists them from ``COMMANDS``."""
 
@@ -78,7 +99,25 @@ class _LazyGroup(TyperGroup):
         module.register(sub)
         command = typer.main.get_command(sub)
         command.name = cmd_name
+        for param in command.params:
+            if type(param) is TyperArgument:
+                param.__class__ = _Argument  # the same fields; only the help differs
         return command
+
+    def invoke(self, ctx: Any) -> Any:
+        # typer turns KeyboardInterrupt into a silent Exit(130): the command's own
+        # Interrupted (what was done, how to go on) or a plain one reaches ``run`` instead.
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt:
+            pass
+        # Raised past the except, so that no traceback keeps the interrupted frames alive:
+        # generators in them (a loader's) close now and stop their threads, which would
+        # otherwise still run as the interpreter shuts down.
+        import gc
+
+        gc.collect()
+        raise Interrupted()
 
     def format_help(self, ctx: Any, formatter: Any) -> None:
         self._listing = True
@@ -147,14 +186,32 @@ STORAGE_LOGGERS = ("botocore", "aiobotocore", "boto3", "s3fs", "gcsfs", "fsspec"
 # Dask's LocalCluster announces its scheduler, workers and dashboard at INFO: shown with
 # --verbose only.
 CLUSTER_LOGGERS = ("distributed", "dask", "tornado", "bokeh")
+# The figures' back ends: fontTools logs each font it subsets into a PDF at INFO ("maxp
+# pruned", glyph IDs), matplotlib's font manager its font scores and Pillow its PNG chunks
+# at DEBUG; nothing a user acts on, so WARNING even with --verbose.
+PLOT_LOGGERS = ("fontTools", "matplotlib", "PIL")
+
+
+def _within(name: str, loggers: tuple[str, ...]) -> bool:
+    return any(name == n or name.startswith(n + ".") for n in loggers)
+
+
+def library_level(name: str, verbose: bool) -> int | None:
+    """The least level shown of logger ``name``: WARNING for the figures' back ends; for
+    the storage and cluster libraries WARNING, or with ``verbose`` INFO (never DEBUG, where
+    the storage libraries print request headers); None for any other logger."""
+    if _within(name, PLOT_LOGGERS):
+        return logging.WARNING
+    if _within(name, STORAGE_LOGGERS + CLUSTER_LOGGERS):
+        return logging.INFO if verbose else logging.WARNING
+    return None
 
 
 def quiet_libraries(verbose: bool) -> None:
-    """The libraries' loggers at WARNING, or with ``verbose`` at INFO (never at DEBUG,
-    where the storage libraries print request headers); and the same as a filter on the
+    """The libraries' loggers at their ``library_level``; and the same as a filter on the
     root's handlers, since distributed sets its loggers' levels again when imported."""
-    for name in STORAGE_LOGGERS + CLUSTER_LOGGERS:
-        logging.getLogger(name).setLevel(logging.INFO if verbose else logging.WARNING)
+    for name in STORAGE_LOGGERS + CLUSTER_LOGGERS + PLOT_LOGGERS:
+        logging.getLogger(name).setLevel(library_level(name, verbose) or logging.NOTSET)
     for handler in logging.getLogger().handlers:
         for old in [f for f in handler.filters if isinstance(f, _LibraryLevels)]:
             handler.removeFilter(old)
@@ -162,17 +219,15 @@ def quiet_libraries(verbose: bool) -> None:
 
 
 class _LibraryLevels(logging.Filter):
-    """Drops the libraries' records below their level: INFO with --verbose, else WARNING."""
+    """Drops the libraries' records below their ``library_level``."""
 
     def __init__(self, verbose: bool) -> None:
         super().__init__()
-        self.least = logging.INFO if verbose else logging.WARNING
+        self.verbose = verbose
 
     def filter(self, record: logging.LogRecord) -> bool:
-        name = record.name
-        if any(name == n or name.startswith(n + ".") for n in STORAGE_LOGGERS + CLUSTER_LOGGERS):
-            return record.levelno >= self.least
-        return True
+        least = library_level(record.name, self.verbose)
+        return least is None or record.levelno >= least
 
 
 def _usage_error(err: BaseException) -> bool:
@@ -196,6 +251,25 @@ def _tidy(err: Exception) -> None:
         err.message = message.replace("Value error, ", "")  # type: ignore[attr-defined]
 
 
+# An OSError that no check turned into a PaadError: sysexits.h's EX_IOERR, not 70 (EX_SOFTWARE,
+# an internal error), since the file named is at fault, not paad-data.
+OS_ERROR_EXIT = 74
+INTERRUPTED_EXIT = 130  # 128 + SIGINT, as a shell reports a command killed by Ctrl-C
+
+
+def os_error_text(err: OSError) -> str:
+    """``FILENAME: STRERROR`` (``FILENAME -> FILENAME2`` for a rename), the local copies
+    of the command's URLs named by those URLs, no signed URL's query."""
+    from paad_data.cli._storage import shown_text
+
+    from paad_data.storage.fs import scrub
+
+    reason = err.strerror or str(err) or type(err).__name__
+    names = [str(n) for n in (err.filename, err.filename2) if n is not None]
+    text = f"{' -> '.join(names)}: {reason}" if names else reason
+    return scrub(shown_text(text))
+
+
 def run() -> None:
     """Console entry point: run the app, turning library errors into one line."""
     try:
@@ -212,14 +286,26 @@ def run() -> None:
 
         typer.echo(f"paad-data: error: {scrub(shown_text(str(err)))}", err=True)
         sys.exit(err.exit_code)
-    except KeyboardInterrupt:
-        typer.echo("paad-data: interrupted", err=True)
-        sys.exit(130)
+    except (KeyboardInterrupt, Interrupted) as err:
+        note = ""
+        if isinstance(err, Interrupted) and str(err):
+            from paad_data.cli._storage import shown_text
+
+            from paad_data.storage.fs import scrub
+
+            note = scrub(shown_text(str(err)))
+        typer.echo(f"paad-data: interrupted{'; ' + note if note else ''}", err=True)
+        sys.exit(INTERRUPTED_EXIT)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
     except typer.Abort:
         typer.echo("paad-data: aborted", err=True)
         sys.exit(1)
+    except OSError as err:  # a file the checks before the work did not foresee
+        if _state["debug"]:
+            traceback.print_exc()
+        typer.echo(f"paad-data: error: {os_error_text(err)}", err=True)
+        sys.exit(OS_ERROR_EXIT)
     except Exception as err:  # click usage errors and the like
         if _usage_error(err):
             _tidy(err)

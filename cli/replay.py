@@ -8,8 +8,8 @@ from pathlib import Path
 from typing import Any, Literal
 
 import typer
-from paad_data.cli._common import console, err_console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from paad_data.cli._common import bars, console
+from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from paad_data.viz.plot import FigureFormat
@@ -78,7 +78,8 @@ def replay(
     from paad_data.cli._storage import local_only, session
 
     from paad_data.config import load_config
-    from paad_data.recording.remote import locations
+    from paad_data.paths import check_output, require_checkpoint
+    from paad_data.recording.remote import found_recordings
     from paad_data.replay.report import ReplaySettings
     from paad_data.replay.run import replay as run_replay
 
@@ -88,16 +89,21 @@ def replay(
     settings.check()
     config = load_config(config_file) if config_file is not None else None
     where = session()
-    local = [where.recording(r) for r in locations(recordings)]
+    found = found_recordings(recordings)
+    check_output(output, "-o")  # before any recording is staged or read
+    check_output(mcap, "--mcap", file=len(found) == 1)
+    local = [where.recording(r) for r in found]
     out_dir = where.output(output)
     weights = where.input(checkpoint) if checkpoint is not None else None
+    if weights is not None:
+        require_checkpoint(weights, shown=where.shown(checkpoint), option="--checkpoint")
     if config is None and weights is not None:
         config = _trained_config(where, weights)
     annotated = None if mcap is None else (
         where.output_file(mcap) if len(local) == 1 else where.output(mcap))
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                TextColumn("steps"), TimeElapsedColumn())
-    with Progress(*columns, console=err_console, transient=True) as bar:
+    with bars(*columns) as bar:
         tasks: dict[str, Any] = {}
 
         def progress(name: str, done: int, total: int) -> None:

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import typer
-from paad_data.cli._common import console, err_console
+from paad_data.cli._common import bars, console, err_console
 
 from paad_data.viz.plot import FigureFormat
 
@@ -112,8 +112,15 @@ def train(
     from paad_data.api import train_config
     from paad_data.model.device import place
     from paad_data.model.distributed import ranks_from_env
+    from paad_data.paths import check_output
 
     main = ranks_from_env(os.environ).is_main  # under torchrun, rank 0 alone prints
+    if resume is None and output is None:
+        from paad_data.model.train import default_run_dir
+
+        output = str(default_run_dir())
+    check_output(output, "-o")
+    check_output(resume, "--resume")
     where = session()  # URLs: the dataset pulled, the run folder uploaded as it ends
     if resume is not None:
         from paad_data.model.train import resume_config
@@ -156,8 +163,22 @@ def train(
     if not main:
         run_train(**run)
         return
-    with _EpochBars(total) as bars:
-        result = run_train(**run, progress=bars)
+    note = None
+    try:
+        with _EpochBars(total) as bars:
+            result = run_train(**run, progress=bars)
+    except KeyboardInterrupt:
+        note = _resume_note(where, run_dir if resume is not None else output, total)
+    if note is not None:
+        # Raised here, past the except, so that no traceback keeps the interrupted frames:
+        # the loader's generator in them is closed now and stops its threads, which would
+        # otherwise still run while the interpreter shuts down (a fatal error there).
+        import gc
+
+        from paad_data.cli.main import Interrupted
+
+        gc.collect()
+        raise Interrupted(note)
     console.print(
         f"{where.shown(result.run_dir)}: best {result.history[-1].eval_split} PR-AUC "
         f"{result.best_pr_auc:.4f} (F1 {result.best_f1:.4f}) at epoch {result.best_epoch} of "
@@ -165,6 +186,21 @@ def train(
         f"best.pt, last.pt, metrics.csv, {result.curve.name}",
         highlight=False, soft_wrap=True,
     )
+
+
+def _resume_note(where: Any, folder: Any, total: int) -> str:
+    """How to go on after Ctrl-C: the run folder keeps the last finished epoch."""
+    from paad_data.storage.location import is_url
+
+    shown = where.shown(folder)
+    if is_url(folder):
+        return (f"{shown} keeps the epochs finished (last.pt, uploaded); continue with "
+                f"`paad-data train --resume {shown}`")
+    local = Path(folder)
+    if not (local / "last.pt").is_file():
+        return f"no epoch finished, so {shown} holds nothing to resume; run the command again"
+    return (f"{shown} keeps epoch {_done(local)} of {total} (last.pt); continue with "
+            f"`paad-data train --resume {shown}`")
 
 
 def _describe(config: Any) -> str:
@@ -199,27 +235,25 @@ class _EpochBars:
         from rich.progress import (
             BarColumn,
             MofNCompleteColumn,
-            Progress,
             TextColumn,
             TimeElapsedColumn,
             TimeRemainingColumn,
         )
 
         self.epochs = epochs
-        self.progress = Progress(
+        self.progress = bars(
             TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
             TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TimeRemainingColumn(),
-            console=err_console, transient=True,
         )
         self.task: Any = None
         self.t0 = 0.0
 
     def __enter__(self) -> _EpochBars:
-        self.progress.start()
+        self.progress.__enter__()
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.progress.stop()
+    def __exit__(self, *exc: Any) -> None:
+        self.progress.__exit__(*exc)
 
     def start(self, phase: str, epoch: int, total: int) -> None:
         if self.task is not None:

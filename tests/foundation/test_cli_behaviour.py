@@ -162,22 +162,34 @@ def test_debug_shows_the_traceback_and_keeps_the_exit_code(cli: Cli, tmp_path: P
 
 def test_help_names_arguments_as_the_docstrings_do_and_flags_take_no_value() -> None:
     """Each command's usage line names its arguments in capitals, as its docstring and the
-    docs do (not typer's lower-case parameter names); a flag shows no metavar."""
+    docs do (not typer's lower-case parameter names), as click shows them (``RECORDINGS...``,
+    ``CHECKPOINT``, ``[DATASET]``; not typer's ``{CHECKPOINT}``); no option or argument
+    shows a Python type (``<list[str]>``); a flag shows no metavar."""
     import re
 
     from paad_data.cli.main import COMMANDS, app
     from typer.testing import CliRunner
 
+    shown: dict[str, str] = {}
     for command in COMMANDS:
         out = CliRunner().invoke(app, [command, "--help"], env={"COLUMNS": "200"})
         assert out.exit_code == 0, (command, out.output)
         usage = out.output.splitlines()[0]
         assert usage.startswith(f"Usage: paad-data {command} [OPTIONS]"), usage
-        names_shown = re.findall(r"[\[{]([^\]}]+)[\]}]", usage.split("[OPTIONS]", 1)[1])
+        positionals = usage.split("[OPTIONS]", 1)[1]
+        assert "{" not in positionals and "}" not in positionals, usage
+        names_shown = re.findall(r"[A-Za-z_]+", positionals)
         assert all(name.isupper() for name in names_shown), (command, usage)
+        shown[command] = positionals.strip()
         assert "<bool>" not in out.output, command
         options = [line for line in out.output.splitlines() if line.lstrip().startswith("-")]
         assert not any("<list[" in line for line in options), (command, options)
+        listed = out.output.split("Arguments:", 1)[1].split("Options:", 1)[0] \
+            if "Arguments:" in out.output else ""
+        assert "<" not in listed, (command, listed)  # no <list[str]>, <str> or <path>
+    assert shown["extract"] == "[RECORDINGS]..." and shown["inspect"] == "RECORDINGS..."
+    assert shown["replay"] == "RECORDINGS..." and shown["evaluate"] == "CHECKPOINT"
+    assert shown["split"] == "[DATASET]" and shown["import-paad"] == "CSV_FILE IMAGES_DIR"
 
 
 def test_a_value_outside_the_choices_is_named_without_the_validators_category(cli) -> None:
@@ -229,3 +241,86 @@ def test_a_damaged_recording_is_one_line_on_stderr(tmp_path: Path, suffix: str) 
     assert done.returncode != 0 and done.stdout == ""
     assert done.stderr.count("\n") == 1, done.stderr
     assert done.stderr.startswith(f"paad-data: error: {bad}: ")
+
+
+def test_a_folder_without_recordings_is_an_error_before_anything_is_written(
+        cli: Cli, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from paad_data import errors
+
+    monkeypatch.chdir(tmp_path)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (tmp_path / "notes").mkdir()
+    (tmp_path / "notes" / "README.txt").write_text("no recording here")
+    for given in (empty, tmp_path / "notes"):
+        r = cli("extract", given, "-o", tmp_path / "ds")
+        assert r.code == errors.UsageError.exit_code == 2, r
+        assert r.error_line() == (f"paad-data: error: no recordings found in {given} (ROS1 .bag "
+                                  "files, ROS2 bag folders, .mcap files)")
+        assert r.out == "" and not (tmp_path / "ds").exists()
+    assert cli("inspect", empty).error_line() == cli("extract", empty).error_line()
+    assert not (tmp_path / "dataset").exists()
+
+
+def test_tables_written_to_a_pipe_are_not_cut_to_the_terminal_width(
+        cli: Cli, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Piped output (here: captured) holds every topic name and column whole; a terminal
+    keeps its width."""
+    import io
+
+    from paad_data.cli._common import _Console
+
+    monkeypatch.setenv("COLUMNS", "80")  # rich's width for a pipe, unless told otherwise
+    bag = write_recording(tmp_path / "field-recording-of-a-long-day.bag", fmt="bag", seed=0,
+                          minutes=0.1, knobs=Knobs(draft_camera=True))
+    r = cli("inspect", bag)
+    assert r.code == 0, r
+    assert "/terrasentia/usb_cam_node/rotated/compressed" in r.out
+    assert "sensor_msgs/msg/CompressedImage" in r.out and "rate_hz" in r.out
+    assert "…" not in r.out
+    assert max(len(line) for line in r.out.splitlines()) > 80
+    terminal = _Console(file=io.StringIO(), force_terminal=True)
+    assert terminal.width == 80
+
+
+def test_a_failed_extract_leaves_its_error_line_alone_on_stderr(cli: Cli, tmp_path: Path) -> None:
+    """The progress display is cleared when the command fails: no 'all ━━━ 0 samples'."""
+    garbage = tmp_path / "garbage.bag"
+    garbage.write_bytes(b"#ROSBAG V2.0\n" + b"\x00" * 300)
+    r = cli("extract", garbage, "-o", tmp_path / "ds")
+    assert r.code != 0
+    assert r.err.splitlines() == [r.error_line()], r.err
+    r = cli("extract", garbage, "-o", tmp_path / "afile" / "ds", "--config", tmp_path)
+    assert r.err.splitlines() == [r.error_line()], r.err
+
+
+def _run(*args: object) -> subprocess.CompletedProcess[str]:
+    """``paad-data ARGS`` in a child process: its logging set up as in a user's shell."""
+    return subprocess.run([sys.executable, "-m", "paad_data", *map(str, args)],
+                          capture_output=True, text=True, check=False, timeout=300)
+
+
+def test_a_recording_that_fails_among_others_is_reported_once(tmp_path: Path) -> None:
+    from paad_data import errors
+
+    folder = tmp_path / "recs"
+    _recordings(folder, 1)
+    (folder / "garbage.bag").write_bytes(b"#ROSBAG V2.0\n" + b"\x00" * 300)
+    done = _run("extract", folder, "-o", tmp_path / "ds", "--workers", "1")
+    assert done.returncode == errors.IncompleteRunError.exit_code, done.stderr
+    assert (done.stdout + done.stderr).count("no complete message could be recovered") == 1
+    assert f"{folder}/garbage.bag: failed: TruncatedRecordingError: " in done.stderr
+    assert done.stderr.splitlines()[-1] == (
+        f"paad-data: error: {tmp_path}/ds: 1 of 2 recording(s) failed (listed above), the "
+        "index holds the other 1; fix them and rerun (done ones are kept)")
+
+
+def test_inspect_states_a_recordings_warning_once(tmp_path: Path) -> None:
+    (bag,) = _recordings(tmp_path / "recs", 1)
+    cut = tmp_path / "cut.bag"
+    cut.write_bytes(bag.read_bytes()[: bag.stat().st_size * 2 // 3])
+    done = _run("inspect", cut)
+    assert done.returncode == 0, done.stderr
+    said = [line for line in (done.stdout + done.stderr).splitlines() if "truncated" in line]
+    assert len(said) == 1 and said[0].startswith("  warning: truncated: the last "), said
+    assert done.stderr == ""
