@@ -8,13 +8,13 @@ store (``storage``), which names its own errors.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from pathlib import Path
 
 from paad_data import names
 from paad_data.errors import UsageError
 from paad_data.storage.location import Location, as_location, is_url
+from paad_data.store.atomic import check_output_file, probe_writable
 
 # A run folder's checkpoints (model/train.py writes them), as a folder given for one names them.
 RUN_CHECKPOINTS = ("best.pt", "last.pt")
@@ -41,13 +41,7 @@ def check_output_folder(path: Path | str, option: str = "-o") -> None:
     above = next((p for p in (path, *path.parents) if _exists(p)), Path.cwd())
     if not above.is_dir():
         raise UsageError(f"{where}: {above} is a file, not a folder; choose another {option}")
-    probe = above / f"{names.TMP_PREFIX}probe-{os.getpid()}"
-    try:
-        probe.open("xb").close()
-    except OSError as err:
-        raise UsageError(f"{where}: cannot write in {above} ({err.strerror or err}); choose "
-                         f"another {option}") from None
-    probe.unlink(missing_ok=True)
+    probe_writable(above, where, option)
 
 
 def check_output(location: Location | None, option: str = "-o", *, file: bool = False) -> None:
@@ -59,8 +53,6 @@ def check_output(location: Location | None, option: str = "-o", *, file: bool = 
     if is_url(location):
         return
     if file:
-        from paad_data.store.atomic import check_output_file
-
         check_output_file(Path(location), option)
     else:
         check_output_folder(Path(location), option)

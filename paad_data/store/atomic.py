@@ -42,11 +42,17 @@ def check_output_file(path: Path, option: str = "-o", example: str = "") -> None
     except OSError as err:
         raise UsageError(f"{where}: cannot create the folder {parent} "
                          f"({err.strerror or err}); choose another {option}") from None
-    probe = parent / f"{names.TMP_PREFIX}{path.name}-probe-{os.getpid()}"
+    probe_writable(parent, where, option, f"{path.name}-probe")
+
+
+def probe_writable(folder: Path, where: str, option: str, stem: str = "probe") -> None:
+    """A ``UsageError`` (``WHERE: cannot write in FOLDER (why); choose another OPTION``)
+    unless a probe file can be made in ``folder``; the probe is removed."""
+    probe = folder / f"{names.TMP_PREFIX}{stem}-{os.getpid()}"
     try:
         probe.open("xb").close()
     except OSError as err:
-        raise UsageError(f"{where}: cannot write in {parent} ({err.strerror or err}); choose "
+        raise UsageError(f"{where}: cannot write in {folder} ({err.strerror or err}); choose "
                          f"another {option}") from None
     probe.unlink(missing_ok=True)
 
