@@ -215,10 +215,13 @@ class Ros1Bag(RecordingReader):
         ``messages()`` (receive time; ties in connection order, then index order), read
         straight from each decompressed chunk: the data are views of the chunk's bytes.
 
-        A chunk's records are all located when it is loaded, before any of its messages
-        is given: a chunk that does not decompress, or one of whose indexed records does
-        not parse (damaged bytes in an uncompressed chunk; ROS1 has no checksum), is
-        skipped whole, warned about and counted, as MCAP's damaged chunks are."""
+        A chunk's records are all located when it is first loaded, before any of its
+        messages is given: a chunk that does not decompress, or one of whose indexed
+        records does not parse (damaged bytes in an uncompressed chunk; ROS1 has no
+        checksum), is skipped whole, warned about and counted, as MCAP's damaged chunks
+        are. Chunks that overlap in time are loaded again as the entries alternate
+        between them (only the current one is held); a chunk already checked is then
+        read message by message, as before the check."""
         reader = self._reader
         entries = [(e.time, e.chunk_pos, e.offset, c.id, c.topic)
                    for c in reader.connections if c.topic in topics
@@ -229,9 +232,11 @@ class Ros1Bag(RecordingReader):
             in_chunk.setdefault(chunk_pos, []).append((offset, conn_id))
         bio = reader.bio
         current = -1
-        views: dict[int, memoryview] = {}
+        chunk = memoryview(b"")
+        views: dict[int, memoryview] | None = None  # the current chunk's, on its first load
+        checked: set[int] = set()
         bad: set[int] = set()
-        for time_ns, chunk_pos, offset, _, topic in entries:
+        for time_ns, chunk_pos, offset, conn_id, topic in entries:
             if chunk_pos in bad:
                 continue
             if chunk_pos != current:
@@ -247,15 +252,21 @@ class Ros1Bag(RecordingReader):
                     self._lose_chunk(chunk_pos, entries,
                                      f"its data do not decompress ({describe(err)})")
                     continue
-                try:
-                    views = {at: scan.message_at(chunk, at, conn)
-                             for at, conn in in_chunk[chunk_pos]}
-                except scan.ScanError as err:  # damaged records: skip the chunk
-                    bad.add(chunk_pos)
-                    self._lose_chunk(chunk_pos, entries, f"its records do not parse ({err})")
-                    continue
+                views = None
+                if chunk_pos not in checked:
+                    try:
+                        views = {at: scan.message_at(chunk, at, conn)
+                                 for at, conn in in_chunk[chunk_pos]}
+                    except scan.ScanError as err:  # damaged records: skip the chunk
+                        bad.add(chunk_pos)
+                        self._lose_chunk(chunk_pos, entries,
+                                         f"its records do not parse ({err})")
+                        continue
+                    checked.add(chunk_pos)
                 current = chunk_pos
-            yield RawMessage(topic, time_ns, views[offset])
+            data = views[offset] if views is not None else scan.message_at(chunk, offset,
+                                                                             conn_id)
+            yield RawMessage(topic, time_ns, data)
 
     def _lose_chunk(self, chunk_pos: int, entries: list[tuple[int, int, int, int, str]],
                     reason: str) -> None:

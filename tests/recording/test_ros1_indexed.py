@@ -60,3 +60,36 @@ def test_a_chunk_with_a_damaged_record_is_skipped_whole_naming_the_file(
     assert got == [] and skipped == len(items)
     (text,) = [t for t in warnings if t.startswith("damaged chunk: d.bag: the chunk at byte")]
     assert "its records do not parse" in text and "\n" not in text
+
+
+def test_chunks_that_overlap_in_time_are_checked_once_not_on_every_switch(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two topics written one after the other: their chunks overlap in time, and reading
+    both switches chunk on nearly every message. Each chunk's records are checked on its
+    first load only, so the records parsed stay linear in the messages (they were
+    quadratic in the chunk size: 269 s for 40,000 messages)."""
+    from paad_data.recording import ros1_scan
+
+    store = typestore(ros1=True)
+    items = samples(store, ros1=True, n=12)
+    first = [s for s in items if s.topic == items[0].topic]
+    second = [s._replace(topic=items[1].topic, msgtype=items[1].msgtype, msg=items[1].msg)
+              for s in items if s.topic == items[1].topic]
+    n = min(len(first), len(second))
+    ordered = [s._replace(log_time_ns=1_000 + 2 * i) for i, s in enumerate(first[:n])]
+    ordered += [s._replace(log_time_ns=1_001 + 2 * i) for i, s in enumerate(second[:n])]
+    bag = write_ros1(tmp_path / "inter.bag", ordered * 20, store, chunk_bytes=4096)
+    calls = 0
+    real = ros1_scan.message_at
+
+    def counting(*args: object) -> object:
+        nonlocal calls
+        calls += 1
+        return real(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(ros1_scan, "message_at", counting)
+    topics = [first[0].topic, second[0].topic]
+    got = _ours(bag, topics)
+    assert len(got) == 40 * n
+    assert calls <= 2 * len(got), (calls, len(got))
+    assert got == _rosbags(bag, topics)
