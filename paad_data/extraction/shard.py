@@ -46,6 +46,9 @@ class ExtractResult:
     skips: dict[str, int] = field(default_factory=dict)
     up_to_date: bool = False
     health: str = ""  # the health summary line (paad_data.health.summary_line)
+    # The recording whose shard already holds this one's content (a copy under the same
+    # file name): not extracted again, no samples of its own.
+    copy_of: str = ""
 
 
 def usable_cores() -> int:
@@ -148,6 +151,15 @@ def extract_recording(
         log.warning("%s: %s (the shard's %s attribute)", shown, "; ".join(parts),
                     names.ATTR_SKIPS)
     name = shard_name(path, sha)
+    other = _holder(dataset, name)
+    if name != replaces and other is not None and other != recording_key(origin.url if origin
+                                                                         else path):
+        # The same bytes under the same file name (a copy in another folder): installing
+        # would replace that recording's shard with this one's, and count it once for two.
+        shutil.rmtree(tmp, ignore_errors=True)
+        log.warning("%s: the same content as %s, already in shard %s: not extracted again "
+                    "(its samples would be in the dataset twice)", shown, other, name)
+        return ExtractResult(shown, name, 0, copy_of=other)
     install_shard(dataset, tmp, name, replaces)
     log.info("%s: %d samples into shard %s", shown, out.n_samples, name)
     health = summary_line(out.health)
@@ -156,6 +168,18 @@ def extract_recording(
     return ExtractResult(shown, name, out.n_samples,
                          dict(sorted(out.drops.items())),
                          dict(sorted(out.skips.items())), health=health)
+
+
+def _holder(dataset: Path, name: str) -> str | None:
+    """The recording (its path or URL, as shards store it) whose complete shard is named
+    ``name``, or None where there is none (or it does not say)."""
+    if not (layout.shard_path(dataset, name) / "zarr.json").is_file():
+        return None
+    try:
+        where = layout.shard_attrs(dataset, name)[names.ATTR_RECORDING]["path"]
+    except Exception:  # an unreadable shard: replaced, as before
+        return None
+    return str(where)
 
 
 def kept_kind(kind: str) -> bool:

@@ -57,3 +57,22 @@ def test_copies_of_one_recording_are_warned_about(two_runs, tmp_path, caplog) ->
         extract([a, copy], tmp_path / "ds", workers=1)
     (text,) = [r.getMessage() for r in caplog.records if "same content" in r.getMessage()]
     assert "copy.bag-" in text and "run.bag-" in text and "2 times" in text
+
+
+def test_an_identical_copy_under_the_same_name_is_not_extracted_twice(
+        two_runs, tmp_path, caplog) -> None:
+    from paad_data.store import layout
+
+    a, _ = two_runs
+    (tmp_path / "c").mkdir()
+    copy = tmp_path / "c" / "run.bag"
+    copy.write_bytes(a.read_bytes())
+    ds = tmp_path / "ds"
+    for _ in range(2):  # a rerun leaves the shard as it is (it used to flip to the copy)
+        with caplog.at_level(logging.WARNING):
+            first, second = extract([a, copy], ds, workers=1)
+        (shard,) = complete_shards(ds)
+        assert layout.shard_attrs(ds, shard)["recording"]["path"] == str(a.resolve())
+        assert first.n_samples > 0 and not first.copy_of
+        assert second.n_samples == 0 and second.copy_of == str(a.resolve())
+    assert any("the same content as" in r.getMessage() for r in caplog.records)
