@@ -10,7 +10,7 @@ from typing import Any
 import torch
 from torch.utils.data import DataLoader
 
-from paad_data.errors import UsageError
+from paad_data.errors import PaadError, UsageError
 from paad_data.model.stream import Batch, ChunkStream
 
 
@@ -100,6 +100,40 @@ def _one_thread(_worker: int) -> None:
 LOADER_KINDS = ("processes", "threads")
 
 
+class WorkerLoader(DataLoader[Batch]):
+    """A DataLoader whose workers' ``PaadError`` s reach the caller as they were raised,
+    one line, not as torch's re-raise (``Caught ChunkError in DataLoader worker process 0.
+    Original Traceback ...``: the worker's whole traceback in the message)."""
+
+    def __iter__(self) -> Iterator[Batch]:  # type: ignore[override]
+        return _unwrapped(super().__iter__())
+
+
+def _unwrapped(batches: Iterator[Batch]) -> Iterator[Batch]:
+    try:
+        yield from batches
+    except PaadError as err:
+        raise worker_error(err) from None
+
+
+def worker_error(err: PaadError) -> PaadError:
+    """``err`` as its worker raised it: the message torch wraps (the last line of the
+    worker's traceback, ``module.Class: message``), in the same class; ``err`` itself
+    where it is no such re-raise."""
+    text = str(err)
+    if "Original Traceback" not in text:
+        return err
+    cls = type(err)
+    prefix = f"{cls.__module__}.{cls.__qualname__}: "
+    lines = [line for line in text.splitlines() if line.startswith(prefix)]
+    if not lines:
+        return err
+    try:
+        return cls(lines[-1][len(prefix):])
+    except Exception:  # a class that takes other arguments: as torch gave it
+        return err
+
+
 def make_loader(
     stream: ChunkStream, *, workers: int, pin_memory: bool = False, kind: str = "processes"
 ) -> DataLoader[Batch] | ThreadLoader:
@@ -109,7 +143,7 @@ def make_loader(
         raise UsageError(f"loader {kind!r}: use {' or '.join(LOADER_KINDS)}")
     if kind == "threads" and workers > 0:
         return ThreadLoader(stream, workers=workers, pin_memory=pin_memory)
-    return DataLoader(
+    return WorkerLoader(
         stream,
         batch_size=None,
         num_workers=workers,

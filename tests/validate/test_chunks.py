@@ -173,3 +173,22 @@ def test_commands_give_one_error_line(small_dataset: SynthDataset, tmp_path: Pat
     assert got.code == 10, got.err
     assert f"{shard}.zarr: array lidar: chunk 0 (rows 0-4): lidar/c/0/0 does not decode" in \
         got.error_line()
+
+
+def test_a_worker_process_of_the_loader_names_a_damaged_chunk_in_one_line(
+        small_dataset: SynthDataset) -> None:
+    """In a DataLoader worker process (the loader on a GPU) the error comes back as the
+    worker raised it, not as torch's re-raise holding the worker's traceback."""
+    split_dataset(small_dataset.root, SplitRequest(test_count=1))
+    shard = _test_shard(small_dataset)
+    lidar = _chunk(small_dataset, shard, names.ARR_LIDAR, 1)
+    lidar.write_bytes(lidar.read_bytes()[:-3])
+    test = paad_data.open_dataset(small_dataset.root).split().test
+    loader = test.loader(batch_size=4, workers=1, kind="processes", order="chunks")
+    with pytest.raises(ChunkError) as err:
+        for _ in loader:
+            pass
+    text = str(err.value)
+    assert text.startswith(f"{small_dataset.root / names.SHARDS_DIR / shard}.zarr: array "
+                           "lidar: chunk 1 (rows 5-9)"), text
+    assert "\n" not in text and "Traceback" not in text
