@@ -211,6 +211,7 @@ class RawFrame(NamedTuple):
     width: int
     step: int
     data: bytes
+    is_bigendian: int = 0
 
 
 @dataclass(frozen=True)
@@ -342,4 +343,5 @@ def portable_frame(frame: Any) -> Any:
     if encoding is None:  # a decoded CompressedImage
         return np.ascontiguousarray(frame.data, dtype=np.uint8).tobytes()
     return RawFrame(str(encoding), int(frame.height), int(frame.width), int(frame.step),
-                    np.ascontiguousarray(frame.data, dtype=np.uint8).tobytes())
+                    np.ascontiguousarray(frame.data, dtype=np.uint8).tobytes(),
+                    int(getattr(frame, "is_bigendian", 0) or 0))

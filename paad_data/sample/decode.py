@@ -73,28 +73,40 @@ def _sized(rgb: Any, width: int, height: int) -> U8:
 
 
 def _raw_to_rgb(msg: Any, encoding: str) -> U8 | None:
-    import cv2
-
     size = RAW_ENCODINGS.get(encoding)
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
     data = np.frombuffer(msg.data, dtype=np.uint8)
     if size is None or h == 0 or w == 0 or step < w * size or data.size < h * step:
         return None
     pixels = data[: h * step].reshape(h, step)[:, : w * size].reshape(h, w, size)
-    if encoding in ("rgb8", "rgba8"):
-        return np.ascontiguousarray(pixels[:, :, :3])
-    if encoding in ("bgr8", "bgra8"):
-        return np.ascontiguousarray(pixels[:, :, 2::-1])
     if encoding in ("mono16", "16UC1"):
         order = ">" if int(getattr(msg, "is_bigendian", 0) or 0) else "<"
         wide = np.ascontiguousarray(pixels).view(f"{order}u2")[:, :, 0]
-        grey = np.clip(np.rint(wide / 256.0), 0, 255).astype(np.uint8)
-        return np.ascontiguousarray(cv2.cvtColor(grey, cv2.COLOR_GRAY2RGB))
+        pixels = np.clip(np.rint(wide / 256.0), 0, 255).astype(np.uint8)[:, :, None]
+    rgb = _converted(pixels, encoding)
+    return None if rgb is None else np.ascontiguousarray(rgb)
+
+
+def _converted(pixels: U8, encoding: str) -> U8 | None:
+    """``pixels`` (h, w, bytes per pixel; 16-bit grey already 8-bit) as RGB; None where
+    cv2's conversion refuses the frame's size (4:2:2 of odd width)."""
+    import cv2
+
+    if encoding in ("rgb8", "rgba8"):
+        return pixels[:, :, :3]
+    if encoding in ("bgr8", "bgra8"):
+        return pixels[:, :, 2::-1]
     code = _CV2_CODES.get(encoding)
-    if code is not None:
-        source = np.ascontiguousarray(pixels if size == 2 else pixels[:, :, 0])
-        return np.ascontiguousarray(cv2.cvtColor(source, getattr(cv2, code)))
-    return np.ascontiguousarray(cv2.cvtColor(pixels, cv2.COLOR_GRAY2RGB))  # 8-bit grey
+    if code is None:  # 8-bit grey
+        return np.asarray(cv2.cvtColor(np.ascontiguousarray(pixels[:, :, 0]),
+                                       cv2.COLOR_GRAY2RGB), dtype=np.uint8)
+    if pixels.shape[2] == 2 and pixels.shape[1] % 2:  # 4:2:2: U and V per pixel pair
+        return None
+    source = np.ascontiguousarray(pixels if pixels.shape[2] == 2 else pixels[:, :, 0])
+    try:
+        return np.asarray(cv2.cvtColor(source, getattr(cv2, code)), dtype=np.uint8)
+    except cv2.error:  # a size cv2's conversion refuses: an undecodable frame
+        return None
 
 
 # cv2's conversions to RGB of the Bayer and YUV 4:2:2 encodings (ROS's "yuv422" is UYVY).

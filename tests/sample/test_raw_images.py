@@ -55,7 +55,7 @@ def _message(encoding: str, rgb: np.ndarray, pad: int = 0, big: bool = False
     rows = px.reshape(H, -1)
     rows = np.hstack([rows, np.full((H, pad), 255, np.uint8)])
     return SimpleNamespace(encoding=encoding, height=H, width=W, step=rows.shape[1],
-                           is_bigendian=int(big), data=rows.tobytes())
+                           is_bigendian=int(big), data=rows.reshape(-1).copy())
 
 
 @pytest.mark.parametrize("encoding", list(RAW_ENCODINGS))
@@ -100,3 +100,18 @@ def test_an_unsupported_encoding_is_one_error_naming_it(tmp_path) -> None:
                                          r"encoding '32FC1' is not supported") as err:
         RawReader(Rec(), 9).read("camera", raw)
     assert "\n" not in str(err.value)
+
+
+def test_16_bit_grey_keeps_its_byte_order_on_the_way_to_the_helper_process() -> None:
+    from paad_data.sample.builder import portable_frame
+
+    msg = _message("mono16", _rgb(), big=True)
+    want = decode_image(msg, W, H)
+    assert want is not None
+    assert np.array_equal(decode_image(portable_frame(msg), W, H), want)
+
+
+def test_a_4_2_2_frame_of_odd_width_is_undecodable_not_an_error() -> None:
+    msg = SimpleNamespace(encoding="yuv422", height=4, width=5, step=10, is_bigendian=0,
+                          data=bytes(40))
+    assert decode_image(msg, W, H) is None
