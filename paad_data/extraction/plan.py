@@ -21,7 +21,7 @@ from paad_data.extraction.shard import (
     size_mtime,
 )
 from paad_data.health import summary_line
-from paad_data.storage.location import Location, is_url, text
+from paad_data.storage.location import Location, basename, is_url, text
 from paad_data.store import layout
 from paad_data.store.hashing import recording_sha256
 from paad_data.store.index import complete_shards
@@ -88,7 +88,7 @@ def plan(paths: Sequence[Location], existing: dict[str, tuple[str, dict[str, Any
     and a job for each of the others (None in its slot)."""
     results: list[ExtractResult | None] = []
     jobs: list[Job] = []
-    given = {str(p).rstrip("/").rsplit("/", 1)[-1] for p in paths}
+    given = {basename(str(p)) if is_url(p) else Path(p).name for p in paths}
     if unknown := sorted(set(config.days) - given):
         log.warning("the config's [days] names recordings not given here (a typo?): %s; "
                     "those entries are not used", ", ".join(unknown))

@@ -102,3 +102,14 @@ def test_a_day_override_that_is_no_calendar_date_is_a_config_error() -> None:
     with pytest.raises(ConfigError, match=r'days: not a calendar date .*"a.bag" = "2021-13-45"'):
         ExtractConfig.from_dict({"days": {"a.bag": "2021-13-45", "b.bag": "2021-06-01"}},
                                 source="x.toml")
+
+
+def test_day_overrides_match_a_url_recording_by_its_file_name(caplog) -> None:
+    import logging
+
+    from paad_data.extraction.plan import plan
+
+    config = ExtractConfig(days={"rec.bag": "2022-04-20"})
+    with caplog.at_level(logging.WARNING):
+        plan(["https://host/data/rec.bag?X-Amz-Signature=abc"], {}, config, force=False)
+    assert not [r for r in caplog.records if "[days]" in r.getMessage()]
