@@ -12,7 +12,9 @@ import re
 from collections.abc import Sequence
 from pathlib import Path
 
+from paad_data import names
 from paad_data.config import ExtractConfig
+from paad_data.errors import PaadError
 from paad_data.extraction.executors import Executor, LocalExecutor
 from paad_data.extraction.pipeline import ProgressFn
 from paad_data.extraction.plan import existing_shards, outcome_of, plan, run_jobs
@@ -70,16 +72,32 @@ def extract(
         write_index(dataset)
     results, jobs = plan(paths, existing_shards(dataset), config, force=force)
     pool = executor if executor is not None else LocalExecutor(workers)
+    stopped = True  # by an error or an interrupt, until the jobs are done
     try:
         failures = run_jobs(pool, jobs, results, target=dataset, config=config,
                             msg_dirs=msg_dirs, progress=progress, single=len(paths) == 1)
+        stopped = False
     finally:
         # A first extraction that made nothing leaves no dataset behind; otherwise the
         # index is rebuilt from the complete shards (an earlier dataset's stay as they were).
         if not created.discard_if_empty():
-            write_index(dataset)
-            warn_same_content(dataset)
+            _rebuild_index(dataset, stopped=stopped)
     return outcome_of(dataset, paths, results, failures)
+
+
+def _rebuild_index(dataset: Path, *, stopped: bool) -> None:
+    """The index from the complete shards. A shard it cannot read (a damaged chunk) is
+    the run's error, naming it; where the run already stopped on an error of its own,
+    that one is reported and this is logged, so that the first cause is not hidden."""
+    try:
+        write_index(dataset)
+    except PaadError as err:
+        if not stopped:
+            raise type(err)(f"{err} (while rebuilding {dataset}/{names.INDEX_FILE}: remove "
+                            "that shard or extract its recording again with --force)") from None
+        log.warning("%s: the index was not rebuilt: %s", dataset, err)
+        return
+    warn_same_content(dataset)
 
 
 def warn_same_content(dataset: Path) -> None:

@@ -116,3 +116,21 @@ def test_resampled_scans_are_reported_as_kept_not_skipped(
     (line,) = [r.getMessage() for r in caplog.records if "the shard's skips" in r.getMessage()]
     assert f"counted, kept: resampled_beams {result.skips['resampled_beams']}" in line
     assert "skipped damaged messages" not in line
+
+
+def test_a_damaged_shard_met_while_rebuilding_the_index_is_named(
+        bags: tuple[Path, Path, Path], tmp_path: Path) -> None:
+    from paad_data.errors import ChunkError
+    from paad_data.store.index import complete_shards
+
+    good_a, _, good_b = bags
+    ds = tmp_path / "ds"
+    extract([good_a], ds, workers=1)
+    (shard,) = complete_shards(ds)
+    for chunk in (layout.shard_path(ds, shard) / names.ARR_LABEL / "c").rglob("*"):
+        if chunk.is_file():
+            chunk.unlink()
+    with pytest.raises(ChunkError, match=rf"{shard}\.zarr: array label: .*while rebuilding "
+                       rf".*index\.parquet: remove that shard") as err:
+        extract([good_b], ds, workers=1)
+    assert "\n" not in str(err.value)
