@@ -48,6 +48,17 @@ def _connect(file: Path) -> sqlite3.Connection:
     return con
 
 
+def unzstd(data: bytes) -> bytes:
+    """One message's zstd-compressed data (compression_mode message), decompressed; for
+    data that do not decompress, no bytes: the message then does not decode, and is
+    skipped and counted as the other damaged messages are (one damaged message does not
+    end the recording)."""
+    try:
+        return bytes(zstd.decompress(data))
+    except zstd.ZstdError:
+        return b""
+
+
 class SqliteStore(RecordingReader):
     """One or several rosbag2 sqlite3 files read as one recording."""
 
@@ -121,7 +132,7 @@ class SqliteStore(RecordingReader):
             "ORDER BY timestamp, id", wanted)
         for tid, stamp, data in rows:
             yield RawMessage(ids[tid], int(stamp),
-                             zstd.decompress(data) if self._message_zstd else data)
+                             unzstd(data) if self._message_zstd else data)
 
 
 class _TempFiles:
@@ -225,7 +236,7 @@ def open_ros2(path: Path, msg_dirs: Sequence[Path] = ()) -> RecordingReader:
         if kinds == {"mcap"}:
             rec: RecordingReader = McapStore(
                 path, plain, msg_dirs, format_name="ros2-mcap",
-                decompress=zstd.decompress if per_message else None)
+                decompress=unzstd if per_message else None)
         else:
             rec = SqliteStore(path, plain, msg_dirs, message_zstd=per_message)
     except BaseException:

@@ -301,3 +301,29 @@ def test_a_msg_dir_definition_wins_over_the_packaged_one(tmp_path: Path) -> None
     names_of = [name for name, _ in given.fielddefs[msgtype][1]]
     assert names_of == ["header", "drive_mode", "robot_controller_selection", "datalog_switch"]
     assert names_of != [name for name, _ in packaged.fielddefs[msgtype][1]]
+
+
+def test_a_message_whose_zstd_data_is_damaged_is_skipped_and_counted(tmp_path: Path) -> None:
+    import sqlite3
+
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode
+    from rosbags.rosbag2 import Writer as Writer2
+
+    store = w.typestore(False)
+    items = w.samples(store, False, 3)
+    path = tmp_path / "bag"
+    writer = Writer2(path, version=9)
+    writer.set_compression(CompressionMode.MESSAGE, CompressionFormat.ZSTD)
+    with writer:
+        conns = {t: writer.add_connection(t, m, typestore=store) for t, m in w.TOPICS.items()}
+        for s in items:
+            writer.write(conns[s.topic], s.log_time_ns, store.serialize_cdr(s.msg, s.msgtype))
+    (db,) = path.glob("*.db3")
+    with sqlite3.connect(db) as con:
+        con.execute("UPDATE messages SET data = ? WHERE id = (SELECT MAX(id) FROM messages)",
+                    (b"\x28\xb5\x2f\xfd-damaged",))  # a topic's last: not its first
+    with open_recording(path) as rec:
+        got = list(rec.messages(list(w.TOPICS)))
+        warnings = rec.info.warnings
+    assert len(got) == len(items) - 1
+    assert any(t.startswith("undecodable: skipped 1 damaged messages on ") for t in warnings)
