@@ -228,20 +228,28 @@ def test_msg_dir_resolves_dependencies(tmp_path: Path) -> None:
     assert msg.header.stamp.sec == 5
 
 
-def test_ros2_zstd_file_compression(tmp_path: Path) -> None:
-    """A .db3.zstd storage file (compression_mode FILE) reads like the plain one."""
-    from rosbags.rosbag2 import CompressionFormat, CompressionMode
+def _ros2_bag(path: Path, mode: str | None = None, storage: str = "sqlite3") -> Path:
+    """The test messages as a ROS2 bag (version 9) in ``storage``, zstd-compressed per
+    ``mode`` ("file", "message" or None)."""
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
     from rosbags.rosbag2 import Writer as Writer2
 
     store = w.typestore(False)
-    items = w.samples(store, False, 3)
-    path = tmp_path / "zbag"
-    writer = Writer2(path, version=9)
-    writer.set_compression(CompressionMode.FILE, CompressionFormat.ZSTD)
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    writer = Writer2(path, version=9, storage_plugin=plugin)
+    if mode is not None:
+        writer.set_compression(CompressionMode[mode.upper()], CompressionFormat.ZSTD)
     with writer:
         conns = {t: writer.add_connection(t, m, typestore=store) for t, m in w.TOPICS.items()}
-        for s in items:
+        for s in w.samples(store, False, 3):
             writer.write(conns[s.topic], s.log_time_ns, store.serialize_cdr(s.msg, s.msgtype))
+    return path
+
+
+def test_ros2_zstd_file_compression(tmp_path: Path) -> None:
+    """A .db3.zstd storage file (compression_mode FILE) reads like the plain one."""
+    items = w.samples(w.typestore(False), False, 3)
+    path = _ros2_bag(tmp_path / "zbag", "file")
     assert any(p.name.endswith(".zstd") for p in path.iterdir())
     _, got = _read_all(path)
     assert got == [(s.topic, s.log_time_ns) for s in items]
@@ -254,33 +262,17 @@ def test_ros2_zstd_file_compression(tmp_path: Path) -> None:
 def test_ros2_zstd_message_compression(tmp_path: Path, storage: str) -> None:
     """compression_mode MESSAGE: each message's data is zstd-compressed on its own, in
     either storage; read like the plain bag, the same decoded messages."""
-    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
-    from rosbags.rosbag2 import Writer as Writer2
-
-    store = w.typestore(False)
-    items = w.samples(store, False, 3)
-    paths = {}
-    for mode in (None, CompressionMode.MESSAGE):
-        path = tmp_path / f"bag-{mode}"
-        plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-        writer = Writer2(path, version=9, storage_plugin=plugin)
-        if mode is not None:
-            writer.set_compression(mode, CompressionFormat.ZSTD)
-        with writer:
-            conns = {t: writer.add_connection(t, m, typestore=store)
-                     for t, m in w.TOPICS.items()}
-            for s in items:
-                writer.write(conns[s.topic], s.log_time_ns,
-                             store.serialize_cdr(s.msg, s.msgtype))
-        paths[mode] = path
-    assert "compression_mode: message" in (paths[CompressionMode.MESSAGE] /
+    items = w.samples(w.typestore(False), False, 3)
+    paths = {mode: _ros2_bag(tmp_path / f"bag-{mode}", mode, storage)
+             for mode in (None, "message")}
+    assert "compression_mode: message" in (paths["message"] /
                                            "metadata.yaml").read_text().lower()
 
     def decoded(path: Path) -> list[tuple[str, int, str]]:
         with open_recording(path) as rec:
             return [(m.topic, m.log_time_ns, repr(m.msg)) for m in rec.messages(list(w.TOPICS))]
 
-    got = decoded(paths[CompressionMode.MESSAGE])
+    got = decoded(paths["message"])
     assert len(got) == len(items) and got == decoded(paths[None])
 
 
@@ -306,18 +298,8 @@ def test_a_msg_dir_definition_wins_over_the_packaged_one(tmp_path: Path) -> None
 def test_a_message_whose_zstd_data_is_damaged_is_skipped_and_counted(tmp_path: Path) -> None:
     import sqlite3
 
-    from rosbags.rosbag2 import CompressionFormat, CompressionMode
-    from rosbags.rosbag2 import Writer as Writer2
-
-    store = w.typestore(False)
-    items = w.samples(store, False, 3)
-    path = tmp_path / "bag"
-    writer = Writer2(path, version=9)
-    writer.set_compression(CompressionMode.MESSAGE, CompressionFormat.ZSTD)
-    with writer:
-        conns = {t: writer.add_connection(t, m, typestore=store) for t, m in w.TOPICS.items()}
-        for s in items:
-            writer.write(conns[s.topic], s.log_time_ns, store.serialize_cdr(s.msg, s.msgtype))
+    items = w.samples(w.typestore(False), False, 3)
+    path = _ros2_bag(tmp_path / "bag", "message")
     (db,) = path.glob("*.db3")
     with sqlite3.connect(db) as con:
         con.execute("UPDATE messages SET data = ? WHERE id = (SELECT MAX(id) FROM messages)",
