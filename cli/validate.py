@@ -36,7 +36,9 @@ def validate(
     given = dataset_location(dataset)
     local = where.dataset(given)
     report = validate_dataset(local)
-    sums = array_checksums(local) if checksums else None
+    # A dataset with problems gets no checksums: its problems are listed, each once, and
+    # the checksums would stop at the first damaged chunk.
+    sums = array_checksums(local) if checksums and report.ok else None
     gate = health_gate(local) if health else None
     if as_json:
         data = report.to_dict()

@@ -62,10 +62,11 @@ def test_validate_lists_every_missing_and_undecodable_chunk(
     got = cli("validate", small_dataset.root)
     assert got.code == 10 and "ok:" not in got.out
     assert f"problem: {pa}/label: no chunk file for chunk(s) 1 (rows 5-9)" in got.err
-    got = cli("validate", small_dataset.root, "--checksums")
+    got = cli("validate", small_dataset.root, "--checksums")  # every problem, no checksums
     assert got.code == 10 and "internal error" not in got.err
-    assert f"{pa}: array label: chunk 1 (rows 5-9): no chunk file label/c/1/0" in \
-        got.error_line()
+    assert f"problem: {pa}/label: no chunk file for chunk(s) 1 (rows 5-9)" in got.err
+    assert f"problem: {pb}/image: no chunk file for chunk(s) 0 (rows 0-4)" in got.err
+    assert "  " + a not in got.out  # no checksum lines
 
 
 def test_a_clean_dataset_reads_every_chunk_and_passes(small_dataset: SynthDataset,
