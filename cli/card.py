@@ -27,10 +27,14 @@ def card(
     """Write DATASET/README.md (sources, config, counts per day) with its pictures in card/."""
     from paad_data.cli._storage import session
 
+    from paad_data import names
+    from paad_data.paths import check_output_folder
     from paad_data.project import dataset_location
 
     where = session()
     local = where.dataset(dataset_location(dataset), write=True)
+    # The card's folder (and README.md beside it) are written last: checked first.
+    check_output_folder(local / names.CARD_DIR, "DATASET")
     from paad_data.viz.card import SOURCE_RECORDING, write_card
 
     result = write_card(local, n_preview=n_preview, seed=seed, reread=not no_reread,

@@ -165,3 +165,17 @@ def test_a_card_in_another_format_replaces_the_earlier_pictures(bag_dataset) -> 
     assert not [n for n in names_now if n.endswith(".png")], names_now
     text = (ds / names.CARD_FILE).read_text()
     assert "timeline.svg" in text and "timeline.png" not in text
+
+
+def test_a_card_folder_that_cannot_be_written_is_refused_before_any_work(bag_dataset) -> None:
+    import subprocess
+
+    _, ds = bag_dataset
+    (ds / names.CARD_DIR).write_text("a file where the card's folder goes")
+    done = subprocess.run([sys.executable, "-m", "paad_data", "card", str(ds), "--n", "2"],
+                          capture_output=True, text=True, check=False)
+    assert done.returncode == 2, done.stderr
+    (line,) = done.stderr.strip().splitlines()
+    assert line.startswith("paad-data: error: DATASET ") and "card: exists and is not a " \
+        "folder" in line
+    assert not (ds / names.CARD_FILE).exists()
