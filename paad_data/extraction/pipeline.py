@@ -31,6 +31,7 @@ from paad_data.store.writer import VLEN_BYTES, ArraySpec, ShardWriter
 
 log = logging.getLogger(__name__)
 PROGRESS_EVERY = 4096
+FRAME_WARNINGS = 10  # frames warned about one by one per recording and kind; then a count
 
 
 @dataclass
@@ -221,27 +222,37 @@ class RecordingPass:
             out.n_samples -= summary.n_damaged
             self._found(out, summary.bad_frames, summary.n_damaged)
             self._kept_damaged(out, summary.damaged_frames)
-            return
-        while self._queued:
-            self._write_next(out)
-        if self._decoder is not None:
-            self._decoder.shutdown()
-            self._decoder = None
-        if self._maker is not None:
-            self._kept_damaged(out, self._maker.damaged)
+        else:
+            while self._queued:
+                self._write_next(out)
+            if self._decoder is not None:
+                self._decoder.shutdown()
+                self._decoder = None
+            if self._maker is not None:
+                self._kept_damaged(out, self._maker.damaged)
+        for kind, what in (("undecodable_image", "do not decode (skipped)"),
+                           ("damaged_image", "are damaged (kept as cv2 decodes them)")):
+            if out.skips[kind] > FRAME_WARNINGS:
+                log.warning("%s: %d more camera frames %s; %d in all, counted in the shard's "
+                            "skips as %s", self.path, out.skips[kind] - FRAME_WARNINGS, what,
+                            out.skips[kind], kind)
 
     def _kept_damaged(self, out: Outcome, frames: Sequence[tuple[int, str]]) -> None:
         """Count and report the damaged frames kept (stored as PNG of their pixels)."""
         for time_ns, warning in frames:
             out.skips["damaged_image"] += 1
-            log.warning("%s: camera frame at %d ns is damaged (libjpeg: %s); kept as cv2 "
-                        "decodes it, stored as PNG", self.path, time_ns, warning)
+            if out.skips["damaged_image"] <= FRAME_WARNINGS:
+                log.warning("%s: camera frame at %d ns is damaged (libjpeg: %s); kept as cv2 "
+                            "decodes it, stored as PNG", self.path, time_ns, warning)
 
     def _found(self, out: Outcome, bad_frames: Sequence[int], n_damaged: int) -> None:
-        """Count and report frames that did not decode and samples left with none."""
+        """Count and report frames that did not decode (the first ``FRAME_WARNINGS`` one by
+        one, the rest in one line at the end) and samples left with none."""
         for time_ns in bad_frames:
             out.skips["undecodable_image"] += 1
-            log.warning("%s: camera frame at %d ns does not decode; skipped", self.path, time_ns)
+            if out.skips["undecodable_image"] <= FRAME_WARNINGS:
+                log.warning("%s: camera frame at %d ns does not decode; skipped", self.path,
+                            time_ns)
         if n_damaged:
             out.drops["damaged_input"] += n_damaged
 

@@ -124,3 +124,23 @@ def test_reading_a_dataset_with_damaged_frames_prints_nothing(
     assert done.returncode == 0, done.stderr
     assert int(done.stdout) == result.n_samples
     assert done.stderr == ""
+
+
+def test_many_bad_frames_are_warned_about_ten_then_counted(tmp_path: Path,
+                                                             caplog: pytest.LogCaptureFixture
+                                                             ) -> None:
+    from paad_data.extraction.pipeline import FRAME_WARNINGS
+
+    bad = set(range(20, 400, 2))  # every other frame of 0.7 s .. 13.3 s: the ticks pick many
+    bag = write_bag(tmp_path / "bad.bag", BagSpec(duration_s=15, bad_frames=bad,
+                                                  cut_frames={i + 1 for i in bad}))
+    with caplog.at_level(logging.WARNING):
+        result = extract_recording(bag, tmp_path / "ds", ExtractConfig(), helper_process=False)
+    lines = [r.getMessage() for r in caplog.records]
+    for kind, one in (("undecodable_image", "does not decode; skipped"),
+                      ("damaged_image", "is damaged (libjpeg")):
+        n = result.skips[kind]
+        assert n > FRAME_WARNINGS
+        assert sum(one in line for line in lines) == FRAME_WARNINGS
+        (rest,) = [line for line in lines if f"{n} in all" in line and kind in line]
+        assert f"{n - FRAME_WARNINGS} more camera frames" in rest
