@@ -110,8 +110,8 @@ def extract(
 
 def interrupted_note(recordings: list[str], dataset: object) -> str:
     """What an interrupted extraction kept: the index lists the recordings whose shards
-    completed (the library rebuilds it as it stops), and nothing in the dataset says that
-    the others are missing; so the line says so, and how to finish."""
+    completed (the library rebuilds it as it stops) and dataset.json the others
+    (``left_out``, which validate warns about); the line says so, and how to finish."""
     from paad_data.extraction.plan import existing_shards
     from paad_data.extraction.shard import recording_key
     from paad_data.recording.remote import locations
@@ -126,8 +126,8 @@ def interrupted_note(recordings: list[str], dataset: object) -> str:
     except Exception:  # a count is a courtesy; the advice stands without it
         return finish
     n = sum(recording_key(p) in done for p in paths)
-    return (f"{n} of {len(paths)} recordings extracted (the dataset's index lists those "
-            f"only, and does not say that the run stopped); {finish}")
+    return (f"{n} of {len(paths)} recordings extracted (dataset.json lists the others as "
+            f"left out until a run finishes them); {finish}")
 
 
 MIN_RATE_S = 0.5  # a rate over less time than this is timer noise, not speed

@@ -21,6 +21,7 @@ from typing import Final
 DATASET_FORMAT_VERSION: Final = 3
 READABLE_FORMAT_VERSIONS: Final = (2, 3)
 META_IMAGE: Final = "image"  # dataset.json: "source", "raw" or "mixed" (format 3)
+META_LEFT_OUT: Final = "left_out"  # dataset.json: recordings the last extract did not do
 # How path images are drawn; part of every shard's config hash, so a shard drawn another
 # way is extracted again.
 PATH_DRAWING: Final = "pillow-line-curve"

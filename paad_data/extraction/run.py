@@ -23,11 +23,12 @@ from paad_data.extraction.shard import (
     ExtractResult,
     extract_recording,
     recording_day,
+    recording_key,
     shard_name,
     usable_cores,
 )
 from paad_data.recording.remote import found_recordings
-from paad_data.storage.location import Location, is_url
+from paad_data.storage.location import Location, is_url, text
 from paad_data.store import layout
 from paad_data.store.index import complete_shards, write_index
 from paad_data.store.install import NewDataset, recover_installs
@@ -73,24 +74,46 @@ def extract(
     results, jobs = plan(paths, existing_shards(dataset), config, force=force)
     pool = executor if executor is not None else LocalExecutor(workers)
     stopped = True  # by an error or an interrupt, until the jobs are done
+    interrupted = False
     try:
         failures = run_jobs(pool, jobs, results, target=dataset, config=config,
                             msg_dirs=msg_dirs, progress=progress, single=len(paths) == 1)
         stopped = False
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
     finally:
         # A first extraction that made nothing leaves no dataset behind; otherwise the
-        # index is rebuilt from the complete shards (an earlier dataset's stay as they were).
+        # index is rebuilt from the complete shards (an earlier dataset's stay as they were),
+        # and an interrupted run names in dataset.json the recordings it did not do.
         if not created.discard_if_empty():
-            _rebuild_index(dataset, stopped=stopped)
+            _rebuild_index(dataset, _left_out(dataset, paths, interrupted), stopped=stopped)
     return outcome_of(dataset, paths, results, failures)
 
 
-def _rebuild_index(dataset: Path, *, stopped: bool) -> None:
+def _left_out(dataset: Path, paths: Sequence[Location], interrupted: bool) -> list[str]:
+    """The recordings an interrupted run did not extract (no complete shard), with those
+    an earlier interrupted run left that this one was not given and that still have none.
+    A run that is not interrupted reports its failures itself: they are not listed."""
+    done = existing_shards(dataset)
+    given = {text(p) for p in paths}
+    try:
+        earlier = [str(x) for x in layout.read_dataset_meta(dataset).get(
+            names.META_LEFT_OUT, [])]
+    except (ValueError, AttributeError, TypeError):  # unreadable: rewritten
+        earlier = []
+    left = [x for x in earlier if x not in given and recording_key(x) not in done]
+    if interrupted:
+        left += [text(p) for p in paths if recording_key(p) not in done]
+    return left
+
+
+def _rebuild_index(dataset: Path, left_out: list[str], *, stopped: bool) -> None:
     """The index from the complete shards. A shard it cannot read (a damaged chunk) is
     the run's error, naming it; where the run already stopped on an error of its own,
     that one is reported and this is logged, so that the first cause is not hidden."""
     try:
-        write_index(dataset)
+        write_index(dataset, left_out)
     except PaadError as err:
         if not stopped:
             raise type(err)(f"{err} (while rebuilding {dataset}/{names.INDEX_FILE}: remove "

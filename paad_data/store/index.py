@@ -7,6 +7,7 @@ reader sees the old file or the new one, never half of one.
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -102,17 +103,28 @@ def dataset_image_kind(dataset: Path) -> str:
     return kinds.pop() if len(kinds) == 1 else "mixed"
 
 
-def write_index(dataset: Path) -> int:
-    """Rebuild ``index.parquet`` and ``dataset.json`` from the shards; returns the row count."""
+def write_index(dataset: Path, left_out: Sequence[str] | None = None) -> int:
+    """Rebuild ``index.parquet`` and ``dataset.json`` from the shards; returns the row count.
+
+    ``left_out``: the recordings an interrupted extract was given but did not extract,
+    recorded in dataset.json so that the dataset does not pass for complete (``[]``: none;
+    None: as dataset.json said)."""
     import pyarrow.parquet as pq
 
+    if left_out is None:
+        try:
+            left_out = list(layout.read_dataset_meta(dataset).get(names.META_LEFT_OUT, []))
+        except (ValueError, AttributeError, TypeError):  # unreadable: rewritten below
+            left_out = []
     table = build_index(dataset)
     replace_file(layout.index_path(dataset), lambda p: pq.write_table(table, p))
-    meta = {
+    meta: dict[str, object] = {
         "format_version": names.DATASET_FORMAT_VERSION,
         "paad_data_version": paad_data.__version__,
         names.META_IMAGE: dataset_image_kind(dataset),
     }
+    if left_out:
+        meta[names.META_LEFT_OUT] = sorted(map(str, left_out))
     text = json.dumps(meta, indent=2, sort_keys=True) + "\n"
     replace_file(
         dataset / names.DATASET_META_FILE, lambda p: p.write_text(text, encoding="utf-8")

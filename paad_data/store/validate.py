@@ -124,6 +124,13 @@ def _check_meta(dataset: Path, report: ValidationReport) -> None:
         )
     report.problems.extend(f"{path}: {p}" for p in schema_problems(meta))
     report.schema_checked = True
+    left = meta.get(names.META_LEFT_OUT)
+    if isinstance(left, list) and left:
+        shown = ", ".join(map(str, left[:5])) + (f" and {len(left) - 5} more"
+                                                 if len(left) > 5 else "")
+        report.warnings.append(
+            f"{path}: an interrupted extract did not extract {len(left)} of the recordings "
+            f"it was given: {shown}; rerun it to finish")
 
 
 def schema_problems(instance: dict[str, Any]) -> list[str]:

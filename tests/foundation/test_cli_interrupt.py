@@ -58,13 +58,31 @@ def test_an_interrupted_extract_says_how_many_recordings_are_done(tmp_path: Path
                            ["extract", str(folder), "-o", str(ds), "--workers", "1"])
     assert done.returncode == 130, done.stderr
     assert done.stderr.splitlines()[-1] == (
-        "paad-data: interrupted; 1 of 3 recordings extracted (the dataset's index lists those "
-        "only, and does not say that the run stopped); rerun the same command to finish (what "
-        "is done is kept)"), done.stderr
+        "paad-data: interrupted; 1 of 3 recordings extracted (dataset.json lists the others "
+        "as left out until a run finishes them); rerun the same command to finish (what is "
+        "done is kept)"), done.stderr
     assert done.stderr.count("paad-data: interrupted") == 1 and "Traceback" not in done.stderr
     assert "━" not in done.stderr  # the progress display went with the run
     assert "samples from" not in done.stdout  # no summary that looks like a finished run
     assert set(pq.read_table(ds / "index.parquet")["recording"].to_pylist()) == {"day0.bag"}
+    # The dataset does not pass for complete: dataset.json names the two left, validate
+    # warns, and a run that finishes them clears the mark.
+    import json
+
+    from paad_data.store.validate import validate_dataset
+
+    left = json.loads((ds / "dataset.json").read_text())["left_out"]
+    assert sorted(Path(p).name for p in left) == ["day1.bag", "day2.bag"]
+    (warning,) = [w for w in validate_dataset(ds).warnings if "did not extract" in w]
+    assert "2 of the recordings" in warning and "rerun it to finish" in warning
+    from paad_data.extraction.run import extract
+
+    extract([folder / "day1.bag"], ds, workers=1)  # one of the two: the other stays listed
+    left = json.loads((ds / "dataset.json").read_text())["left_out"]
+    assert [Path(p).name for p in left] == ["day2.bag"]
+    extract([folder], ds, workers=1)
+    assert "left_out" not in json.loads((ds / "dataset.json").read_text())
+    assert not [w for w in validate_dataset(ds).warnings if "did not extract" in w]
 
 
 def test_an_interrupt_elsewhere_is_one_line_too(monkeypatch: pytest.MonkeyPatch,
