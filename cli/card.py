@@ -30,11 +30,13 @@ def card(
     from paad_data import names
     from paad_data.paths import check_output_folder
     from paad_data.project import dataset_location
+    from paad_data.store.atomic import check_output_file
 
     where = session()
     local = where.dataset(dataset_location(dataset), write=True)
-    # The card's folder (and README.md beside it) are written last: checked first.
+    # The card's folder and README.md are written last: checked first.
     check_output_folder(local / names.CARD_DIR, "DATASET")
+    check_output_file(local / names.CARD_FILE, "DATASET")
     from paad_data.viz.card import SOURCE_RECORDING, write_card
 
     result = write_card(local, n_preview=n_preview, seed=seed, reread=not no_reread,

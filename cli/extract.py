@@ -82,8 +82,9 @@ def extract(
         drops = ", ".join(f"{k} {v}" for k, v in r.drops.items()) or "none"
         skips = ", ".join(f"{k} {v}" for k, v in r.skips.items())
         if r.copy_of:
-            console.print(f"{r.recording}: the same content as {r.copy_of}: not extracted "
-                          "again", highlight=False, soft_wrap=True, markup=False)
+            console.print(f"{r.recording}: the same content as {r.copy_of}: no shard of "
+                          "its own (its samples are that recording's)", highlight=False,
+                          soft_wrap=True, markup=False)
             continue
         state = "unchanged" if r.up_to_date else "extracted"
         line = f"{r.recording}: {state}: {r.n_samples} samples (dropped: {drops}"

@@ -78,7 +78,7 @@ def extract(
     try:
         failures = run_jobs(pool, jobs, results, target=dataset, config=config,
                             msg_dirs=msg_dirs, progress=progress, single=len(paths) == 1)
-        stopped = False
+        stopped = bool(failures)  # the run's IncompleteRunError comes first
     except KeyboardInterrupt:
         interrupted = True
         raise
@@ -116,8 +116,9 @@ def _rebuild_index(dataset: Path, left_out: list[str], *, stopped: bool) -> None
         write_index(dataset, left_out)
     except PaadError as err:
         if not stopped:
-            raise type(err)(f"{err} (while rebuilding {dataset}/{names.INDEX_FILE}: remove "
-                            "that shard or extract its recording again with --force)") from None
+            again = type(err)(f"{err} (met while rebuilding {dataset}/{names.INDEX_FILE})")
+            again.__dict__.update(err.__dict__)  # a ChunkError's chunk, rows, ...
+            raise again from None
         log.warning("%s: the index was not rebuilt: %s", dataset, err)
         return
     warn_same_content(dataset)

@@ -3,13 +3,14 @@ name, and its atomic install (``paad_data.store.install``)."""
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import hashlib
 import logging
 import os
 import re
 import shutil
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -151,16 +152,20 @@ def extract_recording(
         log.warning("%s: %s (the shard's %s attribute)", shown, "; ".join(parts),
                     names.ATTR_SKIPS)
     name = shard_name(path, sha)
-    other = _holder(dataset, name)
-    if name != replaces and other is not None and other != recording_key(origin.url if origin
-                                                                         else path):
-        # The same bytes under the same file name (a copy in another folder): installing
-        # would replace that recording's shard with this one's, and count it once for two.
-        shutil.rmtree(tmp, ignore_errors=True)
-        log.warning("%s: the same content as %s, already in shard %s: not extracted again "
-                    "(its samples would be in the dataset twice)", shown, other, name)
-        return ExtractResult(shown, name, 0, copy_of=other)
-    install_shard(dataset, tmp, name, replaces)
+    with _install_lock(shards):  # the check and the rename, one recording at a time
+        other = _holder(dataset, name)
+        if name != replaces and other is not None and other != recording_key(
+                origin.url if origin else path):
+            # The same bytes under the same file name (a copy in another folder) while that
+            # recording is still there: installing would replace its shard with this one's
+            # and count one shard for two. (A recording moved away is not a copy: its shard
+            # is replaced, and names the new place.)
+            shutil.rmtree(tmp, ignore_errors=True)
+            log.warning("%s: the same content as %s, whose shard %s holds it: no shard "
+                        "written for this copy (its samples would be in the dataset twice)",
+                        shown, other, name)
+            return ExtractResult(shown, name, 0, copy_of=other)
+        install_shard(dataset, tmp, name, replaces)
     log.info("%s: %d samples into shard %s", shown, out.n_samples, name)
     health = summary_line(out.health)
     if health and out.health and out.health["findings"]:
@@ -172,14 +177,32 @@ def extract_recording(
 
 def _holder(dataset: Path, name: str) -> str | None:
     """The recording (its path or URL, as shards store it) whose complete shard is named
-    ``name``, or None where there is none (or it does not say)."""
+    ``name``, while it is still there (a URL is taken to be), or None: no such shard, it
+    does not say, or its recording was moved or removed."""
     if not (layout.shard_path(dataset, name) / "zarr.json").is_file():
         return None
     try:
-        where = layout.shard_attrs(dataset, name)[names.ATTR_RECORDING]["path"]
+        where = str(layout.shard_attrs(dataset, name)[names.ATTR_RECORDING]["path"])
     except Exception:  # an unreadable shard: replaced, as before
         return None
-    return str(where)
+    return where if is_url(where) or Path(where).exists() else None
+
+
+@contextlib.contextmanager
+def _install_lock(shards: Path) -> Iterator[None]:
+    """An exclusive ``flock`` on the dataset's shards folder itself (no lock file), held by
+    one worker process at a time while it checks for a copy and installs its shard."""
+    if os.name != "posix":  # pragma: no cover - the project runs on Linux
+        yield
+        return
+    import fcntl
+
+    fd = os.open(shards, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
 
 
 def kept_kind(kind: str) -> bool:

@@ -124,14 +124,16 @@ def worker_error(err: PaadError) -> PaadError:
     if "Original Traceback" not in text:
         return err
     cls = type(err)
-    prefix = f"{cls.__module__}.{cls.__qualname__}: "
-    lines = [line for line in text.splitlines() if line.startswith(prefix)]
-    if not lines:
+    prefix = f"\n{cls.__module__}.{cls.__qualname__}: "
+    at = text.rfind(prefix)  # the traceback's last line starts the message, to the end
+    if at < 0:
         return err
     try:
-        return cls(lines[-1][len(prefix):])
+        again = cls(text[at + len(prefix):].rstrip("\n"))
     except Exception:  # a class that takes other arguments: as torch gave it
         return err
+    again.__dict__.update(err.__dict__)
+    return again
 
 
 def make_loader(

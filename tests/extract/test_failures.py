@@ -130,7 +130,22 @@ def test_a_damaged_shard_met_while_rebuilding_the_index_is_named(
     for chunk in (layout.shard_path(ds, shard) / names.ARR_LABEL / "c").rglob("*"):
         if chunk.is_file():
             chunk.unlink()
-    with pytest.raises(ChunkError, match=rf"{shard}\.zarr: array label: .*while rebuilding "
-                       rf".*index\.parquet: remove that shard") as err:
+    with pytest.raises(ChunkError, match=rf"{shard}\.zarr: array label: .*--force` rewrites "
+                       rf".*while rebuilding .*index\.parquet\)") as err:
         extract([good_b], ds, workers=1)
     assert "\n" not in str(err.value)
+
+
+def test_the_runs_own_failures_come_before_a_damaged_shard_of_the_index(
+        bags: tuple[Path, Path, Path], tmp_path: Path) -> None:
+    from paad_data.store.index import complete_shards
+
+    good_a, bad, good_b = bags
+    ds = tmp_path / "ds"
+    extract([good_a], ds, workers=1)
+    (shard,) = complete_shards(ds)
+    for chunk in (layout.shard_path(ds, shard) / names.ARR_LABEL / "c").rglob("*"):
+        if chunk.is_file():
+            chunk.unlink()
+    with pytest.raises(IncompleteRunError, match=r"1 of 2 recording\(s\) failed"):
+        extract([good_b, bad], ds, workers=1)

@@ -76,3 +76,22 @@ def test_an_identical_copy_under_the_same_name_is_not_extracted_twice(
         assert first.n_samples > 0 and not first.copy_of
         assert second.n_samples == 0 and second.copy_of == str(a.resolve())
     assert any("the same content as" in r.getMessage() for r in caplog.records)
+
+
+def test_a_recording_moved_to_another_folder_is_not_taken_for_a_copy(two_runs, tmp_path
+                                                                     ) -> None:
+    from paad_data.store import layout
+
+    a, _ = two_runs
+    old = tmp_path / "old" / "run.bag"
+    old.parent.mkdir()
+    old.write_bytes(a.read_bytes())
+    ds = tmp_path / "ds"
+    extract([old], ds, workers=1)
+    new = tmp_path / "new" / "run.bag"
+    new.parent.mkdir()
+    old.rename(new)
+    (moved,) = extract([new], ds, workers=1)
+    assert not moved.copy_of and moved.n_samples > 0
+    (shard,) = complete_shards(ds)
+    assert layout.shard_attrs(ds, shard)["recording"]["path"] == str(new.resolve())

@@ -179,3 +179,16 @@ def test_a_card_folder_that_cannot_be_written_is_refused_before_any_work(bag_dat
     assert line.startswith("paad-data: error: DATASET ") and "card: exists and is not a " \
         "folder" in line
     assert not (ds / names.CARD_FILE).exists()
+
+
+def test_a_readme_that_cannot_be_written_is_refused_before_any_work(bag_dataset) -> None:
+    import subprocess
+
+    _, ds = bag_dataset
+    (ds / names.CARD_FILE).mkdir()
+    done = subprocess.run([sys.executable, "-m", "paad_data", "card", str(ds), "--n", "2"],
+                          capture_output=True, text=True, check=False)
+    assert done.returncode == 2, done.stderr
+    (line,) = done.stderr.strip().splitlines()
+    assert "README.md: is a folder" in line
+    assert not (ds / names.CARD_DIR).exists()
