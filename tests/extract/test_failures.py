@@ -118,18 +118,25 @@ def test_resampled_scans_are_reported_as_kept_not_skipped(
     assert "skipped damaged messages" not in line
 
 
-def test_a_damaged_shard_met_while_rebuilding_the_index_is_named(
-        bags: tuple[Path, Path, Path], tmp_path: Path) -> None:
-    from paad_data.errors import ChunkError
+def _dataset_with_a_damaged_shard(good: Path, ds: Path) -> str:
+    """``ds`` holding ``good``'s shard with its label chunk files removed; the shard."""
     from paad_data.store.index import complete_shards
 
-    good_a, _, good_b = bags
-    ds = tmp_path / "ds"
-    extract([good_a], ds, workers=1)
+    extract([good], ds, workers=1)
     (shard,) = complete_shards(ds)
     for chunk in (layout.shard_path(ds, shard) / names.ARR_LABEL / "c").rglob("*"):
         if chunk.is_file():
             chunk.unlink()
+    return shard
+
+
+def test_a_damaged_shard_met_while_rebuilding_the_index_is_named(
+        bags: tuple[Path, Path, Path], tmp_path: Path) -> None:
+    from paad_data.errors import ChunkError
+
+    good_a, _, good_b = bags
+    ds = tmp_path / "ds"
+    shard = _dataset_with_a_damaged_shard(good_a, ds)
     with pytest.raises(ChunkError, match=rf"{shard}\.zarr: array label: .*--force` rewrites "
                        rf".*while rebuilding .*index\.parquet\)") as err:
         extract([good_b], ds, workers=1)
@@ -138,14 +145,8 @@ def test_a_damaged_shard_met_while_rebuilding_the_index_is_named(
 
 def test_the_runs_own_failures_come_before_a_damaged_shard_of_the_index(
         bags: tuple[Path, Path, Path], tmp_path: Path) -> None:
-    from paad_data.store.index import complete_shards
-
     good_a, bad, good_b = bags
     ds = tmp_path / "ds"
-    extract([good_a], ds, workers=1)
-    (shard,) = complete_shards(ds)
-    for chunk in (layout.shard_path(ds, shard) / names.ARR_LABEL / "c").rglob("*"):
-        if chunk.is_file():
-            chunk.unlink()
+    _dataset_with_a_damaged_shard(good_a, ds)
     with pytest.raises(IncompleteRunError, match=r"1 of 2 recording\(s\) failed"):
         extract([good_b, bad], ds, workers=1)
