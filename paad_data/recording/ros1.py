@@ -4,6 +4,7 @@ is missing or cut off (a truncated or never-closed bag)."""
 from __future__ import annotations
 
 import logging
+from collections import OrderedDict
 from collections.abc import Collection, Iterator, Sequence
 from operator import itemgetter
 from pathlib import Path
@@ -19,6 +20,13 @@ from paad_data.recording.reader import RecordingReader, TopicSpec, describe
 from paad_data.recording.types import ENC_ROS1, Definition, normalize_msgtype
 
 log = logging.getLogger(__name__)
+
+
+CHUNKS_HELD = 8  # decompressed chunks held while their messages are still to come
+
+
+class _DamagedChunkError(Exception):
+    """A chunk whose data do not decompress (the message says why)."""
 
 
 def _topic_name(name: str) -> str:
@@ -219,9 +227,9 @@ class Ros1Bag(RecordingReader):
         messages is given: a chunk that does not decompress, or one of whose indexed
         records does not parse (damaged bytes in an uncompressed chunk; ROS1 has no
         checksum), is skipped whole, warned about and counted, as MCAP's damaged chunks
-        are. Chunks that overlap in time are loaded again as the entries alternate
-        between them (only the current one is held); a chunk already checked is then
-        read message by message, as before the check."""
+        are. Chunks that overlap in time (topics written one after the other) are held
+        while their messages are still to come, up to ``CHUNKS_HELD`` of them, so that
+        the entries alternating between them do not decompress them again and again."""
         reader = self._reader
         entries = [(e.time, e.chunk_pos, e.offset, c.id, c.topic)
                    for c in reader.connections if c.topic in topics
@@ -230,7 +238,8 @@ class Ros1Bag(RecordingReader):
         in_chunk: dict[int, list[tuple[int, int]]] = {}
         for _, chunk_pos, offset, conn_id, _ in entries:
             in_chunk.setdefault(chunk_pos, []).append((offset, conn_id))
-        bio = reader.bio
+        pending = {pos: len(items) for pos, items in in_chunk.items()}
+        held: OrderedDict[int, memoryview] = OrderedDict()  # decompressed, least recent first
         current = -1
         chunk = memoryview(b"")
         views: dict[int, memoryview] | None = None  # the current chunk's, on its first load
@@ -240,33 +249,50 @@ class Ros1Bag(RecordingReader):
             if chunk_pos in bad:
                 continue
             if chunk_pos != current:
-                info = reader.chunks[chunk_pos]
-                bio.seek(info.datapos)
-                stored = bio.read(info.datasize)
-                if len(stored) != info.datasize:
-                    raise ValueError(f"the chunk at byte {chunk_pos} is cut off")
-                try:
-                    chunk = memoryview(info.decompressor(stored))
-                except Exception as err:  # damaged compressed data: skip the chunk
-                    bad.add(chunk_pos)
-                    self._lose_chunk(chunk_pos, entries,
-                                     f"its data do not decompress ({describe(err)})")
-                    continue
                 views = None
-                if chunk_pos not in checked:
+                if chunk_pos in held:
+                    held.move_to_end(chunk_pos)
+                    chunk = held[chunk_pos]
+                else:
                     try:
-                        views = {at: scan.message_at(chunk, at, conn)
-                                 for at, conn in in_chunk[chunk_pos]}
-                    except scan.ScanError as err:  # damaged records: skip the chunk
+                        chunk = self._decompressed(chunk_pos)
+                        if chunk_pos not in checked:
+                            views = {at: scan.message_at(chunk, at, conn)
+                                     for at, conn in in_chunk[chunk_pos]}
+                    except _DamagedChunkError as err:  # skip the chunk
+                        bad.add(chunk_pos)
+                        self._lose_chunk(chunk_pos, entries, str(err))
+                        continue
+                    except scan.ScanError as err:
                         bad.add(chunk_pos)
                         self._lose_chunk(chunk_pos, entries,
                                          f"its records do not parse ({err})")
                         continue
                     checked.add(chunk_pos)
+                    held[chunk_pos] = chunk
+                    if len(held) > CHUNKS_HELD:
+                        held.popitem(last=False)
                 current = chunk_pos
             data = views[offset] if views is not None else scan.message_at(chunk, offset,
                                                                              conn_id)
+            pending[chunk_pos] -= 1
+            if not pending[chunk_pos]:  # its last message: not needed again
+                held.pop(chunk_pos, None)
             yield RawMessage(topic, time_ns, data)
+
+    def _decompressed(self, chunk_pos: int) -> memoryview:
+        """The data of the chunk record at ``chunk_pos``, decompressed; ``_DamagedChunkError``
+        where they do not decompress."""
+        reader = self._reader
+        info = reader.chunks[chunk_pos]
+        reader.bio.seek(info.datapos)
+        stored = reader.bio.read(info.datasize)
+        if len(stored) != info.datasize:
+            raise ValueError(f"the chunk at byte {chunk_pos} is cut off")
+        try:
+            return memoryview(info.decompressor(stored))
+        except Exception as err:  # damaged compressed data
+            raise _DamagedChunkError(f"its data do not decompress ({describe(err)})") from err
 
     def _lose_chunk(self, chunk_pos: int, entries: list[tuple[int, int, int, int, str]],
                     reason: str) -> None:

@@ -93,3 +93,36 @@ def test_chunks_that_overlap_in_time_are_checked_once_not_on_every_switch(
     assert len(got) == 40 * n
     assert calls <= 2 * len(got), (calls, len(got))
     assert got == _rosbags(bag, topics)
+
+
+def test_overlapping_chunks_are_decompressed_once_each(tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two topics written one after the other: the entries alternate between a chunk of
+    each, and each chunk is held until its last message, not decompressed at every switch
+    (bz2 bags took 51 s for 10,000 messages)."""
+    from paad_data.recording.ros1 import Ros1Bag
+
+    store = typestore(ros1=True)
+    items = samples(store, ros1=True, n=40)
+    topics = sorted({s.topic for s in items})[:2]
+    one = [s for s in items if s.topic == topics[0]]
+    two = [s for s in items if s.topic == topics[1]]
+    n = min(len(one), len(two))
+    ordered = [s._replace(log_time_ns=1_000 + 2 * i) for i, s in enumerate(one[:n])]
+    ordered += [s._replace(log_time_ns=1_001 + 2 * i) for i, s in enumerate(two[:n])]
+    bag = write_ros1(tmp_path / "overlap.bag", ordered, store, chunk_bytes=2048)
+    with Reader(bag) as reader:
+        n_chunks = len(reader.chunks)
+    assert n_chunks >= 4
+    calls = 0
+    real = Ros1Bag._decompressed
+
+    def counting(self: Ros1Bag, pos: int) -> memoryview:
+        nonlocal calls
+        calls += 1
+        return real(self, pos)
+
+    monkeypatch.setattr(Ros1Bag, "_decompressed", counting)
+    got = _ours(bag, topics)
+    assert len(got) == 2 * n and got == _rosbags(bag, topics)
+    assert calls == n_chunks
