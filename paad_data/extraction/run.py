@@ -97,12 +97,8 @@ def _left_out(dataset: Path, paths: Sequence[Location], interrupted: bool) -> li
     A run that is not interrupted reports its failures itself: they are not listed."""
     done = existing_shards(dataset)
     given = {text(p) for p in paths}
-    try:
-        earlier = [str(x) for x in layout.read_dataset_meta(dataset).get(
-            names.META_LEFT_OUT, [])]
-    except (ValueError, AttributeError, TypeError):  # unreadable: rewritten
-        earlier = []
-    left = [x for x in earlier if x not in given and recording_key(x) not in done]
+    left = [x for x in layout.left_out(dataset) if x not in given
+            and recording_key(x) not in done]
     if interrupted:
         left += [text(p) for p in paths if recording_key(p) not in done]
     return left

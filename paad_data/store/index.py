@@ -112,10 +112,7 @@ def write_index(dataset: Path, left_out: Sequence[str] | None = None) -> int:
     import pyarrow.parquet as pq
 
     if left_out is None:
-        try:
-            left_out = list(layout.read_dataset_meta(dataset).get(names.META_LEFT_OUT, []))
-        except (ValueError, AttributeError, TypeError):  # unreadable: rewritten below
-            left_out = []
+        left_out = layout.left_out(dataset)
     table = build_index(dataset)
     replace_file(layout.index_path(dataset), lambda p: pq.write_table(table, p))
     meta: dict[str, object] = {

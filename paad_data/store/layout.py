@@ -96,6 +96,15 @@ def read_dataset_meta(dataset: Path) -> dict[str, Any]:
     return data
 
 
+def left_out(dataset: Path) -> list[str]:
+    """``dataset.json``'s ``left_out``: the recordings an interrupted extract did not
+    extract (none where the file is missing or unreadable: it is rewritten then)."""
+    try:
+        return [str(x) for x in read_dataset_meta(dataset).get(names.META_LEFT_OUT, [])]
+    except (ValueError, AttributeError, TypeError):
+        return []
+
+
 def shard_attrs(dataset: Path, shard: str) -> dict[str, Any]:
     """The shard group's attributes, read from its ``zarr.json`` (no zarr import)."""
     path = shard_path(dataset, shard) / "zarr.json"
