@@ -50,7 +50,7 @@ def extract(
     from paad_data.cli._cluster import ClusterLine
 
     from paad_data.api import extract as run_extract
-    from paad_data.errors import IncompleteRunError, UsageError
+    from paad_data.errors import IncompleteRunError, UsageError, caused_by_interrupt
     from paad_data.paths import check_output
     from paad_data.project import dataset_location
 
@@ -72,7 +72,9 @@ def extract(
             )
         except IncompleteRunError as err:
             incomplete, results = err, list(err.completed)  # type: ignore[arg-type]
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, Exception) as err:  # also one a library turned into its own
+            if not caused_by_interrupt(err):
+                raise
             from paad_data.cli.main import Interrupted
 
             raise Interrupted(interrupted_note(recordings, dataset)) from None

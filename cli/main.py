@@ -20,7 +20,7 @@ import typer
 from typer.core import TyperArgument, TyperCommand, TyperGroup
 
 import paad_data
-from paad_data.errors import PaadError
+from paad_data.errors import PaadError, caused_by_interrupt
 
 # command: (module in this package, the one-line help of `paad-data --help`)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -111,6 +111,11 @@ class _LazyGroup(TyperGroup):
             return super().invoke(ctx)
         except KeyboardInterrupt:
             pass
+        except Interrupted:
+            raise
+        except Exception as err:  # Ctrl-C that a library turned into its own error
+            if not caused_by_interrupt(err):
+                raise
         # Raised past the except, so that no traceback keeps the interrupted frames alive:
         # generators in them (a loader's) close now and stop their threads, which would
         # otherwise still run as the interpreter shuts down.

@@ -110,6 +110,7 @@ def train(
     from paad_data.cli._storage import local_only, session
 
     from paad_data.api import train_config
+    from paad_data.errors import caused_by_interrupt
     from paad_data.model.device import place
     from paad_data.model.distributed import ranks_from_env
     from paad_data.paths import check_output
@@ -167,7 +168,9 @@ def train(
     try:
         with _EpochBars(total) as bars:
             result = run_train(**run, progress=bars)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, Exception) as err:  # or one a library turned into its own
+        if not caused_by_interrupt(err):
+            raise
         note = _resume_note(where, run_dir if resume is not None else output, total)
     if note is not None:
         # Raised here, past the except, so that no traceback keeps the interrupted frames:

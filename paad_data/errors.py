@@ -125,3 +125,20 @@ class HealthGateError(PaadError):
     (``paad-data validate --health``, a CI gate; docs/health.md)."""
 
     exit_code = 15
+
+
+def caused_by_interrupt(err: BaseException) -> bool:
+    """Whether ``err`` is, or was raised from or while handling, a ``KeyboardInterrupt``:
+    Ctrl-C inside a library often surfaces as another error (pybind11 turns one during a
+    module's import into ``ImportError: initialization failed``, its cause the interrupt)."""
+    seen: set[int] = set()
+    todo: list[BaseException | None] = [err]
+    while todo:
+        cur = todo.pop()
+        if cur is None or id(cur) in seen:
+            continue
+        if isinstance(cur, KeyboardInterrupt):
+            return True
+        seen.add(id(cur))
+        todo += [cur.__cause__, cur.__context__]
+    return False

@@ -101,3 +101,39 @@ def test_an_interrupt_elsewhere_is_one_line_too(monkeypatch: pytest.MonkeyPatch,
         run()
     assert caught.value.code == 130
     assert capsys.readouterr().err == "paad-data: interrupted\n"
+
+
+def test_an_interrupt_a_library_turned_into_its_own_error_is_an_interrupt(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    """Ctrl-C during a pybind11 module's import surfaces as ``ImportError: initialization
+    failed`` raised from the KeyboardInterrupt: still the interrupt line, not an internal
+    error."""
+    from paad_data.cli.main import run
+
+    import paad_data.api
+
+    def interrupted(*args: object, **kwargs: object) -> None:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as err:
+            raise ImportError("initialization failed") from err
+
+    monkeypatch.setattr(paad_data.api, "split", interrupted)
+    monkeypatch.setattr(sys, "argv", ["paad-data", "split", "nowhere", "--by-day"])
+    with pytest.raises(SystemExit) as caught:
+        run()
+    assert caught.value.code == 130
+    assert capsys.readouterr().err == "paad-data: interrupted\n"
+
+
+def test_an_error_not_caused_by_an_interrupt_stays_an_error() -> None:
+    from paad_data.errors import caused_by_interrupt
+
+    try:
+        try:
+            raise ValueError("x")
+        except ValueError as inner:
+            raise ImportError("y") from inner
+    except ImportError as err:
+        assert not caused_by_interrupt(err)
+    assert caused_by_interrupt(KeyboardInterrupt())
