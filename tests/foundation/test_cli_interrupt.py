@@ -113,10 +113,9 @@ def test_an_interrupt_a_library_turned_into_its_own_error_is_an_interrupt(
     import paad_data.api
 
     def interrupted(*args: object, **kwargs: object) -> None:
-        try:
-            raise KeyboardInterrupt
-        except KeyboardInterrupt as err:
-            raise ImportError("initialization failed") from err
+        err = ImportError("initialization failed")
+        err.__cause__ = KeyboardInterrupt()  # as pybind11's raise_from sets it
+        raise err
 
     monkeypatch.setattr(paad_data.api, "split", interrupted)
     monkeypatch.setattr(sys, "argv", ["paad-data", "split", "nowhere", "--by-day"])
@@ -129,11 +128,10 @@ def test_an_interrupt_a_library_turned_into_its_own_error_is_an_interrupt(
 def test_an_error_not_caused_by_an_interrupt_stays_an_error() -> None:
     from paad_data.errors import caused_by_interrupt
 
-    try:
-        try:
-            raise ValueError("x")
-        except ValueError as inner:
-            raise ImportError("y") from inner
-    except ImportError as err:
-        assert not caused_by_interrupt(err)
+    err = ImportError("y")
+    err.__cause__ = ValueError("x")
+    err.__context__ = RuntimeError("z")
+    assert not caused_by_interrupt(err)
+    err.__context__.__context__ = KeyboardInterrupt()
+    assert caused_by_interrupt(err)  # anywhere in the chain
     assert caused_by_interrupt(KeyboardInterrupt())
